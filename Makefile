@@ -1,0 +1,36 @@
+# `make run`  — set everything up and run the main job on the embedded default (SQLite under ./data).
+# `make test` — set everything up for the tests and run the whole suite (what CI runs).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+# PyTorch comes first and pinned: on these machines torch==2.13.0 is a CPU build on local disk; a looser
+# requirement would pull a multi-GB CUDA build from PyPI.
+TORCH  := torch==2.13.0
+
+.PHONY: run test install install-test clean
+
+run: $(VENV)/.installed
+	$(BIN)/irmkg seed
+	$(BIN)/irmkg kg stats
+
+test: $(VENV)/.installed-test
+	$(BIN)/python -m pytest
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-test: pyproject.toml $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+install: $(VENV)/.installed
+install-test: $(VENV)/.installed-test
+
+clean:
+	rm -rf $(VENV) data

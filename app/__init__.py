@@ -1,0 +1,1 @@
+"""IRMKG service: manipulation-parameter inference over an industrial robot manipulation knowledge graph."""

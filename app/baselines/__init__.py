@@ -1,0 +1,1 @@
+"""Baselines the paper compares against (§4.1, §4.3)."""

@@ -1,0 +1,175 @@
+"""`irmkg`: the service's command line."""
+
+from __future__ import annotations
+
+import json
+import sys
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from app.baselines import rule_report
+from app.config import Settings, get_settings
+from app.db import migrate
+from app.db.engine import Database
+from app.errors import IrmkgError
+from app.kg import service as kg_service
+from app.kg.paper import PAPER_ENTITIES, PAPER_TRIPLES
+from app.kg.schema import GraphSchema, load_schema
+from app.kg.triples_io import SourcedTriple
+
+cli = typer.Typer(
+    help="IRMKG: manipulation-parameter inference for industrial hybrid robots.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+db_cli = typer.Typer(help="Database migrations.", no_args_is_help=True)
+kg_cli = typer.Typer(help="The knowledge graph: seed, statistics, export.", no_args_is_help=True)
+cli.add_typer(db_cli, name="db")
+cli.add_typer(kg_cli, name="kg")
+out = Console()
+err = Console(stderr=True)
+
+
+def _open_db(settings: Settings, *, upgrade: bool = True) -> Database:
+    db = Database.from_settings(settings)
+    if upgrade:
+        migrate.ensure_current(db)
+    return db
+
+
+def _schema(settings: Settings) -> GraphSchema:
+    return load_schema(settings.schema_path)
+
+
+@db_cli.command("upgrade")
+def db_upgrade(revision: str = typer.Argument("head", help="Target revision.")) -> None:
+    """Apply migrations up to REVISION (default: the newest)."""
+    db = _open_db(get_settings(), upgrade=False)
+    migrate.upgrade(db, revision)
+    out.print(f"database at revision {migrate.current_revision(db)} ({db.url.render_as_string(hide_password=True)})")
+
+
+@db_cli.command("downgrade")
+def db_downgrade(revision: str = typer.Argument(..., help="Target revision, e.g. base or -1.")) -> None:
+    """Revert migrations down to REVISION."""
+    db = _open_db(get_settings(), upgrade=False)
+    migrate.downgrade(db, revision)
+    out.print(f"database at revision {migrate.current_revision(db)}")
+
+
+@db_cli.command("current")
+def db_current() -> None:
+    """Print the database's revision and the newest one."""
+    db = _open_db(get_settings(), upgrade=False)
+    out.print(f"current: {migrate.current_revision(db)}  head: {migrate.head_revision(db)}")
+
+
+@cli.command("seed")
+def seed(path: Annotated[Path | None, typer.Option(help="Seed triples (TSV); default: the bundled seed.")] = None) -> None:
+    """Load the seed graph into the database (idempotent, all-or-nothing)."""
+    settings = get_settings()
+    db = _open_db(settings)
+    result = kg_service.load_seed(db, _schema(settings), path or settings.seed_path)
+    if result.added:
+        out.print(f"seed loaded: {result.added} new triples (learning session {result.session_id})")
+    else:
+        out.print(f"seed already loaded ({result.total} triples, learning session {result.session_id})")
+
+
+def _stats_table(title: str, ours: dict[str, int], paper: dict[str, int], names: list[str]) -> Table:
+    table = Table(title=title)
+    for col, justify in (("name", "left"), ("ours", "right"), ("paper", "right"), ("deviation", "right")):
+        table.add_column(col, justify=justify)  # type: ignore[arg-type]
+    for name in names:
+        n, p = ours.get(name, 0), paper.get(name)
+        dev = f"{(n - p) / p:+.1%}" if p else "—"
+        style = "red" if p and abs(n - p) / p > 0.10 else None
+        table.add_row(name, str(n), str(p) if p is not None else "—", dev, style=style)
+    return table
+
+
+@kg_cli.command("stats")
+def kg_stats(as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False) -> None:
+    """Entity counts per type and triple counts per relation, beside the paper's Tables 1–2."""
+    settings = get_settings()
+    schema = _schema(settings)
+    stats = kg_service.graph_stats(_open_db(settings))
+    ordered = {
+        "entities": {t: stats["entities"].get(t, 0) for t in schema.entity_types},
+        "triples": {r: stats["triples"].get(r, 0) for r in schema.relations},
+    }
+    if as_json:
+        sys.stdout.write(json.dumps(ordered, indent=2) + "\n")
+        return
+    out.print(_stats_table("Entities (Table 1)", ordered["entities"], PAPER_ENTITIES, list(schema.entity_types)))
+    out.print(_stats_table("Triples (Table 2)", ordered["triples"], PAPER_TRIPLES, list(schema.relations)))
+
+
+class ExportFormat(str, Enum):
+    tsv = "tsv"
+    jsonl = "jsonl"
+
+
+@kg_cli.command("export")
+def kg_export(
+    format: Annotated[ExportFormat, typer.Option("--format", help="tsv or jsonl.")] = ExportFormat.tsv,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="File to write; default: stdout.")] = None,
+) -> None:
+    """Write every triple of the graph (with the learning session that added it)."""
+    settings = get_settings()
+    db = _open_db(settings)
+    stream = open(output, "w", encoding="utf-8") if output else sys.stdout
+    try:
+        for line in kg_service.export_lines(db, format.value):
+            stream.write(line)
+    finally:
+        if output:
+            stream.close()
+
+
+@kg_cli.command("build-seed")
+def kg_build_seed(
+    check: Annotated[bool, typer.Option("--check", help="Fail if the committed files differ from a rebuild.")] = False,
+) -> None:
+    """Regenerate the seed graph and the §4.3 robot suite from the simulated factory's object world.
+
+    A development tool: it uses the expert labeller, which knows the physics the graph never sees."""
+    from sim_worker.labelling import seedgen  # the one place app reaches into the simulated factory
+
+    settings = get_settings()
+    build = seedgen.build()
+    header_lines = 2  # the seed TSV's comment and column header
+    triples = [SourcedTriple(h, r, t, line=i + 1 + header_lines) for i, (h, r, t) in enumerate(build.seed_triples)]
+    kg_service.validate_triples(_schema(settings), triples, {})
+    outputs = {settings.seed_path: build.seed_tsv(), seedgen.SUITE_PATH: build.suite_json()}
+    stale = [p for p, text in outputs.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
+    if check:
+        if stale:
+            err.print("stale: " + ", ".join(map(str, stale)) + " (run `irmkg kg build-seed`)")
+            raise typer.Exit(1)
+        out.print("seed and suite are current")
+    else:
+        for p, text in outputs.items():
+            p.write_text(text, encoding="utf-8")
+            out.print(f"wrote {p}")
+    out.print(build.report())
+    by_name = {t.name: t for t in build.seed_tasks + build.suite}
+    judge = lambda item, g, f, c: seedgen.judge(by_name[item["task_instance"]], g, f, c)  # noqa: E731
+    out.print(rule_report.compare((t.as_dict() for t in build.seed_tasks + build.suite), judge), markup=False)
+
+
+def main() -> None:
+    try:
+        cli()
+    except IrmkgError as exc:
+        err.print(f"error [{exc.code}]: {exc}", markup=False, highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""The project's base errors. Each carries a stable `code`; the HTTP layer maps them to problem responses."""
+
+from __future__ import annotations
+
+
+class IrmkgError(Exception):
+    """Base of every error the project raises on purpose."""
+
+    code = "irmkg_error"
+
+    def __init__(self, message: str, *, details: list[str] | None = None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.details = details or []
+
+    def __str__(self) -> str:
+        if not self.details:
+            return self.message
+        shown = self.details[:50]
+        more = f"\n  … and {len(self.details) - 50} more" if len(self.details) > 50 else ""
+        return self.message + "\n" + "\n".join(f"  {d}" for d in shown) + more
+
+
+class InputFileError(IrmkgError):
+    """A schema, object-world, seed or upload file is malformed; the message names file, line or key."""
+
+    code = "invalid_file"
+
+
+class SchemaViolation(IrmkgError):
+    """Triples that break the graph schema (unknown relation, wrong entity type, closed vocabulary)."""
+
+    code = "schema_violation"

@@ -1,0 +1,114 @@
+"""Queries on the knowledge-graph tables. No validation here: `app.kg.service` decides what may be written."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, aliased
+
+from app.db.models import Entity, EntityTypeRow, LearningSession, RelationRow, Triple
+from app.kg.schema import GraphSchema
+
+
+def sync_schema(session: Session, schema: GraphSchema) -> None:
+    """Make the entity_types and relations tables say what the schema file says (insert or update)."""
+    for t in schema.entity_types.values():
+        row = session.get(EntityTypeRow, t.name) or EntityTypeRow(name=t.name)
+        row.description, row.closed = t.description, t.members is not None
+        session.add(row)
+    session.flush()
+    for r in schema.relations.values():
+        row = session.get(RelationRow, r.name) or RelationRow(name=r.name)
+        row.domain_type, row.range_type = r.domain, r.range
+        row.is_parameter, row.description = r.parameter, r.description
+        session.add(row)
+    session.flush()
+
+
+def entity_types_of(session: Session, names: Iterable[str]) -> dict[str, str]:
+    """name → type for those of `names` that exist."""
+    names = list(set(names))
+    found: dict[str, str] = {}
+    for i in range(0, len(names), 500):  # stay under SQLite's bound-parameter limit
+        chunk = names[i : i + 500]
+        found.update(session.execute(select(Entity.name, Entity.type_name).where(Entity.name.in_(chunk))).all())
+    return found
+
+
+def entity_ids(session: Session, names: Iterable[str]) -> dict[str, int]:
+    names = list(set(names))
+    found: dict[str, int] = {}
+    for i in range(0, len(names), 500):
+        chunk = names[i : i + 500]
+        found.update(session.execute(select(Entity.name, Entity.id).where(Entity.name.in_(chunk))).all())
+    return found
+
+
+def all_triples(session: Session) -> list[tuple[str, str, str]]:
+    """Every triple as names, in insertion order."""
+    return list(iter_triples(session))
+
+
+def iter_triples(session: Session, *, batch: int = 2000) -> Iterator[tuple[str, str, str]]:
+    h, t = aliased(Entity), aliased(Entity)
+    stmt = (
+        select(h.name, Triple.relation_name, t.name)
+        .join(h, Triple.head_id == h.id)
+        .join(t, Triple.tail_id == t.id)
+        .order_by(Triple.id)
+        .execution_options(yield_per=batch)
+    )
+    for row in session.execute(stmt):
+        yield row[0], row[1], row[2]
+
+
+def iter_triple_records(session: Session, *, batch: int = 2000) -> Iterator[dict]:
+    """Triples with entity types and provenance (learning session, time added)."""
+    h, t = aliased(Entity), aliased(Entity)
+    stmt = (
+        select(h.name, h.type_name, Triple.relation_name, t.name, t.type_name, Triple.session_id, Triple.created_at)
+        .join(h, Triple.head_id == h.id)
+        .join(t, Triple.tail_id == t.id)
+        .order_by(Triple.id)
+        .execution_options(yield_per=batch)
+    )
+    for hn, ht, r, tn, tt, sid, created in session.execute(stmt):
+        yield {"head": hn, "head_type": ht, "relation": r, "tail": tn, "tail_type": tt,
+               "session_id": sid, "created_at": created.isoformat()}
+
+
+def existing_triples(session: Session, keys: Iterable[tuple[int, str, int]]) -> set[tuple[int, str, int]]:
+    wanted = set(keys)
+    if not wanted:
+        return set()
+    relations = {r for _, r, _ in wanted}
+    found: set[tuple[int, str, int]] = set()
+    for rel in relations:
+        rows = session.execute(select(Triple.head_id, Triple.relation_name, Triple.tail_id).where(Triple.relation_name == rel))
+        found.update(key for key in map(tuple, rows.all()) if key in wanted)
+    return found
+
+
+def parameter_values(session: Session, relation: str) -> dict[str, set[str]]:
+    """head name → tail names of one relation (used to detect conflicting parameter triples)."""
+    h, t = aliased(Entity), aliased(Entity)
+    out: dict[str, set[str]] = {}
+    stmt = select(h.name, t.name).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation)
+    for head, tail in session.execute(stmt).all():
+        out.setdefault(head, set()).add(tail)
+    return out
+
+
+def count_entities_by_type(session: Session) -> dict[str, int]:
+    return dict(session.execute(select(Entity.type_name, func.count()).group_by(Entity.type_name)).all())
+
+
+def count_triples_by_relation(session: Session) -> dict[str, int]:
+    return dict(session.execute(select(Triple.relation_name, func.count()).group_by(Triple.relation_name)).all())
+
+
+def find_seed_session(session: Session, sha256: str) -> LearningSession | None:
+    return session.scalars(
+        select(LearningSession).where(LearningSession.kind == "seed", LearningSession.source_sha256 == sha256)
+    ).first()

@@ -1,0 +1,163 @@
+"""The graph schema as data: entity types, relations (domain → range) and parameter relations.
+
+Loaded from a TOML file (default `app/kg/schemas/irmkg.toml`, the paper's Tables 1–2), so a different
+manipulation graph needs a different file, not different code.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from app.errors import InputFileError, SchemaViolation
+
+
+@dataclass(frozen=True)
+class EntityType:
+    name: str
+    description: str = ""
+    members: tuple[str, ...] | None = None  # a closed vocabulary, or None for an open type
+
+
+@dataclass(frozen=True)
+class PathStep:
+    relation: str
+    inverse: bool  # walk tail → head
+
+
+@dataclass(frozen=True)
+class Relation:
+    name: str
+    domain: str
+    range: str
+    parameter: bool = False
+    description: str = ""
+    candidates_via: tuple[PathStep, ...] = ()  # restricts a parameter relation's candidates
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    unit: str
+    levels: dict[str, float]
+
+
+@dataclass(frozen=True)
+class GraphSchema:
+    name: str
+    version: int
+    entity_types: dict[str, EntityType]
+    relations: dict[str, Relation]
+    setpoints: dict[str, Setpoint] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    @property
+    def parameter_relations(self) -> list[Relation]:
+        return [r for r in self.relations.values() if r.parameter]
+
+    def relation(self, name: str) -> Relation:
+        try:
+            return self.relations[name]
+        except KeyError:
+            raise SchemaViolation(f"unknown relation {name!r}; known: {', '.join(self.relations)}") from None
+
+    def check_member(self, type_name: str, entity: str) -> str | None:
+        """Return a message when `entity` is not allowed in the closed type `type_name`."""
+        members = self.entity_types[type_name].members
+        if members is not None and entity not in members:
+            return f"{entity!r} is not a {type_name} (allowed: {', '.join(members)})"
+        return None
+
+
+def _fail(path: Path, key: str, problem: str) -> InputFileError:
+    return InputFileError(f"{path}: {key}: {problem}")
+
+
+def _str(path: Path, key: str, value: object) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _fail(path, key, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def load_schema(path: Path) -> GraphSchema:
+    """Read and check a schema file; errors name the file and the key (TOML syntax errors the line)."""
+    try:
+        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: schema file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputFileError(f"{path}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InputFileError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+
+    known = {"name", "version", "entity_types", "relations", "setpoints"}
+    for key in raw:
+        if key not in known:
+            raise _fail(path, key, f"unknown key (expected one of {', '.join(sorted(known))})")
+    name = _str(path, "name", raw.get("name"))
+    version = raw.get("version", 1)
+    if not isinstance(version, int):
+        raise _fail(path, "version", "expected an integer")
+
+    types: dict[str, EntityType] = {}
+    for i, item in enumerate(raw.get("entity_types") or []):
+        key = f"entity_types[{i}]"
+        tname = _str(path, f"{key}.name", item.get("name"))
+        if tname in types:
+            raise _fail(path, f"{key}.name", f"duplicate entity type {tname!r}")
+        members = item.get("members")
+        if members is not None:
+            if not isinstance(members, list) or not members:
+                raise _fail(path, f"{key}.members", "expected a non-empty list of names")
+            members = tuple(_str(path, f"{key}.members[{j}]", m) for j, m in enumerate(members))
+            if len(set(members)) != len(members):
+                raise _fail(path, f"{key}.members", "duplicate member")
+        types[tname] = EntityType(tname, str(item.get("description", "")), members)
+    if not types:
+        raise _fail(path, "entity_types", "at least one entity type is required")
+
+    relations: dict[str, Relation] = {}
+    for i, item in enumerate(raw.get("relations") or []):
+        key = f"relations[{i}]"
+        rname = _str(path, f"{key}.name", item.get("name"))
+        if rname in relations:
+            raise _fail(path, f"{key}.name", f"duplicate relation {rname!r}")
+        domain = _str(path, f"{key}.domain", item.get("domain"))
+        range_ = _str(path, f"{key}.range", item.get("range"))
+        for side, tname in (("domain", domain), ("range", range_)):
+            if tname not in types:
+                raise _fail(path, f"{key}.{side}", f"unknown entity type {tname!r}")
+        parameter = item.get("parameter", False)
+        if not isinstance(parameter, bool):
+            raise _fail(path, f"{key}.parameter", "expected true or false")
+        steps = tuple(
+            PathStep(s.lstrip("^"), s.startswith("^"))
+            for s in (_str(path, f"{key}.candidates_via[{j}]", s) for j, s in enumerate(item.get("candidates_via", [])))
+        )
+        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")), steps)
+    if not relations:
+        raise _fail(path, "relations", "at least one relation is required")
+    for rel in relations.values():
+        for j, step in enumerate(rel.candidates_via):
+            if step.relation not in relations:
+                raise _fail(path, f"relations[{rel.name}].candidates_via[{j}]", f"unknown relation {step.relation!r}")
+
+    members_anywhere = {m for t in types.values() for m in (t.members or ())}
+    setpoints: dict[str, Setpoint] = {}
+    for owner, table in (raw.get("setpoints") or {}).items():
+        key = f"setpoints.{owner}"
+        if owner not in members_anywhere:
+            raise _fail(path, key, f"{owner!r} is not a member of any closed entity type")
+        unit = _str(path, f"{key}.unit", table.get("unit"))
+        levels: dict[str, float] = {}
+        for level, value in table.items():
+            if level == "unit":
+                continue
+            if level not in members_anywhere:
+                raise _fail(path, f"{key}.{level}", f"{level!r} is not a member of any closed entity type")
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or value <= 0:
+                raise _fail(path, f"{key}.{level}", f"expected a positive number, got {value!r}")
+            levels[level] = float(value)
+        setpoints[owner] = Setpoint(unit, levels)
+
+    return GraphSchema(name, version, types, relations, setpoints, source=str(path))

@@ -1,0 +1,83 @@
+"""Reading and writing triple files (TSV with an optional `head relation tail` header, or CSV)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from app.errors import InputFileError
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$")
+HEADER = ("head", "relation", "tail")
+
+
+@dataclass(frozen=True)
+class SourcedTriple:
+    """A triple with where it came from, so errors can point at the line."""
+
+    head: str
+    relation: str
+    tail: str
+    line: int | None = None
+
+    def where(self) -> str:
+        return f"line {self.line}: " if self.line is not None else ""
+
+    def __str__(self) -> str:
+        return f"({self.head}, {self.relation}, {self.tail})"
+
+
+def check_name(name: str) -> str | None:
+    if not NAME_RE.match(name):
+        return (f"{name!r} is not a valid entity name (letters, digits, '_', '.', '-'; "
+                "starting with a letter or digit; at most 200 characters)")
+    return None
+
+
+def parse_triples(text: str, *, source: str, delimiter: str = "\t") -> list[SourcedTriple]:
+    """Parse triples; every malformed line is reported with its number, and nothing is returned then."""
+    rows = csv.reader(io.StringIO(text), delimiter=delimiter, quoting=csv.QUOTE_MINIMAL if delimiter == "," else csv.QUOTE_NONE)
+    triples: list[SourcedTriple] = []
+    problems: list[str] = []
+    try:
+        for row in rows:
+            line = rows.line_num
+            if not row or (len(row) == 1 and not row[0].strip()) or row[0].lstrip().startswith("#"):
+                continue
+            cells = [c.strip() for c in row]
+            if not triples and not problems and tuple(c.lower() for c in cells) == HEADER:
+                continue
+            if len(cells) != 3:
+                problems.append(f"line {line}: expected 3 fields (head, relation, tail), found {len(cells)}")
+                continue
+            bad = [m for m in (check_name(c) for c in cells) if m]
+            if bad:
+                problems.append(f"line {line}: " + "; ".join(bad))
+                continue
+            triples.append(SourcedTriple(*cells, line=line))
+    except csv.Error as exc:
+        problems.append(f"line {rows.line_num}: {exc}")
+    if problems:
+        raise InputFileError(f"{source}: {len(problems)} malformed line(s)", details=problems)
+    return triples
+
+
+def read_triples_file(path: Path) -> list[SourcedTriple]:
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: file not found") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputFileError(f"{path}: line {line}: not valid UTF-8") from None
+    return parse_triples(text, source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t")
+
+
+def format_tsv(triples: list[tuple[str, str, str]]) -> str:
+    return "\t".join(HEADER) + "\n" + "".join(f"{h}\t{r}\t{t}\n" for h, r, t in triples)

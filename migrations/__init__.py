@@ -1,0 +1,1 @@
+"""Alembic migrations (batch mode for SQLite; also valid on PostgreSQL)."""

@@ -1,0 +1,1 @@
+"""The simulated factory: object world, hybrid robot in MuJoCo, task executors, worker loop."""

@@ -1,0 +1,1 @@
+"""Expert labelling: which tasks make sense on which objects, and the expert's manipulation parameters."""

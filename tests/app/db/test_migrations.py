@@ -1,0 +1,64 @@
+"""Migrations up and down on a real SQLite file, and the connection settings every connection gets."""
+
+from __future__ import annotations
+
+from alembic.autogenerate import compare_metadata
+from alembic.runtime.migration import MigrationContext
+from sqlalchemy import inspect, text
+
+from app.db import migrate
+from app.db.engine import Database
+from app.db.models import Base
+
+TABLES = {"entity_types", "relations", "learning_sessions", "entities", "triples"}
+
+
+def test_upgrade_creates_every_table_and_downgrade_removes_them(settings):
+    db = Database.from_settings(settings)
+    assert db.url.database.endswith("irmkg.sqlite3")
+    migrate.upgrade(db)
+    assert TABLES <= set(inspect(db.engine).get_table_names())
+    assert migrate.current_revision(db) == migrate.head_revision(db)
+    migrate.downgrade(db, "base")
+    assert not TABLES & set(inspect(db.engine).get_table_names())
+    assert migrate.current_revision(db) is None
+    migrate.upgrade(db)  # and up again
+    assert TABLES <= set(inspect(db.engine).get_table_names())
+
+
+def test_migrations_create_exactly_the_orm_tables(db):
+    with db.engine.connect() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
+    assert diff == []
+
+
+def test_ensure_current_upgrades_a_fresh_file_once(settings):
+    db = Database.from_settings(settings)
+    assert migrate.current_revision(db) is None
+    migrate.ensure_current(db)
+    migrate.ensure_current(db)  # a no-op the second time
+    assert migrate.current_revision(db) == migrate.head_revision(db)
+
+
+def test_every_connection_uses_wal_foreign_keys_and_busy_timeout(db):
+    with db.engine.connect() as conn:
+        assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
+        assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
+        assert conn.execute(text("PRAGMA busy_timeout")).scalar() == 10_000
+
+
+def test_write_sessions_take_the_write_lock_at_begin(db, tmp_path):
+    """A second writer cannot start while the first holds an immediate transaction."""
+    import sqlite3
+
+    other = sqlite3.connect(db.url.database, timeout=0.05, isolation_level=None)
+    with db.write() as session:
+        session.execute(text("SELECT 1"))  # nothing written yet, but BEGIN IMMEDIATE already holds the lock
+        try:
+            other.execute("BEGIN IMMEDIATE")
+            locked = False
+            other.execute("ROLLBACK")
+        except sqlite3.OperationalError as exc:
+            locked = "locked" in str(exc)
+    other.close()
+    assert locked
