@@ -157,17 +157,17 @@ def kg_build_seed(
         for p, text in outputs.items():
             p.write_text(text, encoding="utf-8")
             out.print(f"wrote {p}")
-    out.print(build.report())
+    typer.echo(build.report())
     by_name = {t.name: t for t in build.seed_tasks + build.suite}
     judge = lambda item, g, f, c: seedgen.judge(by_name[item["task_instance"]], g, f, c)  # noqa: E731
-    out.print(rule_report.compare((t.as_dict() for t in build.seed_tasks + build.suite), judge), markup=False)
+    typer.echo(rule_report.compare((t.as_dict() for t in build.seed_tasks + build.suite), judge))
 
 
 def main() -> None:
     try:
         cli()
     except IrmkgError as exc:
-        err.print(f"error [{exc.code}]: {exc}", markup=False, highlight=False)
+        sys.stderr.write(f"error [{exc.code}]: {exc}\n")
         sys.exit(2)
 
 

@@ -54,6 +54,7 @@ def iter_triples(session: Session, *, batch: int = 2000) -> Iterator[tuple[str, 
     h, t = aliased(Entity), aliased(Entity)
     stmt = (
         select(h.name, Triple.relation_name, t.name)
+        .select_from(Triple)
         .join(h, Triple.head_id == h.id)
         .join(t, Triple.tail_id == t.id)
         .order_by(Triple.id)
@@ -68,6 +69,7 @@ def iter_triple_records(session: Session, *, batch: int = 2000) -> Iterator[dict
     h, t = aliased(Entity), aliased(Entity)
     stmt = (
         select(h.name, h.type_name, Triple.relation_name, t.name, t.type_name, Triple.session_id, Triple.created_at)
+        .select_from(Triple)
         .join(h, Triple.head_id == h.id)
         .join(t, Triple.tail_id == t.id)
         .order_by(Triple.id)
@@ -94,7 +96,7 @@ def parameter_values(session: Session, relation: str) -> dict[str, set[str]]:
     """head name → tail names of one relation (used to detect conflicting parameter triples)."""
     h, t = aliased(Entity), aliased(Entity)
     out: dict[str, set[str]] = {}
-    stmt = select(h.name, t.name).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation)
+    stmt = select(h.name, t.name).select_from(Triple).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation)
     for head, tail in session.execute(stmt).all():
         out.setdefault(head, set()).add(tail)
     return out

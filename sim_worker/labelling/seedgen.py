@@ -24,9 +24,10 @@ SUITE_COUNTS = {"Grasp": 41, "Lift": 35, "Open": 5, "Pour": 5, "Push": 20, "Pull
 SUITE_OBJECTS, SUITE_CLASSES = 46, 39
 # Paper objects the suite must include (Fig. 8 and §4.3).
 SUITE_REQUIRED = ("Glass_Lid_Cup", "Flexible_Screwdriver")
-# Seed size: demonstrated categories per object class, and the share of an instance's candidate tasks kept.
-CATEGORIES_PER_CLASS = 4
-TASK_KEEP = 0.93
+# Seed size: an object class has 4 or 5 demonstrated task categories (at least 2 common ones besides
+# Open/Pour/Squeeze/Screw where they apply), and an instance keeps this share of its candidate tasks.
+CATEGORIES_PER_CLASS = (4, 5)
+TASK_KEEP = 0.95
 
 
 def task_class_name(task: str, obj: ObjectInstance) -> str:
@@ -155,7 +156,8 @@ def _pick_seed(world: ObjectWorld, suite: set[tuple[str, str]], rng: random.Rand
         special = [t for t in possible if t in ("Open", "Pour", "Squeeze", "Screw")]
         common = [t for t in possible if t not in special]
         rng.shuffle(common)
-        demonstrated = set(special + common[: max(CATEGORIES_PER_CLASS - len(special), 2)])
+        k = rng.choice(CATEGORIES_PER_CLASS)
+        demonstrated = set(special + common[: max(k - len(special), 2)])
         for o in insts:
             for t in applicable_tasks(o):
                 if t in demonstrated and (t, o.name) not in suite and rng.random() < TASK_KEEP:

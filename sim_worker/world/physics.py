@@ -74,12 +74,12 @@ PRESSURE_MPA = {"Weak": 1.0, "Medium": 1.5, "Strong": 2.0}
 # Soft pneumatic fingers: normal force per finger = pressure × effective area (8 mm²).
 SOFT_FINGER_AREA_M2 = 8e-6
 
-PARALLEL_JAW = FingerGripper("Parallel_Jaw_Gripper", 0.085, {"Weak": 15.0, "Medium": 25.0, "Strong": 35.0}, 0.3, 1.0)
+PARALLEL_JAW = FingerGripper("Parallel_Jaw_Gripper", 0.14, {"Weak": 15.0, "Medium": 25.0, "Strong": 35.0}, 0.3, 1.0)
 SOFT_GRIPPER = FingerGripper(
-    "Soft_Gripper", 0.13, {lv: p * 1e6 * SOFT_FINGER_AREA_M2 for lv, p in PRESSURE_MPA.items()}, 0.8, 3.0
+    "Soft_Gripper", 0.15, {lv: p * 1e6 * SOFT_FINGER_AREA_M2 for lv, p in PRESSURE_MPA.items()}, 0.8, 3.0
 )
-HARD_CUP = SuctionCup("Hard_Suction_Cup", 0.040, 2.0e-5, math.inf, False, 2.0)
-SOFT_CUP = SuctionCup("Soft_Suction_Cup", 0.050, 1.6e-5, 0.02, True, 2.0)
+HARD_CUP = SuctionCup("Hard_Suction_Cup", 0.040, 4.0e-5, math.inf, False, 2.0)
+SOFT_CUP = SuctionCup("Soft_Suction_Cup", 0.050, 3.0e-5, 0.02, True, 2.0)
 SCREWDRIVER = Screwdriver("Electric_Screwdriver", {"Weak": 3.0, "Medium": 5.0, "Strong": 8.0}, 2.5)
 
 GRIP_SAFETY = 2.0  # friction grip: 2·μ·F ≥ S·load (DESIGN: typical S 2–4; accelerations of a moving arm)

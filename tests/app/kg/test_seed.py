@@ -1,0 +1,44 @@
+"""Loading the seed graph: idempotent, all-or-nothing, and the size of the paper's IRMKG."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.errors import InputFileError, SchemaViolation
+from app.kg.paper import PAPER_ENTITIES, PAPER_TRIPLES
+from app.kg.service import graph_stats, load_seed
+
+
+def test_loading_the_seed_twice_is_harmless(db, schema, settings):
+    first = load_seed(db, schema, settings.seed_path)
+    assert first.added == first.total > 4000
+    second = load_seed(db, schema, settings.seed_path)
+    assert second.added == 0 and second.session_id == first.session_id
+    assert sum(graph_stats(db)["triples"].values()) == first.total
+
+
+def test_the_seed_is_within_ten_percent_of_the_papers_tables(db, schema, settings):
+    load_seed(db, schema, settings.seed_path)
+    stats = graph_stats(db)
+    for table, paper in (("entities", PAPER_ENTITIES), ("triples", PAPER_TRIPLES)):
+        for name, count in paper.items():
+            assert abs(stats[table][name] - count) <= 0.10 * count, (name, stats[table][name], count)
+
+
+@pytest.mark.parametrize(
+    ("bad_line", "error", "expected"),
+    [
+        ("Saw\tInstantiate_Object\n", InputFileError, "expected 3 fields"),
+        ("Steel\tMake\tSaw_Blade\n", SchemaViolation, "'Steel' is not a Material_Class"),
+    ],
+)
+def test_a_bad_line_anywhere_in_the_seed_writes_nothing(db, schema, settings, tmp_path, bad_line, error, expected):
+    lines = settings.seed_path.read_text().splitlines(keepends=True)
+    at = len(lines) // 2
+    lines.insert(at, bad_line)
+    bad = tmp_path / "seed.tsv"
+    bad.write_text("".join(lines))
+    with pytest.raises(error) as info:
+        load_seed(db, schema, bad)
+    assert f"line {at + 1}" in str(info.value) and expected in str(info.value)
+    assert graph_stats(db) == {"entities": {}, "triples": {}}

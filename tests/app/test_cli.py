@@ -1,0 +1,68 @@
+"""The `irmkg` command line, run as a user runs it: a real process on a real SQLite file."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from app.kg.paper import PAPER_ENTITIES, PAPER_TRIPLES
+
+
+@pytest.fixture
+def run(tmp_path):
+    env = {**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}
+    env.pop("IRMKG_DATABASE_URL", None)
+
+    def _run(*args, check=True):
+        proc = subprocess.run([sys.executable, "-m", "app.cli", *args], env=env, capture_output=True, text=True, timeout=120)
+        if check and proc.returncode != 0:
+            raise AssertionError(f"irmkg {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+        return proc
+
+    return _run
+
+
+def test_seed_then_stats_json_in_the_design_form(run, tmp_path):
+    assert "seed loaded" in run("seed").stdout
+    assert (tmp_path / "data" / "irmkg.sqlite3").exists()
+    assert "seed already loaded" in run("seed").stdout
+    stats = json.loads(run("kg", "stats", "--json").stdout)
+    assert list(stats["entities"]) == list(PAPER_ENTITIES)
+    assert list(stats["triples"]) == list(PAPER_TRIPLES)
+    table = run("kg", "stats").stdout
+    assert "Object_Instance" in table and "paper" in table
+
+
+def test_export_in_both_formats(run, tmp_path):
+    run("seed")
+    tsv = run("kg", "export", "--format", "tsv").stdout.splitlines()
+    assert tsv[0] == "head\trelation\ttail" and len(tsv) > 4000
+    out = tmp_path / "kg.jsonl"
+    run("kg", "export", "--format", "jsonl", "--output", str(out))
+    first = json.loads(out.read_text().splitlines()[0])
+    assert {"head", "head_type", "relation", "tail", "tail_type", "session_id", "created_at"} <= set(first)
+
+
+def test_a_malformed_seed_file_is_refused_with_file_and_line(run, tmp_path):
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("head\trelation\ttail\nSaw\tInstantiate_Object\tCross_Saw\nSaw\tMake\n")
+    proc = run("seed", "--path", str(bad), check=False)
+    assert proc.returncode == 2
+    assert f"{bad}: 1 malformed line(s)" in proc.stderr and "line 3: expected 3 fields" in proc.stderr
+    stats = json.loads(run("kg", "stats", "--json").stdout)
+    assert sum(stats["triples"].values()) == 0
+
+
+def test_db_upgrade_and_downgrade(run):
+    assert "revision 0001" in run("db", "upgrade").stdout
+    assert "revision None" in run("db", "downgrade", "base").stdout
+
+
+def test_the_committed_seed_and_suite_are_what_build_seed_makes(run):
+    proc = run("kg", "build-seed", "--check")
+    assert "seed and suite are current" in proc.stdout
+    assert "RULE vs expert" in proc.stdout
