@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from app.baselines import rule_report
+from app.bench.cli import bench_cli
 from app.config import Settings, get_settings
 from app.db import migrate
 from app.db.engine import Database
@@ -31,6 +32,7 @@ db_cli = typer.Typer(help="Database migrations.", no_args_is_help=True)
 kg_cli = typer.Typer(help="The knowledge graph: seed, statistics, export.", no_args_is_help=True)
 cli.add_typer(db_cli, name="db")
 cli.add_typer(kg_cli, name="kg")
+cli.add_typer(bench_cli, name="bench")
 out = Console()
 err = Console(stderr=True)
 
@@ -146,7 +148,11 @@ def kg_build_seed(
     header_lines = 2  # the seed TSV's comment and column header
     triples = [SourcedTriple(h, r, t, line=i + 1 + header_lines) for i, (h, r, t) in enumerate(build.seed_triples)]
     kg_service.validate_triples(_schema(settings), triples, {})
-    outputs = {settings.seed_path: build.seed_tsv(), seedgen.SUITE_PATH: build.suite_json()}
+    outputs = {
+        settings.seed_path: build.seed_tsv(),
+        settings.heldout_path: build.heldout_tsv(),
+        seedgen.SUITE_PATH: build.suite_json(),
+    }
     stale = [p for p, text in outputs.items() if not p.exists() or p.read_text(encoding="utf-8") != text]
     if check:
         if stale:
@@ -161,6 +167,114 @@ def kg_build_seed(
     by_name = {t.name: t for t in build.seed_tasks + build.suite}
     judge = lambda item, g, f, c: seedgen.judge(by_name[item["task_instance"]], g, f, c)  # noqa: E731
     typer.echo(rule_report.compare((t.as_dict() for t in build.seed_tasks + build.suite), judge))
+
+
+keys_cli = typer.Typer(help="API keys.", no_args_is_help=True)
+openapi_cli = typer.Typer(help="The OpenAPI document.", no_args_is_help=True)
+cli.add_typer(keys_cli, name="keys")
+cli.add_typer(openapi_cli, name="openapi")
+OPENAPI_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
+
+
+def _configure_logging() -> None:
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+
+
+def _train_bar(title: str):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    bar = Progress(TextColumn(title), BarColumn(), TextColumn("{task.completed}/{task.total} steps"),
+                   TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(), console=err)
+    return bar
+
+
+@keys_cli.command("create")
+def keys_create(
+    role: Annotated[str, typer.Option(help="admin, client or worker.")],
+    name: Annotated[str, typer.Option(help="What the key is for.")] = "",
+) -> None:
+    """Create an API key and print it (it is stored only as a hash)."""
+    from app.auth import keys
+
+    settings = get_settings()
+    db = _open_db(settings)
+    try:
+        _, key = keys.create_key(db, keys.load_secret(settings.secret_key, settings.data_dir), role, name)
+    except ValueError as exc:
+        err.print(f"error: {exc}")
+        raise typer.Exit(2) from None
+    typer.echo(key)
+
+
+@openapi_cli.command("export")
+def openapi_export(output: Annotated[Path, typer.Option("--output", "-o")] = OPENAPI_PATH) -> None:
+    """Write the service's OpenAPI document (default: openapi/openapi.json)."""
+    from app.api.app import create_app
+
+    output.parent.mkdir(parents=True, exist_ok=True)
+    output.write_text(openapi_text(create_app()), encoding="utf-8")
+    out.print(f"wrote {output}")
+
+
+def openapi_text(app) -> str:
+    return json.dumps(app.openapi(), indent=2, sort_keys=False) + "\n"
+
+
+@cli.command("trainer")
+def trainer() -> None:
+    """Run queued learning sessions one at a time, in order, until stopped (SIGTERM/SIGINT)."""
+    from app.trainer import serve_forever
+
+    _configure_logging()
+    settings = get_settings()
+    db = _open_db(settings)
+    serve_forever(db, _schema(settings), settings)
+
+
+@cli.command("serve")
+def serve(
+    host: Annotated[str | None, typer.Option(help="Bind address (default 127.0.0.1).")] = None,
+    port: Annotated[int | None, typer.Option(help="Port (default 8000).")] = None,
+    with_trainer: Annotated[bool, typer.Option("--trainer/--no-trainer", help="Start a trainer process.")] = True,
+) -> None:
+    """Migrate, seed on first start, train the first model if there is none, start the trainer, serve."""
+    import subprocess
+
+    import uvicorn
+
+    from app.api.app import create_app, prepare
+    from app.auth import keys
+    from app.trainer import ensure_initial_model
+
+    _configure_logging()
+    settings = get_settings()
+    db, schema = prepare(settings)
+    with _train_bar("training the first model") as bar:
+        task = bar.add_task("train", total=settings.initial_steps, loss="—")
+        version = ensure_initial_model(db, schema, settings,
+                                       progress=lambda p: bar.update(task, completed=p.step, loss=f"{p.loss:.4f}"))
+    if version:
+        out.print(f"model version {version} trained and active")
+    secret = keys.load_secret(settings.secret_key, settings.data_dir)
+    if keys.count_keys(db) == 0:
+        _, key = keys.create_key(db, secret, "admin", "created on first start")
+        out.print(f"admin API key (shown once, stored only as a hash): [bold]{key}[/bold]")
+    trainer_proc = None
+    if with_trainer:
+        trainer_proc = subprocess.Popen([sys.executable, "-m", "app.cli", "trainer"])
+    host, port = host or settings.host, port or settings.port
+    out.print(f"serving on http://{host}:{port}  (docs: http://{host}:{port}/docs)")
+    try:
+        uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=20)
+    finally:
+        if trainer_proc is not None:
+            trainer_proc.terminate()
+            try:
+                trainer_proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                trainer_proc.kill()
 
 
 def main() -> None:

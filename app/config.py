@@ -19,6 +19,30 @@ class Settings(BaseSettings):
     schema_path: Path = Field(default=PACKAGE_DIR / "kg" / "schemas" / "irmkg.toml")
     seed_path: Path = Field(default=PACKAGE_DIR / "kg" / "data" / "irmkg_seed.tsv")
     sqlite_busy_timeout_ms: int = 10_000
+    secret_key: str | None = Field(default=None, description="Server secret for API-key hashes; default: data_dir/secret.key.")
+
+    # HTTP service
+    host: str = "127.0.0.1"
+    port: int = 8000
+    max_body_bytes: int = 5 * 1024 * 1024
+    batch_max_items: int = 500
+    model_poll_s: float = Field(default=1.0, description="How often an API process checks for a newly activated model.")
+
+    # Training and the trainer process
+    dim: int = 100
+    initial_steps: int = 3000
+    session_steps: int = 1500
+    session_heldout_share: float = 0.15
+    remember_sample: int = 300
+    activation_min_rem: float = 0.95
+    trainer_poll_s: float = 1.0
+    trainer_stale_after_s: float = 120.0
+    trainer_max_attempts: int = 3
+
+    @property
+    def heldout_path(self) -> Path:
+        """Independent test task instances for the continual benchmark (generated beside the seed)."""
+        return self.seed_path.with_name("irmkg_heldout.tsv")
 
     @property
     def resolved_database_url(self) -> str:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
-from sqlalchemy import Boolean, DateTime, ForeignKey, Integer, MetaData, String, Text, UniqueConstraint
+from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, LargeBinary, MetaData, String, Text, UniqueConstraint
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 NAMING_CONVENTION = {
@@ -45,16 +45,69 @@ class RelationRow(Base):
 
 
 class LearningSession(Base):
-    """A batch of triples that entered the graph together: the seed, or one upload."""
+    """A batch of triples that entered the graph together (the seed, or one upload) and, for uploads,
+    the continual learning session that trains a model version on them."""
 
     __tablename__ = "learning_sessions"
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    kind: Mapped[str] = mapped_column(String(16))  # "seed" | "upload"
-    status: Mapped[str] = mapped_column(String(16))
+    kind: Mapped[str] = mapped_column(String(16))  # "seed" | "upload" | "initial"
+    status: Mapped[str] = mapped_column(String(16), index=True)  # loaded | queued | running | succeeded | failed
     note: Mapped[str] = mapped_column(Text, default="")
     source_sha256: Mapped[str | None] = mapped_column(String(64), nullable=True)
     triple_count: Mapped[int] = mapped_column(Integer, default=0)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # The continual session (uploads): what it trains on, how far it got, what came out.
+    triples_json: Mapped[list | None] = mapped_column(JSON, nullable=True)  # the uploaded triples, in order
+    replaced_json: Mapped[list | None] = mapped_column(JSON, nullable=True)  # parameter triples it replaced
+    progress: Mapped[float] = mapped_column(Float, default=0.0)  # 0..1
+    loss_curve: Mapped[list | None] = mapped_column(JSON, nullable=True)  # [[step, loss], ...]
+    metrics: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    model_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    started_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+class ModelVersion(Base):
+    """One trained SI-HAKE model: its artifact (in the database, so every API replica sees it), lineage and
+    metrics. At most one version is active."""
+
+    __tablename__ = "model_versions"
+    version: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    parent_version: Mapped[int | None] = mapped_column(ForeignKey("model_versions.version"), nullable=True)
+    session_id: Mapped[int | None] = mapped_column(ForeignKey("learning_sessions.id"), nullable=True)
+    status: Mapped[str] = mapped_column(String(16))  # ready | rejected
+    reason: Mapped[str] = mapped_column(Text, default="")
+    metrics: Mapped[dict] = mapped_column(JSON, default=dict)
+    hyperparameters: Mapped[dict] = mapped_column(JSON, default=dict)
+    graph_sha256: Mapped[str] = mapped_column(String(64))
+    artifact: Mapped[bytes] = mapped_column(LargeBinary)
+    artifact_sha256: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class ServiceState(Base):
+    """Singleton row: which model version answers queries (changed by activation and rollback)."""
+
+    __tablename__ = "service_state"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    active_version: Mapped[int | None] = mapped_column(ForeignKey("model_versions.version"), nullable=True)
+    activated_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+
+
+class ApiKey(Base):
+    """An API key, stored as an HMAC-SHA256 of the key under the server secret (never the key itself)."""
+
+    __tablename__ = "api_keys"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    prefix: Mapped[str] = mapped_column(String(16), index=True)  # shown in listings, identifies a key
+    key_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    role: Mapped[str] = mapped_column(String(16))  # admin | client | worker
+    name: Mapped[str] = mapped_column(String(200), default="")
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    revoked_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
 class Entity(Base):

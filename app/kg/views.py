@@ -50,3 +50,20 @@ def parameters(triples: Iterable[tuple[str, str, str]]) -> dict[str, Parameters]
         for task, p in found.items()
         if len(p) == 3
     }
+
+
+def description_triples(task: str, triples: Iterable[tuple[str, str, str]]) -> list[tuple[str, str, str]]:
+    """The non-parameter triples that describe a task instance and its object: Include, its task class
+    (Instantiate_Task, Specify_Task), the object's class and components (Instantiate_Object,
+    Is_Component_Of) and those components' category and material (Specify_Component, Make)."""
+    triples = list(triples)
+    obj = next((t for h, r, t in triples if h == task and r == "Include"), None)
+    task_class = next((h for h, r, t in triples if t == task and r == "Instantiate_Task"), None)
+    comps = {h for h, r, t in triples if r == "Is_Component_Of" and t == obj}
+    keep = []
+    for h, r, t in triples:
+        if (r == "Include" and h == task) or (r == "Instantiate_Task" and t == task) or \
+           (r == "Specify_Task" and t == task_class) or (r in ("Instantiate_Object", "Is_Component_Of") and t == obj) or \
+           (r in ("Specify_Component", "Make") and t in comps):
+            keep.append((h, r, t))
+    return keep

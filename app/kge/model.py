@@ -17,7 +17,7 @@ from app.kge.functional import hake_score
 
 @dataclass(frozen=True)
 class HakeConfig:
-    dim: int = 200  # d per part: entity rows are 2d, relation rows 3d
+    dim: int = 100  # d per part: entity rows are 2d, relation rows 3d
     gamma: float = 8.0  # the margin (α in the paper's Eq. 7; γ in official HAKE)
     epsilon: float = 2.0  # official HAKE: embedding range = (γ + ε) / d
     use_bias: bool = True  # official mixture-bias modulus; False = the paper's Eq. 2

@@ -1,13 +1,18 @@
-"""Ranking the candidates of a parameter relation for a task instance."""
+"""Ranking the candidates of a parameter relation, for known task instances and — through fold-in — for
+objects and tasks the model has never seen."""
 
 from __future__ import annotations
 
+import time
 from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor
 
-from app.kge.graph import IndexedGraph
+from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
 
 
@@ -19,32 +24,167 @@ class CandidateIndex:
         self.graph = graph
         self.out: dict[tuple[int, int], list[int]] = defaultdict(list)
         self.inc: dict[tuple[int, int], list[int]] = defaultdict(list)
-        for h, r, t in triples.tolist():
+        self.add(triples.tolist())
+        _, self.range_pool = graph.type_pools()
+
+    def add(self, rows: Iterable[tuple[int, int, int]]) -> None:
+        for h, r, t in rows:
             self.out[(h, r)].append(t)
             self.inc[(t, r)].append(h)
-        _, tails = graph.type_pools()
-        self.range_pool = tails
 
-    def candidates(self, head: int, relation: str) -> list[int]:
+    def candidates(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> list[int]:
         rel = self.graph.schema.relations[relation]
         rid = self.graph.relation_id[relation]
+        pool = self.range_pool[rid].tolist()
         if not rel.candidates_via:
-            return self.range_pool[rid].tolist()
+            return pool
         frontier = {head}
         for step in rel.candidates_via:
             sid = self.graph.relation_id[step.relation]
-            table = self.inc if step.inverse else self.out
-            frontier = {n for f in frontier for n in table.get((f, sid), [])}
-        allowed = set(self.range_pool[rid].tolist())
+            tables = [self.inc if step.inverse else self.out]
+            if extra is not None:
+                tables.append(extra.inc if step.inverse else extra.out)
+            frontier = {n for f in frontier for tab in tables for n in tab.get((f, sid), [])}
+        allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid].tolist())
         return sorted(frontier & allowed)
 
 
+@dataclass
+class Ranked:
+    """One parameter relation's answer: candidates best first, with scores and softmax probabilities."""
+
+    names: list[str]
+    scores: list[float]
+    probabilities: list[float]
+
+
 @torch.no_grad()
-def rank(model: HakeModel, head: int, relation_id: int, candidates: list[int]) -> tuple[list[int], Tensor]:
-    """Candidates best first, with their scores."""
-    if not candidates:
-        return [], torch.empty(0)
-    cand = torch.tensor(candidates, dtype=torch.long)
-    scores = model.score(torch.tensor([[head]]), torch.tensor([[relation_id]]), cand[None, :]).squeeze(0)
-    order = torch.argsort(scores, descending=True)
-    return cand[order].tolist(), scores[order]
+def rank_embeddings(model: HakeModel, head: Tensor, relation_id: int, tails: Tensor) -> Tensor:
+    """Scores of one head embedding `(2d,)` against tail embeddings `(n, 2d)`."""
+    return model.score_embeddings(head[None, None], model.relation[relation_id][None, None], tails[None]).squeeze(0)
+
+
+class Predictor:
+    """Answers parameter queries from a trained model; never changes it."""
+
+    def __init__(self, graph: IndexedGraph, model: HakeModel, triples: Iterable[Triple]) -> None:
+        self.graph, self.model = graph, model
+        self.index = CandidateIndex(graph, graph.index(triples))
+
+    def ranked(self, head: int, relation: str, candidates: list[int], entity: Tensor, names: list[str]) -> Ranked:
+        if not candidates:
+            return Ranked([], [], [])
+        cand = torch.tensor(candidates, dtype=torch.long)
+        scores = rank_embeddings(self.model, entity[head], self.graph.relation_id[relation], entity[cand])
+        order = torch.argsort(scores, descending=True)
+        probs = torch.softmax(scores, dim=0)
+        return Ranked([names[candidates[i]] for i in order.tolist()], scores[order].tolist(), probs[order].tolist())
+
+    def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
+        head = self.graph.entity_id[task_instance]
+        entity = self.model.entity.detach()
+        return {r: self.ranked(head, r, self.index.candidates(head, r), entity, self.graph.entities) for r in relations}
+
+    def fold_in(self, triples: list[Triple], *, steps: int = 100, lr: float = 0.02, negatives: int = 32, seed: int = 0) -> FoldedIn:
+        """Fit embeddings for the entities in `triples` the model does not know, against the frozen model.
+
+        New rows start at the mean of their nearest known relatives (entities sharing a neighbour through
+        the same relation, else entities of the same type) and are refined by the same self-adversarial
+        loss; no existing parameter changes."""
+        return FoldedIn.fit(self, triples, steps=steps, lr=lr, negatives=negatives, seed=seed)
+
+
+class FoldedIn:
+    """A frozen model plus embeddings for a handful of new entities; answers like a `Predictor`."""
+
+    def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor, triples: Tensor, seconds: float) -> None:
+        self.base, self.new_names, self.new_types, self.rows, self.seconds = base, names, types, rows, seconds
+        self.n_known = base.graph.num_entities
+        self.name_id = {n: self.n_known + i for i, n in enumerate(names)}
+        self.extra = CandidateIndex(base.graph, triples)
+        by_type: dict[str, list[int]] = defaultdict(list)
+        for i, t in enumerate(types):
+            by_type[t].append(self.n_known + i)
+        self.extra.range_pool = [torch.tensor(by_type.get(base.graph.schema.relations[r].range, []), dtype=torch.long)
+                                 for r in base.graph.relations]
+
+    def entity_id(self, name: str) -> int:
+        return self.name_id[name] if name in self.name_id else self.base.graph.entity_id[name]
+
+    def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
+        head = self.entity_id(task_instance)
+        entity = torch.cat([self.base.model.entity.detach(), self.rows])
+        names = self.base.graph.entities + self.new_names
+        return {r: self.base.ranked(head, r, self.base.index.candidates(head, r, extra=self.extra), entity, names)
+                for r in relations}
+
+    @classmethod
+    def fit(cls, base: Predictor, triples: list[Triple], *, steps: int, lr: float, negatives: int, seed: int) -> FoldedIn:
+        t0 = time.perf_counter()
+        graph, model = base.graph, base.model
+        schema = graph.schema
+        names: list[str] = []
+        types: list[str] = []
+        for h, r, t in triples:
+            rel = schema.relations[r]
+            for n, ty in ((h, rel.domain), (t, rel.range)):
+                if n not in graph.entity_id and n not in names:
+                    names.append(n)
+                    types.append(ty)
+        n_known = graph.num_entities
+        local = {n: n_known + i for i, n in enumerate(names)}
+        eid = lambda n: local.get(n, graph.entity_id.get(n, -1))  # noqa: E731
+        rows = torch.tensor([(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples], dtype=torch.long).reshape(-1, 3)
+        frozen = model.entity.detach()
+        new = torch.nn.Parameter(cls._initial_rows(base, names, types, triples, local))
+        if names:
+            cls._refine(model, frozen, new, rows, base, steps, lr, negatives, seed)
+        return cls(base, names, types, new.detach(), rows, time.perf_counter() - t0)
+
+    @staticmethod
+    def _initial_rows(base: Predictor, names, types, triples, local) -> Tensor:
+        graph, frozen = base.graph, base.model.entity.detach()
+        idx = base.index
+        relatives: dict[str, list[int]] = defaultdict(list)
+        for h, r, t in triples:
+            rid = graph.relation_id[r]
+            if h in local and t in graph.entity_id:  # siblings: known heads with the same tail
+                relatives[h] += idx.inc.get((graph.entity_id[t], rid), [])
+            if t in local and h in graph.entity_id:  # known tails of the same head
+                relatives[t] += idx.out.get((graph.entity_id[h], rid), [])
+        out = torch.empty(len(names), frozen.shape[1])
+        for i, (n, ty) in enumerate(zip(names, types)):
+            pool = relatives.get(n) or graph.ids_of_type(ty).tolist() or list(range(len(graph.entities)))
+            out[i] = frozen[torch.tensor(pool)].mean(dim=0)
+        return out
+
+    @staticmethod
+    def _refine(model, frozen, new, rows, base, steps, lr, negatives, seed) -> None:
+        gen = torch.Generator().manual_seed(seed)
+        n_known = frozen.shape[0]
+        heads, tails = base.graph.type_pools()
+        opt = torch.optim.Adam([new], lr=lr)
+        rel = rows[:, 1]
+        # Corrupt only the new side of each triple: the known side is already placed by the model.
+        corrupt_tail = rows[:, 2] >= n_known
+        pools = [tails[r] if ct else heads[r] for r, ct in zip(rel.tolist(), corrupt_tail.tolist())]
+        pool_neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] if len(p) else
+                                torch.zeros(steps, negatives, dtype=torch.long) for p in pools], dim=1)  # (steps, n, k)
+        has_pool = torch.tensor([len(p) > 1 for p in pools])
+        r_emb = model.relation.detach()[rel][:, None]
+        for step in range(steps):
+            table = torch.cat([frozen, new])
+            h = F.embedding(rows[:, 0:1], table)
+            t = F.embedding(rows[:, 2:3], table)
+            pos = model.score_embeddings(h, r_emb, t).squeeze(1)
+            neg_ids = pool_neg[step]
+            neg_emb = F.embedding(neg_ids, table)
+            neg_tail = model.score_embeddings(h, r_emb, neg_emb)
+            neg_head = model.score_embeddings(neg_emb, r_emb, t)
+            neg = torch.where(corrupt_tail[:, None], neg_tail, neg_head)
+            valid = has_pool[:, None] & (neg_ids != torch.where(corrupt_tail, rows[:, 2], rows[:, 0])[:, None])
+            p = torch.nan_to_num(torch.softmax((neg).masked_fill(~valid, float("-inf")), dim=1), nan=0.0).detach()
+            loss = -(F.logsigmoid(pos).mean() + (p * F.logsigmoid(-neg)).sum(dim=1).mean()) / 2
+            opt.zero_grad()
+            loss.backward()
+            opt.step()

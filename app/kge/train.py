@@ -27,9 +27,9 @@ class DivergedError(IrmkgError):
 @dataclass(frozen=True)
 class TrainConfig:
     steps: int = 3000
-    batch_size: int = 256
-    negatives: int = 64
-    lr: float = 1e-3
+    batch_size: int = 128
+    negatives: int = 16
+    lr: float = 2e-3
     adversarial_temperature: float = 1.0
     seed: int = 0
     si_strength: float = 0.9  # λ in Eq. 8 (0: plain HAKE)

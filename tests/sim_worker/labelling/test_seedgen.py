@@ -21,6 +21,12 @@ def test_regeneration_is_byte_for_byte_the_committed_files(build):
     assert build.seed_tsv() == again.seed_tsv() and build.suite_json() == again.suite_json()
     assert Settings().seed_path.read_text(encoding="utf-8") == build.seed_tsv()
     assert seedgen.SUITE_PATH.read_text(encoding="utf-8") == build.suite_json()
+    assert Settings().heldout_path.read_text(encoding="utf-8") == build.heldout_tsv()
+
+
+def test_heldout_tasks_are_independent_of_the_seed(build):
+    seed_tasks = {t.name for t in build.seed_tasks}
+    assert build.heldout and not seed_tasks & {t.name for t in build.heldout}
 
 
 def test_the_suite_has_the_papers_counts_objects_and_classes(build):

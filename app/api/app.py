@@ -1,0 +1,63 @@
+"""The FastAPI application: `create_app()` with a lifespan that migrates, seeds on first start and loads
+the active model; one router per domain; problem+json errors."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from app.api import problems
+from app.api.middleware import BodyLimit, RequestContext
+from app.api.routers import health, keys, kg, models, predictions, sessions
+from app.auth.keys import load_secret
+from app.config import Settings, get_settings
+from app.db import migrate
+from app.db.engine import Database
+from app.kg import service as kg_service
+from app.kg.schema import load_schema
+from app.models.serving import ActiveModel
+
+log = logging.getLogger("irmkg.api")
+
+DESCRIPTION = """Manipulation-parameter inference for industrial hybrid robots (AGV + arm + automatic tool
+changer): for a task on an object — also one the graph has never seen — which gripper, which grasping
+force (with its physical setpoint) and which component to grasp, by SI-HAKE link prediction over the
+Industrial Robot Manipulation Knowledge Graph.
+
+Authenticate with `Authorization: Bearer <key>`. Errors are `application/problem+json` with a stable
+`code`. Lists share one shape: `items` and `total`."""
+
+
+def prepare(settings: Settings) -> tuple[Database, object]:
+    """Migrate and seed on first start (idempotent); returns the database and the schema."""
+    db = Database.from_settings(settings)
+    migrate.ensure_current(db)
+    schema = load_schema(settings.schema_path)
+    if not any(kg_service.graph_stats(db)["triples"].values()):
+        result = kg_service.load_seed(db, schema, settings.seed_path)
+        log.info("seeded the graph: %s triples", result.added)
+    return db, schema
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        db, schema = prepare(settings)
+        app.state.settings, app.state.db, app.state.schema = settings, db, schema
+        app.state.secret = load_secret(settings.secret_key, settings.data_dir)
+        app.state.models = ActiveModel(db, schema, poll_s=settings.model_poll_s)
+        app.state.models.refresh()
+        yield
+        db.dispose()
+
+    app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
+    problems.install(app)
+    for router in (health.router, predictions.router, kg.router, sessions.router, models.router, keys.router):
+        app.include_router(router)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(RequestContext)
+    return app

@@ -1,0 +1,69 @@
+"""Typed dependencies: the database, the schema, the active model, the caller's key and role checks."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Header, Request
+
+from app.api.problems import ApiError
+from app.auth import keys
+from app.db.engine import Database
+from app.db.models import ApiKey
+from app.kg.schema import GraphSchema
+from app.models.serving import ActiveModel, Loaded
+
+
+def get_db(request: Request) -> Database:
+    return request.app.state.db
+
+
+def get_schema(request: Request) -> GraphSchema:
+    return request.app.state.schema
+
+
+def get_loaded(request: Request) -> Loaded:
+    loaded = request.app.state.models.current()
+    if loaded is None:
+        raise ApiError(503, "no_active_model", "no model version is active yet; the first one is still training")
+    return loaded
+
+
+DbDep = Annotated[Database, Depends(get_db)]
+SchemaDep = Annotated[GraphSchema, Depends(get_schema)]
+ModelDep = Annotated[Loaded, Depends(get_loaded)]
+
+
+def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
+            x_api_key: str | None = Header(default=None, include_in_schema=False)) -> ApiKey:
+    presented = x_api_key
+    if authorization and authorization.lower().startswith("bearer "):
+        presented = authorization[7:].strip()
+    if not presented:
+        raise ApiError(401, "unauthorized", "an API key is required (Authorization: Bearer <key>)",
+                       headers={"WWW-Authenticate": "Bearer"})
+    row = keys.verify(request.app.state.db, request.app.state.secret, presented)
+    if row is None:
+        raise ApiError(401, "unauthorized", "the API key is not valid", headers={"WWW-Authenticate": "Bearer"})
+    request.state.key_id = row.id
+    return row
+
+
+def require(role: str):
+    """A dependency that admits keys whose role grants `role` (admin also grants client)."""
+
+    def check(key: Annotated[ApiKey, Depends(_caller)]) -> ApiKey:
+        if role not in keys.GRANTS[key.role]:
+            raise ApiError(403, "forbidden", f"this route needs a {role} key; yours is a {key.role} key")
+        return key
+
+    return check
+
+
+ClientKey = Annotated[ApiKey, Depends(require("client"))]
+AdminKey = Annotated[ApiKey, Depends(require("admin"))]
+WorkerKey = Annotated[ApiKey, Depends(require("worker"))]
+
+
+def models_holder(request: Request) -> ActiveModel:
+    return request.app.state.models

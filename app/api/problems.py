@@ -1,0 +1,78 @@
+"""Errors as RFC 9457 problem details (`application/problem+json`) with a stable `code`.
+
+Domain code raises `IrmkgError` subclasses; one handler maps each code to a status, so routes never build
+error responses by hand."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from app.errors import IrmkgError
+
+log = logging.getLogger("irmkg.api")
+PROBLEM = "application/problem+json"
+
+STATUS = {
+    "invalid_file": 422, "schema_violation": 422, "invalid_description": 422, "invalid_request": 422,
+    "conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
+    "model_not_found": 404, "key_not_found": 404, "model_not_activatable": 409, "no_active_model": 503,
+    "unauthorized": 401, "forbidden": 403, "payload_too_large": 413, "training_diverged": 422,
+}
+
+
+class Problem(BaseModel):
+    """The error body of every 4xx/5xx answer."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    code: str
+    detail: str
+    errors: list[str] = []
+    request_id: str | None = None
+
+
+class ApiError(IrmkgError):
+    """An HTTP-level problem raised from the API layer (auth, limits, parameters)."""
+
+    def __init__(self, status: int, code: str, message: str, *, details: list[str] | None = None, headers: dict | None = None) -> None:
+        super().__init__(message, details=details)
+        self.status, self.code, self.headers = status, code, headers or {}
+
+
+def problem_response(request: Request, status: int, code: str, detail: str, errors: list[str] | None = None,
+                     headers: dict | None = None) -> JSONResponse:
+    body = Problem(title=code.replace("_", " "), status=status, code=code, detail=detail, errors=errors or [],
+                   request_id=getattr(request.state, "request_id", None))
+    return JSONResponse(body.model_dump(), status_code=status, media_type=PROBLEM, headers=headers)
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(ApiError)
+    async def _api(request: Request, exc: ApiError):
+        return problem_response(request, exc.status, exc.code, exc.message, exc.details, exc.headers)
+
+    @app.exception_handler(IrmkgError)
+    async def _domain(request: Request, exc: IrmkgError):
+        return problem_response(request, STATUS.get(exc.code, 400), exc.code, exc.message, exc.details)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError):
+        errors = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()]
+        return problem_response(request, 422, "invalid_request", "the request does not match the API's schema", errors)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        code = {404: "not_found", 405: "method_not_allowed", 413: "payload_too_large"}.get(exc.status_code, "http_error")
+        return problem_response(request, exc.status_code, code, str(exc.detail))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception):
+        log.exception("unhandled error")
+        return problem_response(request, 500, "internal_error", "the service failed to answer; the error is logged")

@@ -1,0 +1,41 @@
+"""Liveness and readiness (no key needed)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from sqlalchemy import text
+
+router = APIRouter(tags=["health"])
+
+
+class Health(BaseModel):
+    status: str
+
+
+class Ready(BaseModel):
+    status: str
+    database: bool
+    model_version: int | None
+
+
+@router.get("/healthz", response_model=Health, summary="Liveness")
+def healthz():
+    """The process is up and answering (no database check: use /readyz for that)."""
+    return Health(status="ok")
+
+
+@router.get("/readyz", response_model=Ready, summary="Readiness", responses={503: {"model": Ready}})
+def readyz(request: Request):
+    """Ready when the database answers and a model version is loaded; 503 otherwise."""
+    db_ok = True
+    try:
+        with request.app.state.db.read() as session:
+            session.execute(text("SELECT 1"))
+    except Exception:  # noqa: BLE001 - any failure means not ready
+        db_ok = False
+    loaded = request.app.state.models.current() if db_ok else None
+    body = Ready(status="ready" if db_ok and loaded else "not ready", database=db_ok,
+                 model_version=loaded.version if loaded else None)
+    return JSONResponse(body.model_dump(), status_code=200 if body.status == "ready" else 503)

@@ -1,0 +1,207 @@
+"""Predictions: which gripper, which force (with its physical setpoint) and which component."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from app.api.deps import ClientKey, DbDep, ModelDep, SchemaDep
+from app.api.problems import ApiError
+from app.errors import IrmkgError
+from app.kg.schema import GraphSchema
+from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
+from app.kge.predict import Ranked
+from app.predictions.service import Prediction, PredictionService, rank_links
+
+router = APIRouter(prefix="/v1", tags=["predictions"])
+NAME = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$"
+
+
+class ComponentIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    category: str = Field(description="Body, Head, Blade, Handle or Lid.", examples=["Body"])
+    material: str = Field(description="One of the 11 materials, e.g. Metal, Plastic, Glass.", examples=["Metal"])
+    component_class: str | None = Field(default=None, pattern=NAME, description="A known component class, if any.")
+
+
+class ObjectIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    object_class: str = Field(alias="class", pattern=NAME, description="The object's class; a new one is folded in.",
+                              examples=["Stepper_Motor"])
+    name: str | None = Field(default=None, pattern=NAME, description="The object instance's name, if it has one.")
+    components: list[ComponentIn] = Field(min_length=1, max_length=8)
+
+
+class PredictionRequest(BaseModel):
+    """Either a known task instance, or a task on an object described by its semantics."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"task_instance": "Grasp_Cross_Saw"},
+        {"task": "Lift", "object": {"class": "Stepper_Motor", "components": [
+            {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}},
+    ]})
+    task_instance: str | None = Field(default=None, pattern=NAME, examples=["Grasp_Cross_Saw"])
+    task: str | None = Field(default=None, description="A task category: Grasp, Lift, Open, Pour, Push, Pull, Rotate, Squeeze, Screw.")
+    object: ObjectIn | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        if (self.task_instance is None) == (self.task is None or self.object is None):
+            raise ValueError("give either task_instance, or task and object")
+        return self
+
+    def spec(self) -> TaskSpec:
+        assert self.object is not None and self.task is not None
+        comps = tuple(ComponentSpec(c.category, c.material, c.component_class) for c in self.object.components)
+        return TaskSpec(self.task, ObjectSpec(self.object.object_class, comps, self.object.name))
+
+
+class Setpoint(BaseModel):
+    value: float = Field(examples=[25.0])
+    unit: str = Field(examples=["N"], description="N (jaw force per finger), MPa (pneumatic pressure) or Nm (torque).")
+
+
+class Alternative(BaseModel):
+    name: str
+    probability: float
+    score: float
+    setpoint: Setpoint | None = None
+
+
+class ParameterAnswer(BaseModel):
+    name: str = Field(description="The chosen gripper type, force level or component class.")
+    probability: float = Field(description="Softmax over the candidates of this parameter.")
+    setpoint: Setpoint | None = Field(default=None, description="For the force: its physical value for the chosen gripper.")
+    category: str | None = Field(default=None, description="For the component: its category.")
+    alternatives: list[Alternative] = Field(description="All candidates, best first.")
+
+
+class Evidence(BaseModel):
+    task_instance: str
+    similarity: float
+    gripper: str
+    force: str
+    component: str
+
+
+class Unseen(BaseModel):
+    object: bool = Field(description="The object was not known to the model and was folded in.")
+    task: bool = Field(description="The task instance was not known to the model and was folded in.")
+    folded_in: list[str] = Field(description="The entities fitted at query time.")
+
+
+class PredictionResponse(BaseModel):
+    task_instance: str
+    object_instance: str | None
+    model_version: int
+    gripper: ParameterAnswer
+    force: ParameterAnswer
+    component: ParameterAnswer
+    unseen: Unseen
+    evidence: list[Evidence] = Field(description="The most similar known task instances and their parameters (cf. the paper's Fig. 4).")
+
+
+def _setpoint(schema: GraphSchema, gripper: str, level: str) -> Setpoint | None:
+    sp = schema.setpoints.get(gripper)
+    return Setpoint(value=sp.levels[level], unit=sp.unit) if sp and level in sp.levels else None
+
+
+def _answer(r: Ranked, **extra) -> ParameterAnswer:
+    alts = [Alternative(name=n, probability=round(p, 6), score=round(s, 6)) for n, s, p in zip(r.names, r.scores, r.probabilities)]
+    return ParameterAnswer(name=r.names[0], probability=round(r.probabilities[0], 6), alternatives=alts, **extra)
+
+
+def render(schema: GraphSchema, p: Prediction) -> PredictionResponse:
+    grip, force, comp = (p.answers[k] for k in ("Which_Gripper", "Which_Force", "Which_Component"))
+    if not (grip.names and force.names and comp.names):
+        raise IrmkgError(f"the model has no candidates for {p.task_instance}")
+    force_answer = _answer(force, setpoint=_setpoint(schema, grip.names[0], force.names[0]))
+    for alt in force_answer.alternatives:
+        alt.setpoint = _setpoint(schema, grip.names[0], alt.name)
+    return PredictionResponse(
+        task_instance=p.task_instance, object_instance=p.object_instance, model_version=p.model_version,
+        gripper=_answer(grip), force=force_answer,
+        component=_answer(comp, category=p.component_categories.get(comp.names[0])),
+        unseen=Unseen(object=p.unseen_object, task=p.unseen_task, folded_in=p.folded_in),
+        evidence=[Evidence(**e) for e in p.evidence],
+    )
+
+
+def predict_one(request: Request, db, schema, loaded, body: PredictionRequest) -> PredictionResponse:
+    service = PredictionService(db, schema)
+    p = service.for_task_instance(loaded, body.task_instance) if body.task_instance else service.for_description(loaded, body.spec())
+    return render(schema, p)
+
+
+@router.post("/predictions", response_model=PredictionResponse, summary="Predict gripper, force and component")
+def predict(body: PredictionRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
+    """For a task on an object: which end effector to mount, how hard to grip (level and the physical
+    setpoint for that gripper: 15/25/35 N jaw force, 1.0/1.5/2.0 MPa pressure, 3/5/8 Nm torque) and which
+    component of the object to grasp, each with its probability and the ranked alternatives.
+
+    Send a known `task_instance`, or a `task` and an `object` described by class and components (category
+    and material). Objects and classes the model has never seen are folded in at query time (`unseen`);
+    `evidence` lists the most similar known task instances and their parameters."""
+    return predict_one(request, db, schema, loaded, body)
+
+
+class BatchRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    items: list[PredictionRequest] = Field(min_length=1, description="Up to 500 prediction requests.")
+
+
+class BatchItem(BaseModel):
+    index: int
+    ok: bool
+    prediction: PredictionResponse | None = None
+    error: dict | None = Field(default=None, description="A problem object (code, detail, errors) for a failed item.")
+
+
+class BatchResponse(BaseModel):
+    model_version: int
+    items: list[BatchItem]
+
+
+@router.post("/predictions:batch", response_model=BatchResponse, summary="Predict for many tasks at once")
+def predict_batch(body: BatchRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
+    """Up to 500 prediction requests in one call, all answered by the same model version. Each item is
+    answered or fails on its own (`ok`, `error` with the same codes as single predictions)."""
+    limit = request.app.state.settings.batch_max_items
+    if len(body.items) > limit:
+        raise ApiError(413, "payload_too_large", f"a batch holds at most {limit} items, this one {len(body.items)}")
+    out = []
+    for i, item in enumerate(body.items):
+        try:
+            out.append(BatchItem(index=i, ok=True, prediction=predict_one(request, db, schema, loaded, item)))
+        except IrmkgError as exc:
+            out.append(BatchItem(index=i, ok=False, error={"code": exc.code, "detail": exc.message, "errors": exc.details}))
+    return BatchResponse(model_version=loaded.version, items=out)
+
+
+class Link(BaseModel):
+    entity: str
+    score: float
+    probability: float
+
+
+class LinksResponse(BaseModel):
+    model_version: int
+    head: str | None
+    relation: str
+    tail: str | None
+    items: list[Link]
+
+
+@router.get("/links", response_model=LinksResponse, summary="Generic link prediction")
+def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey, relation: Annotated[str, Query(examples=["Which_Gripper"])],
+          head: Annotated[str | None, Query(examples=["Grasp_Cross_Saw"])] = None,
+          tail: Annotated[str | None, Query()] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
+    """Rank tails for (`head`, `relation`, ?) or heads for (?, `relation`, `tail`) among entities of the
+    relation's range or domain type (for Which_Component: the components of the task's object)."""
+    if (head is None) == (tail is None):
+        raise ApiError(422, "invalid_request", "give exactly one of head and tail")
+    ranked = rank_links(loaded, schema, relation, head=head, tail=tail, k=k)
+    return LinksResponse(model_version=loaded.version, head=head, relation=relation, tail=tail,
+                         items=[Link(entity=n, score=s, probability=p) for n, s, p in ranked])

@@ -1,0 +1,130 @@
+"""Learning sessions: upload new triples; a background trainer turns them into a new model version."""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from starlette.concurrency import run_in_threadpool
+
+from app.api.deps import AdminKey, DbDep, SchemaDep
+from app.api.problems import ApiError
+from app.db.models import LearningSession
+from app.kg.triples_io import SourcedTriple, parse_triples
+from app.sessions import service
+
+router = APIRouter(prefix="/v1/sessions", tags=["learning sessions"])
+
+
+class TripleIn(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    head: str = Field(max_length=200, examples=["Grasp_Cross_Saw"])
+    relation: str = Field(max_length=64, examples=["Which_Gripper"])
+    tail: str = Field(max_length=200, examples=["Parallel_Jaw_Gripper"])
+
+
+class UploadJson(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"triples": [
+        {"head": "Plier", "relation": "Instantiate_Object", "tail": "Plier_9"},
+        {"head": "Plier_Handle", "relation": "Is_Component_Of", "tail": "Plier_9"},
+        {"head": "Grasp_Plier", "relation": "Instantiate_Task", "tail": "Grasp_Plier_9"},
+        {"head": "Grasp_Plier_9", "relation": "Include", "tail": "Plier_9"},
+        {"head": "Grasp_Plier_9", "relation": "Which_Gripper", "tail": "Parallel_Jaw_Gripper"},
+        {"head": "Grasp_Plier_9", "relation": "Which_Force", "tail": "Medium"},
+        {"head": "Grasp_Plier_9", "relation": "Which_Component", "tail": "Plier_Handle"}], "note": "new pliers"}]})
+    triples: list[TripleIn] = Field(min_length=1, max_length=100_000)
+    replace: bool = Field(default=False, description="Replace the graph's parameter triples the upload contradicts.")
+    note: str = Field(default="", max_length=2000)
+
+
+class SessionOut(BaseModel):
+    id: int
+    kind: str
+    status: str = Field(description="queued, running, succeeded or failed (the seed: loaded).")
+    note: str
+    triple_count: int = Field(description="Triples this session added to the graph.")
+    uploaded: int = Field(description="Triples in the upload.")
+    replaced: list[list[str]] = Field(description="Parameter triples the upload replaced.")
+    progress: float
+    loss_curve: list[list[float]]
+    metrics: dict | None
+    model_version: int | None = Field(description="The model version the session produced.")
+    error: str | None
+    attempts: int
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+
+
+class SessionPage(BaseModel):
+    items: list[SessionOut]
+    total: int
+
+
+def out(row: LearningSession) -> SessionOut:
+    return SessionOut(id=row.id, kind=row.kind, status=row.status, note=row.note, triple_count=row.triple_count,
+                      uploaded=len(row.triples_json or []), replaced=row.replaced_json or [], progress=row.progress or 0.0,
+                      loss_curve=row.loss_curve or [], metrics=row.metrics, model_version=row.model_version, error=row.error,
+                      attempts=row.attempts or 0, created_at=row.created_at, started_at=row.started_at, finished_at=row.finished_at)
+
+
+UPLOAD_BODY = {"requestBody": {"required": True, "content": {
+    "application/json": {"schema": {"$ref": "#/components/schemas/UploadJson"}},
+    "text/tab-separated-values": {"schema": {"type": "string"}, "example": "head\trelation\ttail\nPlier\tInstantiate_Object\tPlier_9\n"},
+    "text/csv": {"schema": {"type": "string"}, "example": "head,relation,tail\nPlier,Instantiate_Object,Plier_9\n"},
+}}}
+
+
+@router.post("", status_code=202, response_model=SessionOut, summary="Upload triples and start a learning session",
+             openapi_extra=UPLOAD_BODY)
+async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
+                 replace: Annotated[bool, Query(description="For TSV/CSV bodies: replace contradicted parameter triples.")] = False,
+                 note: Annotated[str, Query(max_length=2000)] = ""):
+    """Upload new triples as JSON, or as a TSV or CSV file (`head relation tail` per line, optional header).
+
+    Before anything is stored the upload is checked against the schema: unknown relations, entity types
+    (inferred from each relation's domain and range), closed vocabularies, and parameter triples that
+    contradict the graph (reported; applied only with `replace=true`). It is then stored in one
+    transaction and queued: the answer (202) carries the session id to poll. Uploading the same triples
+    again is harmless (a session with nothing new, which does not train)."""
+    raw = await request.body()
+    kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ApiError(422, "invalid_file", f"the body is not UTF-8 (byte {exc.start})") from None
+    if kind == "application/json":
+        try:
+            body = UploadJson.model_validate(json.loads(text))
+        except (json.JSONDecodeError, ValidationError) as exc:
+            details = [str(exc)] if isinstance(exc, json.JSONDecodeError) else [
+                f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()[:50]]
+            raise ApiError(422, "invalid_request", "the JSON body is not a valid upload", details=details) from None
+        triples = [SourcedTriple(t.head, t.relation, t.tail, line=None) for t in body.triples]
+        replace, note = body.replace, body.note
+    elif kind in ("text/tab-separated-values", "text/csv"):
+        triples = parse_triples(text, source="upload", delimiter="," if kind == "text/csv" else "\t")
+    else:
+        raise ApiError(415, "unsupported_media_type", f"send application/json, text/tab-separated-values or text/csv, not {kind}")
+    if not triples:
+        raise ApiError(422, "invalid_file", "the upload holds no triples")
+    row = await run_in_threadpool(service.submit_upload, db, schema, triples, replace=replace, note=note)
+    return out(row)
+
+
+@router.get("", response_model=SessionPage, summary="List learning sessions")
+def list_sessions(db: DbDep, _: AdminKey, status: str | None = None, offset: Annotated[int, Query(ge=0)] = 0,
+                  limit: Annotated[int, Query(ge=1, le=500)] = 50):
+    """Sessions newest first, optionally with one `status`; paginated."""
+    rows, total = service.list_sessions(db, status=status, offset=offset, limit=limit)
+    return SessionPage(items=[out(r) for r in rows], total=total)
+
+
+@router.get("/{session_id}", response_model=SessionOut, summary="One learning session")
+def get_session(session_id: int, db: DbDep, _: AdminKey):
+    """Status, progress, loss curve, evaluation metrics (held-out accuracy, REM), the model version it
+    produced and why it was or was not activated, or the error."""
+    return out(service.get_session(db, session_id))

@@ -1,0 +1,71 @@
+"""API keys: random tokens shown once, stored only as HMAC-SHA256 under the server secret, with a role."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+import secrets
+from pathlib import Path
+
+from sqlalchemy import func, select
+
+from app.db.engine import Database
+from app.db.models import ApiKey, utcnow
+
+ROLES = ("admin", "client", "worker")
+# Which roles may do what a route asks for: admin may do everything a client may.
+GRANTS = {"admin": {"admin", "client"}, "client": {"client"}, "worker": {"worker"}}
+
+
+def load_secret(explicit: str | None, data_dir: Path) -> bytes:
+    """The server secret: IRMKG_SECRET_KEY if set, else a random one kept in `<data_dir>/secret.key` (0600)."""
+    if explicit:
+        return explicit.encode()
+    path = data_dir / "secret.key"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_hex(32))
+    return path.read_text().strip().encode()
+
+
+def hash_key(secret: bytes, key: str) -> str:
+    return hmac.new(secret, key.encode(), hashlib.sha256).hexdigest()
+
+
+def create_key(db: Database, secret: bytes, role: str, name: str = "") -> tuple[ApiKey, str]:
+    if role not in ROLES:
+        raise ValueError(f"unknown role {role!r} (roles: {', '.join(ROLES)})")
+    key = f"irmkg_{role[0]}_{secrets.token_urlsafe(24)}"
+    row = ApiKey(prefix=key[:12], key_hash=hash_key(secret, key), role=role, name=name)
+    with db.write() as session:
+        session.add(row)
+    return row, key
+
+
+def verify(db: Database, secret: bytes, presented: str) -> ApiKey | None:
+    """The key's row if `presented` is a live key. Compared in constant time against the stored hashes."""
+    digest = hash_key(secret, presented)
+    with db.read() as session:
+        candidates = session.scalars(select(ApiKey).where(ApiKey.prefix == presented[:12], ApiKey.revoked_at.is_(None))).all()
+    match = None
+    for row in candidates:
+        if hmac.compare_digest(row.key_hash, digest):
+            match = row
+    return match
+
+
+def count_keys(db: Database) -> int:
+    with db.read() as session:
+        return session.scalar(select(func.count()).select_from(ApiKey).where(ApiKey.revoked_at.is_(None))) or 0
+
+
+def revoke(db: Database, key_id: int) -> bool:
+    with db.write() as session:
+        row = session.get(ApiKey, key_id)
+        if row is None or row.revoked_at is not None:
+            return False
+        row.revoked_at = utcnow()
+        return True

@@ -1,0 +1,1 @@
+"""Benchmarks behind `irmkg bench ...`: the paper's evaluations and the speed targets."""

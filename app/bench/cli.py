@@ -1,0 +1,143 @@
+"""`irmkg bench ...`: the benchmark commands (progress bars on stderr, tables and JSON on stdout/file)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Annotated
+
+import torch
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from app.config import get_settings
+from app.kg.schema import load_schema
+from app.kg.triples_io import read_triples_file
+from app.kge.model import HakeConfig
+from app.kge.train import TrainConfig
+
+bench_cli = typer.Typer(help="Benchmarks: the paper's Table 3 and §4.2, speed.", no_args_is_help=True)
+out = Console()
+err = Console(stderr=True)
+
+
+def _bar() -> Progress:
+    return Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                    TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(), console=err)
+
+
+def _data():
+    settings = get_settings()
+    schema = load_schema(settings.schema_path)
+    seed = [(t.head, t.relation, t.tail) for t in read_triples_file(settings.seed_path)]
+    heldout = [(t.head, t.relation, t.tail) for t in read_triples_file(settings.heldout_path)]
+    return schema, seed, heldout
+
+
+def _write(data: dict, path: Path | None) -> None:
+    data = {**data, "machine": {"torch_threads": torch.get_num_threads(), "when": time.strftime("%Y-%m-%dT%H:%M:%S")}}
+    if path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(data, indent=2) + "\n")
+        err.print(f"wrote {path}")
+
+
+JsonOpt = Annotated[Path | None, typer.Option("--json", help="Write the results as JSON to this file.")]
+DimOpt = Annotated[int, typer.Option(help="Embedding dimension d per part.")]
+StepsOpt = Annotated[int, typer.Option(help="Training steps per session.")]
+
+
+@bench_cli.command("table3")
+def table3(
+    folds: Annotated[int, typer.Option(help="Cross-validation folds.")] = 10,
+    json_path: JsonOpt = None,
+    dim: DimOpt = HakeConfig.dim,
+    steps: StepsOpt = TrainConfig.steps,
+    seed: int = 0,
+) -> None:
+    """Table 3: k-fold cross-validation of SI-HAKE and every baseline on the seed graph."""
+    from app.bench.table3 import PAPER, ROWS, baseline_methods, run_table3, sihake_method
+
+    schema, triples, _ = _data()
+    with _bar() as bar:
+        task = bar.add_task("SI-HAKE training", total=steps, loss="—")
+        fold_task = bar.add_task("folds", total=folds, loss="")
+
+        def on_step(p):
+            bar.update(task, completed=p.step, loss=f"{p.loss:.4f}")
+
+        def on_fold(name, i, result):
+            if name == "SI-HAKE":
+                bar.update(fold_task, completed=i + 1)
+                bar.update(task, completed=0)
+
+        methods = [sihake_method(schema, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed), on_step), *baseline_methods()]
+        result = run_table3(triples, methods, k=folds, seed=seed, on_fold=on_fold)
+    table = Table(title=f"Table 3: prediction success, {folds}-fold cross-validation (mean ± std; paper in brackets)")
+    table.add_column("method")
+    for row in ROWS:
+        table.add_column(row, justify="right")
+    for name, res in result["methods"].items():
+        paper = PAPER.get(name, {})
+        cells = [f"{res[r]:.3f} ± {res['std'][r]:.3f}" + (f" [{paper[r]:.3f}]" if r in paper else "") for r in ROWS]
+        table.add_row(name, *cells)
+    out.print(table)
+    _write(result, json_path)
+
+
+@bench_cli.command("continual")
+def continual(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsOpt = TrainConfig.steps, seed: int = 0) -> None:
+    """§4.2: three continual sessions, SI-HAKE against HAKE (λ = 0): ACC, FWT, BWT, REM."""
+    from app.bench.continual import PAPER, run_continual
+
+    schema, triples, heldout = _data()
+    with _bar() as bar:
+        tasks: dict[str, list] = {}  # method → [bar id, steps of finished sessions]
+
+        def on_step(method, p):
+            if method not in tasks:
+                tasks[method] = [bar.add_task(f"{method}: 3 sessions", total=3 * steps, loss="—"), 0]
+            bar_id, done = tasks[method]
+            bar.update(bar_id, completed=done + p.step, loss=f"{p.loss:.4f}")
+            if p.step == p.steps:
+                tasks[method][1] += p.steps
+
+        result = run_continual(schema, triples, heldout, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed),
+                               seed=seed, progress=on_step)
+    keys = ["ACC_S2_D2", "ACC_S3_D3", "ACC_S3_D2", "FWT_S3", "BWT_S3", "REM_S3"]
+    table = Table(title="§4.2 continual learning (paper in brackets)")
+    table.add_column("method")
+    for k in keys:
+        table.add_column(k, justify="right")
+    for method in ("SI-HAKE", "HAKE"):
+        table.add_row(method, *(f"{result[method][k]:.3f} [{PAPER[method][k]:.3f}]" for k in keys))
+    out.print(table)
+    _write(result, json_path)
+
+
+@bench_cli.command("speed")
+def speed(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsOpt = TrainConfig.steps, seed: int = 0) -> None:
+    """Training time, a continual session's time, prediction latency (known, folded-in), peak memory."""
+    from app.bench.speed import run_speed
+
+    schema, triples, heldout = _data()
+    with _bar() as bar:
+        tasks = {}
+
+        def on_step(kind, p):
+            if kind not in tasks:
+                tasks[kind] = bar.add_task(kind, total=p.steps, loss="—")
+            bar.update(tasks[kind], completed=p.step, loss=f"{p.loss:.4f}")
+
+        result = run_speed(schema, triples, heldout, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed),
+                           seed=seed, progress=on_step)
+    table = Table(title="speed (2-core CPU)")
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    for k, v in result.items():
+        table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
+    out.print(table)
+    _write(result, json_path)

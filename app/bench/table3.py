@@ -1,0 +1,131 @@
+"""Table 3 (paper §4.1): k-fold cross-validation over task instances. A fold holds out the three
+parameter triples of a k-th of the task instances; every method is trained on the rest and answers the
+held-out ones (the component among the task's object's components)."""
+
+from __future__ import annotations
+
+import random
+import statistics
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from app.baselines.mln import MarkovLogicNetwork
+from app.baselines.rule import rule_parameters
+from app.baselines.statistical import DistributionRandom, NaiveBayes, RandomPrediction, TrainingSetMemory
+from app.kg import views
+from app.kg.schema import GraphSchema
+from app.kg.semantics import Parameters, TaskSpec
+from app.kge.graph import Triple
+from app.kge.model import HakeConfig
+from app.kge.predict import Predictor
+from app.kge.state import train_initial
+from app.kge.train import Progress, TrainConfig
+
+PAPER = {
+    "SI-HAKE": {"gripper": 0.957, "force": 0.981, "component": 0.949, "all": 0.891},
+    "RD": {"gripper": 0.157, "force": 0.288, "component": 0.173, "all": 0.009},
+    "DRD": {"gripper": 0.571, "force": 0.602, "component": 0.536, "all": 0.175},
+    "TM": {"gripper": 0.675, "force": 0.716, "component": 0.643, "all": 0.332},
+    "NBC": {"gripper": 0.721, "force": 0.747, "component": 0.698, "all": 0.371},
+    "MLN": {"gripper": 0.754, "force": 0.808, "component": 0.727, "all": 0.455},
+}
+ROWS = ("gripper", "force", "component", "all")
+PARAMETERS = views.PARAMETER_RELATIONS
+
+
+def folds(tasks: Sequence[str], k: int, seed: int) -> list[set[str]]:
+    order = sorted(tasks)
+    random.Random(seed).shuffle(order)
+    return [set(order[i::k]) for i in range(k)]
+
+
+def score(predicted: dict[str, Parameters], truth: dict[str, Parameters]) -> dict[str, float]:
+    hits = {row: 0 for row in ROWS}
+    for task, want in truth.items():
+        got = predicted[task]
+        ok = (got.gripper == want.gripper, got.force == want.force, got.component == want.component)
+        for row, v in zip(ROWS, (*ok, all(ok))):
+            hits[row] += v
+    return {row: hits[row] / len(truth) for row in ROWS}
+
+
+@dataclass
+class Method:
+    name: str
+    run: Callable[[list[Triple], dict[str, TaskSpec], dict[str, Parameters], set[str]], dict[str, Parameters]]
+
+
+def _baseline(factory) -> Callable:
+    def run(train_triples, specs, labels, test):
+        train = [(specs[t], labels[t]) for t in sorted(labels) if t not in test]
+        model = factory().fit(train)
+        return {t: model.predict(specs[t]) for t in sorted(test)}
+    return run
+
+
+def _rule(train_triples, specs, labels, test):
+    return {t: rule_parameters(specs[t]) for t in sorted(test)}
+
+
+def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
+                  progress: Callable[[Progress], None] | None = None, name: str = "SI-HAKE") -> Method:
+    def run(train_triples, specs, labels, test):
+        state = train_initial(schema, train_triples, hake, training, progress=progress)
+        predictor = Predictor(state.graph, state.model, train_triples)
+        out = {}
+        for t in sorted(test):
+            answer = predictor.predict(t, PARAMETERS)
+            out[t] = Parameters(*(answer[r].names[0] if answer[r].names else "" for r in PARAMETERS))
+        return out
+    return Method(name, run)
+
+
+def peer_methods(schema: GraphSchema, seed: int = 0) -> list[Method]:
+    """PyKEEN's TransE, RotatE, DistMult and ComplEx, when the `bench` extra is installed."""
+    from app.baselines import pykeen_peers
+
+    if not pykeen_peers.available():
+        return []
+    return [Method(name, pykeen_peers.peer_runner(schema, name, seed=seed)) for name in pykeen_peers.PEERS]
+
+
+def baseline_methods() -> list[Method]:
+    return [
+        Method("RD", _baseline(RandomPrediction)),
+        Method("DRD", _baseline(DistributionRandom)),
+        Method("TM", _baseline(TrainingSetMemory)),
+        Method("NBC", _baseline(NaiveBayes)),
+        Method("MLN", _baseline(MarkovLogicNetwork)),
+        Method("RULE", _rule),
+    ]
+
+
+def run_table3(
+    triples: list[Triple],
+    methods: Sequence[Method],
+    *,
+    k: int = 10,
+    seed: int = 0,
+    only_folds: Sequence[int] | None = None,
+    on_fold: Callable[[str, int, dict[str, float]], None] | None = None,
+) -> dict:
+    specs = views.task_specs(triples)
+    labels = views.parameters(triples)
+    split = folds(list(labels), k, seed)
+    per_method: dict[str, list[dict[str, float]]] = {m.name: [] for m in methods}
+    for i, test in enumerate(split):
+        if only_folds is not None and i not in only_folds:
+            continue
+        train_triples = [x for x in triples if not (x[0] in test and x[1] in PARAMETERS)]
+        truth = {t: labels[t] for t in test}
+        for m in methods:
+            result = score(m.run(train_triples, specs, labels, test), truth)
+            per_method[m.name].append(result)
+            if on_fold:
+                on_fold(m.name, i, result)
+    summary = {}
+    for name, results in per_method.items():
+        summary[name] = {row: statistics.fmean(r[row] for r in results) for row in ROWS}
+        summary[name]["std"] = {row: statistics.pstdev([r[row] for r in results]) for row in ROWS}
+        summary[name]["per_fold"] = results
+    return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "methods": summary, "paper": PAPER}

@@ -1,0 +1,113 @@
+"""Storing, listing and activating model versions. The artifact lives in the database row, so every
+API process (and replica) loads the same bytes; activation is one row update."""
+
+from __future__ import annotations
+
+import hashlib
+
+from sqlalchemy import func, select, update
+
+from app.db.engine import Database
+from app.db.models import ModelVersion, ServiceState, utcnow
+from app.errors import IrmkgError
+from app.kg.schema import GraphSchema
+from app.kge.state import ModelState
+
+
+class ModelNotFound(IrmkgError):
+    code = "model_not_found"
+
+
+class ModelNotActivatable(IrmkgError):
+    code = "model_not_activatable"
+
+
+def save_version(
+    db: Database,
+    state: ModelState,
+    *,
+    parent: int | None,
+    session_id: int | None,
+    status: str = "ready",
+    reason: str = "",
+    activate: bool = False,
+) -> int:
+    """Store a trained state as a new version (and make it active if asked), in one transaction."""
+    data = state.to_bytes()
+    row = ModelVersion(
+        parent_version=parent, session_id=session_id, status=status, reason=reason, metrics=state.metrics,
+        hyperparameters={"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions},
+        graph_sha256=state.graph_sha256, artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
+    )
+    with db.write() as session:
+        session.add(row)
+        session.flush()
+        if activate:
+            _set_active(session, row.version)
+        return row.version
+
+
+def _set_active(session, version: int) -> None:
+    state = session.get(ServiceState, 1)
+    if state is None:
+        session.add(ServiceState(id=1, active_version=version, activated_at=utcnow()))
+    else:
+        state.active_version, state.activated_at = version, utcnow()
+
+
+def activate(db: Database, version: int) -> ModelVersion:
+    """Make `version` the one that answers queries (roll back or forward)."""
+    with db.write() as session:
+        row = session.get(ModelVersion, version)
+        if row is None:
+            raise ModelNotFound(f"model version {version} does not exist")
+        if row.status != "ready":
+            raise ModelNotActivatable(f"model version {version} is {row.status}: {row.reason}")
+        _set_active(session, version)
+        session.flush()
+        session.expunge(row)
+        return row
+
+
+def active_version(db: Database) -> int | None:
+    with db.read() as session:
+        return session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
+
+
+def load(db: Database, version: int, schema: GraphSchema) -> ModelState:
+    with db.read() as session:
+        row = session.execute(
+            select(ModelVersion.artifact, ModelVersion.artifact_sha256).where(ModelVersion.version == version)
+        ).first()
+    if row is None:
+        raise ModelNotFound(f"model version {version} does not exist")
+    if hashlib.sha256(row.artifact).hexdigest() != row.artifact_sha256:
+        raise IrmkgError(f"model version {version}: artifact checksum mismatch")
+    return ModelState.from_bytes(row.artifact, schema)
+
+
+def get(db: Database, version: int) -> ModelVersion:
+    with db.read() as session:
+        row = session.get(ModelVersion, version)
+        if row is None:
+            raise ModelNotFound(f"model version {version} does not exist")
+        session.expunge(row)
+        return row
+
+
+def list_versions(db: Database, *, offset: int = 0, limit: int = 50) -> tuple[list[ModelVersion], int]:
+    cols = [c for c in ModelVersion.__table__.columns if c.name != "artifact"]
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(ModelVersion)) or 0
+        rows = session.execute(select(*cols).order_by(ModelVersion.version.desc()).offset(offset).limit(limit)).all()
+    return list(rows), total
+
+
+def count(db: Database) -> int:
+    with db.read() as session:
+        return session.scalar(select(func.count()).select_from(ModelVersion)) or 0
+
+
+def reject(db: Database, version: int, reason: str) -> None:
+    with db.write() as session:
+        session.execute(update(ModelVersion).where(ModelVersion.version == version).values(status="rejected", reason=reason))

@@ -1,0 +1,78 @@
+"""The active model inside an API process, swapped without downtime when another version is activated.
+
+Requests read `current()`; it checks the database's active version at most every `poll_s` seconds and,
+when it changed, loads the new artifact and swaps the reference. Requests in flight keep the model they
+started with."""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+from app.db.engine import Database
+from app.kg.schema import GraphSchema
+from app.kge.predict import Predictor
+from app.kge.state import ModelState
+from app.models import registry
+
+
+@dataclass(frozen=True)
+class Facts:
+    """Lookups over the triples a model was trained on, built once per loaded version."""
+
+    labelled: dict[str, dict[str, str]]  # task instance → {"gripper", "force", "component"}
+    categories: dict[str, str]  # component class → its category
+    components: dict[tuple[str, str, str], str]  # (object class, category, material) → a component class
+
+    @classmethod
+    def of(cls, triples: list[tuple[str, str, str]]) -> Facts:
+        keys = {"Which_Gripper": "gripper", "Which_Force": "force", "Which_Component": "component"}
+        found: dict[str, dict[str, str]] = {}
+        cls_of, cat, mat = {}, {}, {}
+        for h, r, t in triples:
+            if r in keys:
+                found.setdefault(h, {})[keys[r]] = t
+            elif r == "Instantiate_Object":
+                cls_of[t] = h
+            elif r == "Specify_Component":
+                cat[t] = h
+            elif r == "Make":
+                mat[t] = h
+        components: dict[tuple[str, str, str], str] = {}
+        for h, r, t in triples:
+            if r == "Is_Component_Of" and t in cls_of:
+                components.setdefault((cls_of[t], cat.get(h, ""), mat.get(h, "")), h)
+        return cls({k: v for k, v in found.items() if len(v) == 3}, cat, components)
+
+
+@dataclass(frozen=True)
+class Loaded:
+    version: int
+    state: ModelState
+    predictor: Predictor
+    facts: Facts
+
+
+class ActiveModel:
+    def __init__(self, db: Database, schema: GraphSchema, *, poll_s: float = 1.0) -> None:
+        self.db, self.schema, self.poll_s = db, schema, poll_s
+        self._loaded: Loaded | None = None
+        self._checked = 0.0
+        self._lock = threading.Lock()
+
+    def current(self) -> Loaded | None:
+        now = time.monotonic()
+        if now - self._checked >= self.poll_s:
+            self.refresh()
+        return self._loaded
+
+    def refresh(self) -> Loaded | None:
+        with self._lock:  # one loader at a time; readers never wait on it
+            self._checked = time.monotonic()
+            version = registry.active_version(self.db)
+            if version is None or (self._loaded is not None and self._loaded.version == version):
+                return self._loaded
+            state = registry.load(self.db, version, self.schema)
+            self._loaded = Loaded(version, state, Predictor(state.graph, state.model, state.triples), Facts.of(state.triples))
+            return self._loaded

@@ -1,0 +1,1 @@
+"""Manipulation-parameter predictions from the active model."""

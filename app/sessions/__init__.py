@@ -1,0 +1,1 @@
+"""Learning sessions: validated uploads of new triples, queued for the trainer."""

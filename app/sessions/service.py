@@ -1,0 +1,139 @@
+"""Uploading triples: validate against the schema and the graph, store atomically, queue a session.
+
+Once an upload is answered, its triples are in the graph and its session row is queued in the same
+transaction, so nothing accepted is lost even if the trainer or the server dies right after."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+from sqlalchemy import and_, delete, func, select, update
+from sqlalchemy.orm import aliased
+
+from app.db.engine import Database
+from app.db.models import Entity, LearningSession, Triple, utcnow
+from app.errors import IrmkgError
+from app.kg import repository as repo
+from app.kg.schema import GraphSchema
+from app.kg.service import validate_triples, write_batch
+from app.kg.triples_io import SourcedTriple
+
+
+class UploadConflict(IrmkgError):
+    """Parameter triples that contradict the graph, in an upload that did not ask to replace them."""
+
+    code = "conflicts_with_graph"
+
+
+class SessionNotFound(IrmkgError):
+    code = "session_not_found"
+
+
+def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple], *, replace: bool = False,
+                  note: str = "") -> LearningSession:
+    """Validate, store and queue. Raises SchemaViolation / UploadConflict and writes nothing then."""
+    if not triples:
+        raise IrmkgError("the upload holds no triples")
+    with db.write() as session:
+        repo.sync_schema(session, schema)
+        names = {n for t in triples for n in (t.head, t.tail)}
+        params = {r.name: repo.parameter_values(session, r.name) for r in schema.parameter_relations}
+        batch = validate_triples(schema, triples, repo.entity_types_of(session, names), params)
+        if batch.conflicts and not replace:
+            raise UploadConflict(
+                f"{len(batch.conflicts)} parameter triple(s) contradict the graph; upload again with replace=true "
+                "to replace the graph's values", details=batch.conflicts)
+        replaced = _remove_conflicting(session, schema, batch.triples) if batch.conflicts else []
+        ls = LearningSession(kind="upload", status="queued", note=note,
+                             triples_json=[[t.head, t.relation, t.tail] for t in batch.triples], replaced_json=replaced)
+        session.add(ls)
+        session.flush()
+        ls.triple_count = write_batch(session, batch, ls)
+        if ls.triple_count == 0 and not replaced:
+            ls.status, ls.note, ls.progress, ls.finished_at = "succeeded", (note + " (nothing new: no training)").strip(), 1.0, utcnow()
+        session.flush()
+        session.expunge(ls)
+        return ls
+
+
+def _remove_conflicting(session, schema: GraphSchema, triples: list[SourcedTriple]) -> list[list[str]]:
+    """Delete the graph's parameter triples that the upload replaces; returns them."""
+    params = {r.name for r in schema.parameter_relations}
+    heads = aliased(Entity)
+    tails = aliased(Entity)
+    removed: list[list[str]] = []
+    for tr in triples:
+        if tr.relation not in params:
+            continue
+        rows = session.execute(
+            select(Triple.id, tails.name).join(heads, Triple.head_id == heads.id).join(tails, Triple.tail_id == tails.id)
+            .where(heads.name == tr.head, Triple.relation_name == tr.relation, tails.name != tr.tail)
+        ).all()
+        for tid, tail in rows:
+            session.execute(delete(Triple).where(Triple.id == tid))
+            removed.append([tr.head, tr.relation, tail])
+    return removed
+
+
+def get_session(db: Database, session_id: int) -> LearningSession:
+    with db.read() as session:
+        row = session.get(LearningSession, session_id)
+        if row is None:
+            raise SessionNotFound(f"learning session {session_id} does not exist")
+        session.expunge(row)
+        return row
+
+
+def list_sessions(db: Database, *, status: str | None = None, offset: int = 0, limit: int = 50) -> tuple[list[LearningSession], int]:
+    with db.read() as session:
+        where = [LearningSession.status == status] if status else []
+        total = session.scalar(select(func.count()).select_from(LearningSession).where(*where)) or 0
+        rows = session.scalars(select(LearningSession).where(*where).order_by(LearningSession.id.desc()).offset(offset).limit(limit)).all()
+        for r in rows:
+            session.expunge(r)
+        return list(rows), total
+
+
+def claim_next(db: Database) -> int | None:
+    """Atomically take the oldest queued session (one UPDATE … RETURNING in an immediate transaction)."""
+    oldest = select(func.min(LearningSession.id)).where(LearningSession.status == "queued").scalar_subquery()
+    now = utcnow()
+    with db.write() as session:
+        row = session.execute(
+            update(LearningSession)
+            .where(and_(LearningSession.id == oldest, LearningSession.status == "queued"))
+            .values(status="running", started_at=now, heartbeat_at=now, attempts=LearningSession.attempts + 1, error=None)
+            .returning(LearningSession.id)
+        ).first()
+    return row[0] if row else None
+
+
+def heartbeat(db: Database, session_id: int, *, progress: float, loss_curve: list) -> None:
+    with db.write() as session:
+        session.execute(update(LearningSession).where(LearningSession.id == session_id)
+                        .values(progress=progress, loss_curve=loss_curve, heartbeat_at=utcnow()))
+
+
+def finish(db: Database, session_id: int, *, status: str, metrics: dict | None = None, error: str | None = None,
+           model_version: int | None = None, loss_curve: list | None = None) -> None:
+    values = {"status": status, "metrics": metrics, "error": error, "model_version": model_version,
+              "finished_at": utcnow(), "progress": 1.0 if status == "succeeded" else None}
+    if loss_curve is not None:
+        values["loss_curve"] = loss_curve
+    values = {k: v for k, v in values.items() if v is not None or k in ("error",)}
+    with db.write() as session:
+        session.execute(update(LearningSession).where(LearningSession.id == session_id).values(**values))
+
+
+def requeue_stale(db: Database, *, stale_after_s: float, max_attempts: int) -> list[int]:
+    """Sessions whose trainer stopped heart-beating go back to the queue (or fail after too many tries)."""
+    cutoff = utcnow() - timedelta(seconds=stale_after_s)
+    with db.write() as session:
+        stale = session.scalars(select(LearningSession).where(
+            LearningSession.status == "running", LearningSession.heartbeat_at < cutoff)).all()
+        for row in stale:
+            if row.attempts >= max_attempts:
+                row.status, row.error, row.finished_at = "failed", f"trainer died {row.attempts} times", utcnow()
+            else:
+                row.status, row.error = "queued", "trainer stopped; requeued"
+        return [r.id for r in stale]

@@ -1,0 +1,156 @@
+"""The trainer: a process that runs queued learning sessions one at a time, in order.
+
+A session continues the active model on its uploaded triples under synaptic intelligence (some of its
+task instances' parameters held back for evaluation), stores the result as a new model version, and
+activates it only if it does not forget (REM on a held-back sample of earlier parameter triples ≥ the
+configured threshold) and does not lose accuracy on its own held-out triples."""
+
+from __future__ import annotations
+
+import logging
+import random
+import signal
+import threading
+import time
+from dataclasses import replace
+
+from app.config import Settings
+from app.db.engine import Database
+from app.kg import views
+from app.kg.schema import GraphSchema
+from app.kge.graph import Triple
+from app.kge.predict import Predictor
+from app.kg import repository as repo
+from app.kge.model import HakeConfig
+from app.kge.state import ModelState, continue_session, train_initial
+from app.kge.train import Progress, TrainConfig
+from app.models import registry
+from app.sessions import service as sessions
+
+log = logging.getLogger("irmkg.trainer")
+PARAMETERS = views.PARAMETER_RELATIONS
+
+
+def answers(state: ModelState, tasks: list[str], description: list[Triple]) -> dict[tuple[str, str], str]:
+    """Top answers of a model for parameter queries, folding in whatever it does not know."""
+    known = set(state.graph.entity_id)
+    predictor = Predictor(state.graph, state.model, state.triples)
+    unknown = [x for x in description if x[0] not in known or x[2] not in known]
+    folded = predictor.fold_in(unknown) if unknown else None
+    out = {}
+    for task in tasks:
+        res = (folded or predictor).predict(task, PARAMETERS)
+        for r in PARAMETERS:
+            out[(task, r)] = res[r].names[0] if res[r].names else ""
+    return out
+
+
+def evaluate_session(parent: ModelState, child: ModelState, heldout: list[Triple], description: list[Triple],
+                     remember_sample: list[Triple]) -> dict:
+    """Metrics that gate activation: accuracy on the session's held-out triples (child vs parent) and
+    REM: of the earlier parameter triples the parent got right, the share the child still gets right."""
+    metrics: dict = {"heldout_triples": len(heldout), "remember_sample": len(remember_sample)}
+    if heldout:
+        tasks = sorted({h for h, _, _ in heldout})
+        want = {(h, r): t for h, r, t in heldout}
+        got_child = answers(child, tasks, description)
+        got_parent = answers(parent, tasks, description)
+        metrics["heldout_accuracy"] = sum(got_child[k] == v for k, v in want.items()) / len(want)
+        metrics["heldout_accuracy_parent"] = sum(got_parent[k] == v for k, v in want.items()) / len(want)
+    if remember_sample:
+        tasks = sorted({h for h, _, _ in remember_sample})
+        want = {(h, r): t for h, r, t in remember_sample}
+        before = answers(parent, tasks, [])
+        after = answers(child, tasks, [])
+        right_before = [k for k, v in want.items() if before[k] == v]
+        metrics["rem"] = sum(after[k] == want[k] for k in right_before) / len(right_before) if right_before else 1.0
+        metrics["earlier_accuracy_before"] = len(right_before) / len(want)
+        metrics["earlier_accuracy_after"] = sum(after[k] == v for k, v in want.items()) / len(want)
+    return metrics
+
+
+def split_heldout(session_id: int, triples: list[Triple], share: float) -> tuple[list[Triple], list[Triple]]:
+    """(training triples, held-out parameter triples): a seeded share of the session's task instances keep
+    only their description for training; their parameters are kept back to test the new model."""
+    tasks = sorted({h for h, r, _ in triples if r in PARAMETERS})
+    k = int(len(tasks) * share) if len(tasks) >= 5 else 0
+    held = set(random.Random(session_id).sample(tasks, k))
+    return [x for x in triples if not (x[0] in held and x[1] in PARAMETERS)], [x for x in triples if x[0] in held and x[1] in PARAMETERS]
+
+
+def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int) -> None:
+    row = sessions.get_session(db, session_id)
+    parent_version = registry.active_version(db)
+    if parent_version is None:
+        sessions.finish(db, session_id, status="failed", error="no active model to continue from")
+        return
+    parent = registry.load(db, parent_version, schema)
+    triples = [tuple(t) for t in row.triples_json or []]
+    train_part, heldout = split_heldout(session_id, triples, settings.session_heldout_share)
+    curve: list[list[float]] = []
+    last = [0.0]
+
+    def on_progress(p: Progress) -> None:
+        curve.append([p.step, p.loss])
+        if time.monotonic() - last[0] > 1.0 or p.step == p.steps:
+            last[0] = time.monotonic()
+            sessions.heartbeat(db, session_id, progress=0.95 * p.step / p.steps, loss_curve=curve)
+
+    config = replace(parent.training, steps=settings.session_steps, seed=parent.training.seed + session_id)
+    try:
+        child = continue_session(parent, train_part, config, progress=on_progress)
+    except Exception as exc:  # noqa: BLE001 - a failed session must not take the trainer down
+        log.exception("session %s failed", session_id)
+        sessions.finish(db, session_id, status="failed", error=f"{type(exc).__name__}: {exc}", loss_curve=curve)
+        return
+    earlier = [x for x in parent.triples if x[1] in PARAMETERS]
+    sample = random.Random(session_id).sample(earlier, min(settings.remember_sample, len(earlier)))
+    description = [x for x in triples if x[1] not in PARAMETERS]
+    metrics = evaluate_session(parent, child, heldout, description, sample)
+    child.metrics = metrics
+    reasons = []
+    if metrics.get("rem", 1.0) < settings.activation_min_rem:
+        reasons.append(f"forgets: REM {metrics['rem']:.3f} < {settings.activation_min_rem}")
+    if "heldout_accuracy" in metrics and metrics["heldout_accuracy"] < metrics["heldout_accuracy_parent"]:
+        reasons.append(f"held-out accuracy {metrics['heldout_accuracy']:.3f} below the parent's "
+                       f"{metrics['heldout_accuracy_parent']:.3f}")
+    version = registry.save_version(db, child, parent=parent_version, session_id=session_id,
+                                    reason="; ".join(reasons), activate=not reasons)
+    metrics["activated"] = not reasons
+    if reasons:
+        metrics["not_activated_because"] = "; ".join(reasons)
+    sessions.finish(db, session_id, status="succeeded", metrics=metrics, model_version=version, loss_curve=curve)
+    log.info("session %s → model version %s (%s)", session_id, version, "active" if not reasons else "; ".join(reasons))
+
+
+def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: threading.Event | None = None) -> None:
+    """Claim and run sessions until stopped (SIGTERM/SIGINT finish the current one first)."""
+    stop = stop or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: stop.set())
+    while not stop.is_set():
+        sessions.requeue_stale(db, stale_after_s=settings.trainer_stale_after_s, max_attempts=settings.trainer_max_attempts)
+        session_id = sessions.claim_next(db)
+        if session_id is None:
+            stop.wait(settings.trainer_poll_s)
+            continue
+        log.info("running learning session %s", session_id)
+        run_session(db, schema, settings, session_id)
+
+
+def default_configs(settings: Settings) -> tuple[HakeConfig, TrainConfig]:
+    return HakeConfig(dim=settings.dim), TrainConfig(steps=settings.initial_steps)
+
+
+def ensure_initial_model(db: Database, schema: GraphSchema, settings: Settings, progress=None) -> int | None:
+    """Train and activate the first model on the whole graph if there is no model version yet."""
+    if registry.count(db) > 0:
+        return None
+    with db.read() as session:
+        triples = repo.all_triples(session)
+    hake, training = default_configs(settings)
+    started = time.perf_counter()
+    state = train_initial(schema, triples, hake, training, progress=progress)
+    state.metrics = {"trained_on_triples": len(triples), "train_seconds": round(time.perf_counter() - started, 1)}
+    return registry.save_version(db, state, parent=None, session_id=None, activate=True)

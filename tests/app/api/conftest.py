@@ -1,0 +1,55 @@
+"""A running service in-process: real SQLite file, seeded graph, a small trained model, keys of each role."""
+
+from __future__ import annotations
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.app import create_app, prepare
+from app.auth import keys
+from app.config import get_settings
+from app.trainer import ensure_initial_model
+
+SMALL = {"IRMKG_DIM": "16", "IRMKG_INITIAL_STEPS": "300", "IRMKG_SESSION_STEPS": "150", "IRMKG_MODEL_POLL_S": "0"}
+
+
+@pytest.fixture(scope="session")
+def service_dir(tmp_path_factory):
+    """One seeded database with a first model, copied for each test that writes (training once is enough)."""
+    import os
+
+    base = tmp_path_factory.mktemp("service")
+    old = {k: os.environ.get(k) for k in [*SMALL, "IRMKG_DATA_DIR"]}
+    os.environ.update(SMALL, IRMKG_DATA_DIR=str(base / "data"))
+    get_settings.cache_clear()
+    settings = get_settings()
+    db, schema = prepare(settings)
+    ensure_initial_model(db, schema, settings)
+    secret = keys.load_secret(None, settings.data_dir)
+    tokens = {role: keys.create_key(db, secret, role, f"test {role}")[1] for role in keys.ROLES}
+    db.dispose()
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    get_settings.cache_clear()
+    return base / "data", tokens
+
+
+@pytest.fixture
+def api(service_dir, tmp_path, monkeypatch):
+    import shutil
+
+    src, tokens = service_dir
+    data = tmp_path / "data"
+    shutil.copytree(src, data)
+    monkeypatch.setenv("IRMKG_DATA_DIR", str(data))
+    for k, v in SMALL.items():
+        monkeypatch.setenv(k, v)
+    get_settings.cache_clear()
+    with TestClient(create_app(get_settings())) as client:
+        client.tokens = tokens
+        client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
+        yield client
+    get_settings.cache_clear()

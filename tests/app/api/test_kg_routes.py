@@ -1,0 +1,40 @@
+"""Knowledge-graph reads through the API."""
+
+from __future__ import annotations
+
+
+def test_schema_lists_types_relations_and_setpoints(api):
+    body = api.get("/v1/schema", headers=api.key("client")).json()
+    assert len(body["entity_types"]) == 10 and len(body["relations"]) == 10
+    assert body["setpoints"]["Electric_Screwdriver"] == {"unit": "Nm", "levels": {"Weak": 3.0, "Medium": 5.0, "Strong": 8.0}}
+
+
+def test_entities_filter_by_type_and_prefix_with_one_pagination_shape(api):
+    r = api.get("/v1/entities", params={"type": "Object_Class", "limit": 10}, headers=api.key("client")).json()
+    assert r["total"] == 97 and len(r["items"]) == 10
+    r = api.get("/v1/entities", params={"prefix": "Cross_"}, headers=api.key("client")).json()
+    assert [i["name"] for i in r["items"]] == ["Cross_Saw"]
+    r = api.get("/v1/entities", params={"prefix": "%"}, headers=api.key("client")).json()
+    assert r["total"] == 0  # LIKE wildcards are literal
+    r = api.get("/v1/entities", params={"type": "Spaceship"}, headers=api.key("client"))
+    assert r.status_code == 422
+
+
+def test_entity_detail_and_triples_filters(api):
+    saw = api.get("/v1/entities/Cross_Saw", headers=api.key("client")).json()
+    assert saw["type"] == "Object_Instance"
+    assert {t["relation"] for t in saw["incoming"]} >= {"Instantiate_Object", "Is_Component_Of", "Include"}
+    assert api.get("/v1/entities/Nope", headers=api.key("client")).status_code == 404
+    r = api.get("/v1/triples", params={"relation": "Which_Gripper", "limit": 5}, headers=api.key("client")).json()
+    assert r["total"] == 625 and len(r["items"]) == 5
+    r = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw"}, headers=api.key("client")).json()
+    assert {t["relation"] for t in r["items"]} == {"Include", "Which_Gripper", "Which_Force", "Which_Component"}
+
+
+def test_export_streams_tsv_and_jsonl(api):
+    r = api.get("/v1/kg/export", params={"format": "tsv"}, headers=api.key("client"))
+    lines = r.text.splitlines()
+    assert r.headers["content-type"].startswith("text/tab-separated-values") and lines[0] == "head\trelation\ttail"
+    assert len(lines) == 4229 + 1
+    r = api.get("/v1/kg/export", params={"format": "jsonl"}, headers=api.key("client"))
+    assert len(r.text.splitlines()) == 4229

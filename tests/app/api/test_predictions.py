@@ -1,0 +1,76 @@
+"""Predictions through the HTTP API (in-process)."""
+
+from __future__ import annotations
+
+LIFT_MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "components": [
+    {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}}
+
+
+def test_a_known_task_instance_gets_all_three_parameters_with_setpoint_and_alternatives(api):
+    r = api.post("/v1/predictions", json={"task_instance": "Grasp_Cross_Saw"}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["model_version"] == 1 and body["unseen"] == {"object": False, "task": False, "folded_in": []}
+    grippers = [a["name"] for a in body["gripper"]["alternatives"]]
+    assert body["gripper"]["name"] == grippers[0] and len(grippers) == 5
+    assert abs(sum(a["probability"] for a in body["gripper"]["alternatives"]) - 1) < 1e-4
+    units = {"Parallel_Jaw_Gripper": "N", "Soft_Gripper": "MPa", "Hard_Suction_Cup": "MPa", "Soft_Suction_Cup": "MPa",
+             "Electric_Screwdriver": "Nm"}
+    assert body["force"]["setpoint"]["unit"] == units[body["gripper"]["name"]]
+    assert body["force"]["name"] in ("Weak", "Medium", "Strong")
+    assert {a["name"] for a in body["component"]["alternatives"]} == {"Saw_Handle", "Saw_Blade"}
+    assert body["component"]["category"] in ("Handle", "Blade")
+    assert len(body["evidence"]) == 3 and body["evidence"][0]["task_instance"] != "Grasp_Cross_Saw"
+
+
+def test_an_object_the_graph_never_saw_is_folded_in(api):
+    r = api.post("/v1/predictions", json=LIFT_MOTOR, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["unseen"]["object"] and body["unseen"]["task"] and body["unseen"]["folded_in"]
+    assert len(body["component"]["alternatives"]) == 2  # the described object's two components
+    assert body["component"]["category"] in ("Body", "Head")
+
+
+def test_a_new_object_class_is_folded_in_too(api):
+    body = {"task": "Grasp", "object": {"class": "Thread_Locker_Glue", "name": "Glue_7", "components": [
+        {"category": "Body", "material": "Plastic"}, {"category": "Lid", "material": "Plastic"}]}}
+    r = api.post("/v1/predictions", json=body, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    assert "Thread_Locker_Glue" in r.json()["unseen"]["folded_in"] and r.json()["object_instance"] == "Glue_7"
+
+
+def test_bad_descriptions_are_refused_naming_the_field(api):
+    bad = {"task": "Lift", "object": {"class": "Stepper_Motor", "components": [{"category": "Body", "material": "Steel"}]}}
+    r = api.post("/v1/predictions", json=bad, headers=api.key("client"))
+    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json"
+    assert r.json()["code"] == "invalid_description"
+    assert "object.components[0].material: 'Steel' is not a Material_Class" in r.json()["errors"][0]
+    r = api.post("/v1/predictions", json={"task": "Juggle", "object": LIFT_MOTOR["object"]}, headers=api.key("client"))
+    assert r.status_code == 422 and "'Juggle' is not a Task_Category" in r.json()["errors"][0]
+    r = api.post("/v1/predictions", json={"task_instance": "Grasp_Unicorn"}, headers=api.key("client"))
+    assert r.status_code == 404 and r.json()["code"] == "unknown_task_instance"
+    r = api.post("/v1/predictions", json={}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
+
+
+def test_batch_items_are_answered_or_fail_on_their_own(api):
+    items = [{"task_instance": "Grasp_Cross_Saw"}, {"task_instance": "Grasp_Unicorn"}, LIFT_MOTOR]
+    r = api.post("/v1/predictions:batch", json={"items": items}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    got = r.json()["items"]
+    assert [i["ok"] for i in got] == [True, False, True]
+    assert got[1]["error"]["code"] == "unknown_task_instance"
+    r = api.post("/v1/predictions:batch", json={"items": [{"task_instance": "Grasp_Cross_Saw"}] * 501}, headers=api.key("client"))
+    assert r.status_code == 413
+
+
+def test_generic_link_prediction_both_directions(api):
+    r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Which_Gripper", "k": 3}, headers=api.key("client"))
+    assert r.status_code == 200 and len(r.json()["items"]) == 3
+    r = api.get("/v1/links", params={"relation": "Instantiate_Object", "tail": "Cross_Saw", "k": 5}, headers=api.key("client"))
+    assert r.status_code == 200 and len(r.json()["items"]) == 5
+    r = api.get("/v1/links", params={"head": "Nope", "relation": "Which_Gripper"}, headers=api.key("client"))
+    assert r.status_code == 404
+    r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Holds"}, headers=api.key("client"))
+    assert r.status_code == 422 and "unknown relation 'Holds'" in r.json()["detail"]
