@@ -18,5 +18,10 @@ RUN pip install .
 RUN useradd --system --uid 10001 --home-dir /data irmkg && mkdir -p /data && chown irmkg /data
 USER irmkg
 VOLUME ["/data"]
+EXPOSE 8000
+HEALTHCHECK --interval=15s --timeout=3s --start-period=300s \
+  CMD python -c "import urllib.request,sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz').status == 200 else 1)"
 
-CMD ["sh", "-c", "irmkg seed && irmkg kg stats"]
+# The API (migrates, seeds and trains the first model on first start). The trainer runs as its own
+# container in docker-compose.yml, so the API is started with --no-trainer there.
+CMD ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000"]

@@ -1,4 +1,4 @@
-# `make run`  — set everything up and run the main job on the embedded default (SQLite under ./data).
+# `make run`  — set everything up and run the service on the embedded default (SQLite under ./data).
 # `make test` — set everything up for the tests and run the whole suite (what CI runs).
 PYTHON ?= python3
 VENV   := .venv
@@ -7,11 +7,10 @@ BIN    := $(VENV)/bin
 # requirement would pull a multi-GB CUDA build from PyPI.
 TORCH  := torch==2.13.0
 
-.PHONY: run test install install-test clean
+.PHONY: run test bench install install-test clean
 
 run: $(VENV)/.installed
-	$(BIN)/irmkg seed
-	$(BIN)/irmkg kg stats
+	$(BIN)/irmkg serve
 
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
@@ -28,6 +27,16 @@ $(VENV)/.installed: pyproject.toml | $(VENV)/bin/python
 $(VENV)/.installed-test: pyproject.toml $(VENV)/.installed
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
+
+$(VENV)/.installed-bench: pyproject.toml $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	touch $@
+
+bench: $(VENV)/.installed-bench
+	$(BIN)/irmkg bench table3 --json bench/table3.json
+	$(BIN)/irmkg bench continual --json bench/continual.json
+	$(BIN)/irmkg bench speed --json bench/speed.json
+	$(BIN)/irmkg bench http --json bench/http.json
 
 install: $(VENV)/.installed
 install-test: $(VENV)/.installed-test

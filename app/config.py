@@ -27,6 +27,7 @@ class Settings(BaseSettings):
     max_body_bytes: int = 5 * 1024 * 1024
     batch_max_items: int = 500
     model_poll_s: float = Field(default=1.0, description="How often an API process checks for a newly activated model.")
+    key_cache_s: float = Field(default=5.0, description="How long a verified API key is trusted without a lookup.")
 
     # Training and the trainer process
     dim: int = 100

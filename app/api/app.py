@@ -6,12 +6,13 @@ from __future__ import annotations
 import logging
 from contextlib import asynccontextmanager
 
+import torch
 from fastapi import FastAPI
 
 from app.api import problems
 from app.api.middleware import BodyLimit, RequestContext
 from app.api.routers import health, keys, kg, models, predictions, sessions
-from app.auth.keys import load_secret
+from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
 from app.db.engine import Database
@@ -49,6 +50,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         db, schema = prepare(settings)
         app.state.settings, app.state.db, app.state.schema = settings, db, schema
         app.state.secret = load_secret(settings.secret_key, settings.data_dir)
+        app.state.key_cache = VerifiedKeys(app.state.secret, settings.key_cache_s)
+        torch.set_num_threads(1)  # requests run in a thread pool: one thread each beats contention
         app.state.models = ActiveModel(db, schema, poll_s=settings.model_poll_s)
         app.state.models.refresh()
         yield

@@ -42,7 +42,11 @@ def _caller(request: Request, authorization: str | None = Header(default=None, i
     if not presented:
         raise ApiError(401, "unauthorized", "an API key is required (Authorization: Bearer <key>)",
                        headers={"WWW-Authenticate": "Bearer"})
-    row = keys.verify(request.app.state.db, request.app.state.secret, presented)
+    row = request.app.state.key_cache.get(presented)
+    if row is None:
+        row = keys.verify(request.app.state.db, request.app.state.secret, presented)
+        if row is not None:
+            request.app.state.key_cache.put(presented, row)
     if row is None:
         raise ApiError(401, "unauthorized", "the API key is not valid", headers={"WWW-Authenticate": "Bearer"})
     request.state.key_id = row.id

@@ -6,6 +6,7 @@ import hashlib
 import hmac
 import os
 import secrets
+import time
 from pathlib import Path
 
 from sqlalchemy import func, select
@@ -69,3 +70,22 @@ def revoke(db: Database, key_id: int) -> bool:
             return False
         row.revoked_at = utcnow()
         return True
+
+
+class VerifiedKeys:
+    """Keys verified in the last `ttl_s` seconds (a revoked key stops working within that time)."""
+
+    def __init__(self, secret: bytes, ttl_s: float) -> None:
+        self.secret, self.ttl_s = secret, ttl_s
+        self._rows: dict[str, tuple[float, ApiKey]] = {}
+
+    def get(self, presented: str) -> ApiKey | None:
+        hit = self._rows.get(hash_key(self.secret, presented))
+        if hit is None or time.monotonic() - hit[0] > self.ttl_s:
+            return None
+        return hit[1]
+
+    def put(self, presented: str, row: ApiKey) -> None:
+        if len(self._rows) > 10_000:
+            self._rows.clear()
+        self._rows[hash_key(self.secret, presented)] = (time.monotonic(), row)

@@ -141,3 +141,20 @@ def speed(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsO
         table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
     out.print(table)
     _write(result, json_path)
+
+
+@bench_cli.command("http")
+def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0) -> None:
+    """Against a real uvicorn server on loopback: known-task predictions vs a trivial JSON endpoint
+    (same server, same client, same run), p50/p99 at CONCURRENCY clients, and fold-in predictions."""
+    from app.bench.http import run_http
+
+    err.print(f"starting a server and measuring 3 phases of {seconds:.0f} s at {concurrency} concurrent clients …")
+    result = run_http(concurrency=concurrency, seconds=seconds)
+    table = Table(title=f"HTTP on loopback, {concurrency} concurrent clients")
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    for k, v in result.items():
+        table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
+    out.print(table)
+    _write(result, json_path)

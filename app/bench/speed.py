@@ -40,7 +40,7 @@ def run_speed(
     include = {h: t for h, r, t in seed_triples if r == "Include"}
     objects = sorted({t for h, r, t in seed_triples if r == "Instantiate_Object"})
     held = set(random.Random(seed).sample(objects, unseen_objects))
-    touches = lambda x: x[0] in held or x[2] in held or include.get(x[0]) in held  # noqa: E731
+    touches = lambda x: x[0] in held or x[2] in held or include.get(x[0]) in held or include.get(x[2]) in held  # noqa: E731
     train_triples = [x for x in seed_triples if not touches(x)]
     t0 = time.perf_counter()
     state = train_initial(schema, train_triples, hake, training, progress=(lambda p: progress("train", p)) if progress else None)

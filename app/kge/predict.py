@@ -85,7 +85,7 @@ class Predictor:
         entity = self.model.entity.detach()
         return {r: self.ranked(head, r, self.index.candidates(head, r), entity, self.graph.entities) for r in relations}
 
-    def fold_in(self, triples: list[Triple], *, steps: int = 100, lr: float = 0.02, negatives: int = 32, seed: int = 0) -> FoldedIn:
+    def fold_in(self, triples: list[Triple], *, steps: int = 20, lr: float = 0.02, negatives: int = 32, seed: int = 0) -> FoldedIn:
         """Fit embeddings for the entities in `triples` the model does not know, against the frozen model.
 
         New rows start at the mean of their nearest known relatives (entities sharing a neighbour through
@@ -160,31 +160,36 @@ class FoldedIn:
 
     @staticmethod
     def _refine(model, frozen, new, rows, base, steps, lr, negatives, seed) -> None:
+        """A few Adam steps on the new rows only, over a small local table of the rows involved."""
         gen = torch.Generator().manual_seed(seed)
         n_known = frozen.shape[0]
         heads, tails = base.graph.type_pools()
-        opt = torch.optim.Adam([new], lr=lr)
         rel = rows[:, 1]
         # Corrupt only the new side of each triple: the known side is already placed by the model.
         corrupt_tail = rows[:, 2] >= n_known
         pools = [tails[r] if ct else heads[r] for r, ct in zip(rel.tolist(), corrupt_tail.tolist())]
-        pool_neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] if len(p) else
-                                torch.zeros(steps, negatives, dtype=torch.long) for p in pools], dim=1)  # (steps, n, k)
-        has_pool = torch.tensor([len(p) > 1 for p in pools])
+        neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] if len(p) else
+                           torch.zeros(steps, negatives, dtype=torch.long) for p in pools], dim=1)  # (steps, n, k)
+        valid = torch.tensor([len(p) > 1 for p in pools])[None, :, None] & (
+            neg != torch.where(corrupt_tail, rows[:, 2], rows[:, 0])[None, :, None])
+        # Local ids: the known rows that occur (positives' known sides, all negatives), then the new rows.
+        known_ids = torch.unique(torch.cat([rows[:, 0][rows[:, 0] < n_known], rows[:, 2][rows[:, 2] < n_known], neg.flatten()]))
+        local = torch.full((n_known,), -1, dtype=torch.long)
+        local[known_ids] = torch.arange(len(known_ids))
+        to_local = lambda ids: torch.where(ids < n_known, local[ids.clamp(max=n_known - 1)], ids - n_known + len(known_ids))  # noqa: E731
+        h_loc, t_loc, neg_loc = to_local(rows[:, 0:1]), to_local(rows[:, 2:3]), to_local(neg)
+        frozen_sub = frozen[known_ids]
         r_emb = model.relation.detach()[rel][:, None]
+        opt = torch.optim.Adam([new], lr=lr)
         for step in range(steps):
-            table = torch.cat([frozen, new])
-            h = F.embedding(rows[:, 0:1], table)
-            t = F.embedding(rows[:, 2:3], table)
+            table = torch.cat([frozen_sub, new])
+            h, t, negs = table[h_loc], table[t_loc], table[neg_loc[step]]
             pos = model.score_embeddings(h, r_emb, t).squeeze(1)
-            neg_ids = pool_neg[step]
-            neg_emb = F.embedding(neg_ids, table)
-            neg_tail = model.score_embeddings(h, r_emb, neg_emb)
-            neg_head = model.score_embeddings(neg_emb, r_emb, t)
-            neg = torch.where(corrupt_tail[:, None], neg_tail, neg_head)
-            valid = has_pool[:, None] & (neg_ids != torch.where(corrupt_tail, rows[:, 2], rows[:, 0])[:, None])
-            p = torch.nan_to_num(torch.softmax((neg).masked_fill(~valid, float("-inf")), dim=1), nan=0.0).detach()
-            loss = -(F.logsigmoid(pos).mean() + (p * F.logsigmoid(-neg)).sum(dim=1).mean()) / 2
+            neg_score = torch.where(corrupt_tail[:, None], model.score_embeddings(h, r_emb, negs),
+                                    model.score_embeddings(negs, r_emb, t))
+            ok = valid[step]
+            p = torch.nan_to_num(torch.softmax(neg_score.masked_fill(~ok, float("-inf")), dim=1), nan=0.0).detach()
+            loss = -(F.logsigmoid(pos).mean() + (p * F.logsigmoid(-neg_score)).sum(dim=1).mean()) / 2
             opt.zero_grad()
             loss.backward()
             opt.step()

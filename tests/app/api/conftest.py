@@ -10,7 +10,8 @@ from app.auth import keys
 from app.config import get_settings
 from app.trainer import ensure_initial_model
 
-SMALL = {"IRMKG_DIM": "16", "IRMKG_INITIAL_STEPS": "300", "IRMKG_SESSION_STEPS": "150", "IRMKG_MODEL_POLL_S": "0"}
+SMALL = {"IRMKG_DIM": "16", "IRMKG_INITIAL_STEPS": "300", "IRMKG_SESSION_STEPS": "150", "IRMKG_MODEL_POLL_S": "0",
+         "IRMKG_KEY_CACHE_S": "0"}
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,103 @@
+"""`irmkg bench http`: throughput and latency of a real uvicorn server on loopback.
+
+Known-task predictions against a trivial JSON endpoint of the same server (`/healthz`), with the same
+client and concurrency in the same run; then fold-in predictions for objects the graph has never seen."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import random
+import socket
+import statistics
+import subprocess
+import sys
+import time
+
+import httpx
+
+from app.bench.speed import percentile
+
+UNSEEN = [
+    ("Lift", "Stepper_Motor", [("Body", "Metal"), ("Head", "Metal")]),
+    ("Grasp", "Thread_Locker_Glue", [("Body", "Plastic"), ("Lid", "Plastic")]),
+    ("Open", "Jar", [("Body", "Glass"), ("Lid", "Metal")]),
+    ("Push", "Wire_Stripper", [("Handle", "Plastic"), ("Blade", "Metal")]),
+    ("Pour", "Oil_Can", [("Body", "Metal"), ("Handle", "Metal"), ("Lid", "Plastic")]),
+]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _load(url: str, headers: dict, make_request, *, concurrency: int, seconds: float) -> dict:
+    latencies: list[float] = []
+    errors = [0]
+    deadline = time.perf_counter() + seconds
+    limits = httpx.Limits(max_connections=concurrency, max_keepalive_connections=concurrency)
+    async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30, limits=limits) as client:
+        async def worker(seed: int):
+            rng = random.Random(seed)
+            while time.perf_counter() < deadline:
+                method, path, body = make_request(rng)
+                t = time.perf_counter()
+                r = await client.request(method, path, json=body)
+                latencies.append((time.perf_counter() - t) * 1000)
+                if r.status_code != 200:
+                    errors[0] += 1
+
+        start = time.perf_counter()
+        await asyncio.gather(*(worker(i) for i in range(concurrency)))
+        elapsed = time.perf_counter() - start
+    return {"requests": len(latencies), "errors": errors[0], "rps": len(latencies) / elapsed,
+            "p50_ms": statistics.median(latencies), "p99_ms": percentile(latencies, 99)}
+
+
+def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None = None) -> dict:
+    """Start `irmkg serve --no-trainer` on a free loopback port, measure, stop it."""
+    env = {**os.environ, **(env or {})}
+    port = _free_port()
+    url = f"http://127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--port", str(port)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline:
+            try:
+                if httpx.get(url + "/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if proc.poll() is not None:
+                raise RuntimeError("the server exited:\n" + (proc.stdout.read() if proc.stdout else ""))
+            time.sleep(0.3)
+        key = subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "--role", "client", "--name", "bench http"],
+                             env=env, capture_output=True, text=True, check=True).stdout.strip()
+        headers = {"Authorization": f"Bearer {key}"}
+        tasks = [t["head"] for t in httpx.get(url + "/v1/triples", params={"relation": "Which_Gripper", "limit": 1000},
+                                               headers=headers).json()["items"]]
+        baseline = asyncio.run(_load(url, headers, lambda rng: ("GET", "/healthz", None), concurrency=concurrency, seconds=seconds))
+        known = asyncio.run(_load(url, headers, lambda rng: ("POST", "/v1/predictions", {"task_instance": rng.choice(tasks)}),
+                                  concurrency=concurrency, seconds=seconds))
+
+        def unseen(rng):
+            task, cls, comps = rng.choice(UNSEEN)
+            name = f"Bench_{cls}_{rng.randrange(10**9)}"
+            return "POST", "/v1/predictions", {"task": task, "object": {"class": cls, "name": name, "components": [
+                {"category": c, "material": m} for c, m in comps]}}
+
+        foldin = asyncio.run(_load(url, headers, unseen, concurrency=concurrency, seconds=seconds))
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return {"predict_rps": known["rps"], "baseline_rps": baseline["rps"], "ratio": known["rps"] / baseline["rps"],
+            "p50_ms": known["p50_ms"], "p99_ms": known["p99_ms"], "foldin_rps": foldin["rps"],
+            "foldin_p50_ms": foldin["p50_ms"], "foldin_p99_ms": foldin["p99_ms"], "baseline_p50_ms": baseline["p50_ms"],
+            "baseline_p99_ms": baseline["p99_ms"], "errors": baseline["errors"] + known["errors"] + foldin["errors"],
+            "concurrency": concurrency, "seconds_per_phase": seconds}

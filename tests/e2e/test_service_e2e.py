@@ -1,0 +1,99 @@
+"""End to end through real processes: serve → upload → trainer → new version → predictions change,
+predictions keep answering while the trainer trains, rollback; an accepted upload survives a killed trainer."""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+
+import httpx
+
+UPLOAD = "head\trelation\ttail\n" + "".join(
+    f"{h}\t{r}\t{t}\n" for h, r, t in [
+        ("Plier", "Instantiate_Object", "Plier_88"), ("Plier_Handle", "Is_Component_Of", "Plier_88"),
+        ("Plier_Head", "Is_Component_Of", "Plier_88"),
+        *[x for task in ("Grasp", "Lift", "Push", "Pull", "Rotate") for x in [
+            (f"{task}_Plier", "Instantiate_Task", f"{task}_Plier_88"), (f"{task}_Plier_88", "Include", "Plier_88"),
+            (f"{task}_Plier_88", "Which_Gripper", "Parallel_Jaw_Gripper"), (f"{task}_Plier_88", "Which_Force", "Medium"),
+            (f"{task}_Plier_88", "Which_Component", "Plier_Handle")]],
+    ])
+
+
+def admin_key(service) -> str:
+    service.log.seek(0)
+    found = re.search(r"(irmkg_a_[A-Za-z0-9_\-]+)", service.log.read())
+    assert found, "serve did not print the admin key"
+    return found.group(1)
+
+
+def poll_session(client, sid, headers, until=("succeeded", "failed"), timeout=240):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        s = client.get(f"/v1/sessions/{sid}", headers=headers).json()
+        if s["status"] in until:
+            return s
+        time.sleep(0.3)
+    raise AssertionError(f"session {sid} stuck: {s}")
+
+
+def test_upload_train_activate_rollback_through_real_processes(service):
+    service.start("serve", "--no-trainer", "--port", str(service.port))
+    service.wait_ready()
+    admin = {"Authorization": f"Bearer {admin_key(service)}"}
+    client_key = service.cli("keys", "create", "--role", "client").stdout.strip()
+    client = {"Authorization": f"Bearer {client_key}"}
+    with httpx.Client(base_url=service.url, timeout=30) as http:
+        first = http.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=client)
+        assert first.status_code == 200 and first.json()["model_version"] == 1
+        r = http.post("/v1/sessions", content=UPLOAD, headers={**admin, "Content-Type": "text/tab-separated-values"})
+        assert r.status_code == 202, r.text
+        sid = r.json()["id"]
+        # Predictions keep answering while the trainer trains.
+        stop, answers, failures = threading.Event(), [], []
+
+        def hammer():
+            with httpx.Client(base_url=service.url, timeout=30) as h:
+                while not stop.is_set():
+                    res = h.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=client)
+                    (answers if res.status_code == 200 else failures).append(res.status_code)
+
+        t = threading.Thread(target=hammer)
+        t.start()
+        service.start("trainer")
+        done = poll_session(http, sid, admin)
+        time.sleep(0.5)
+        stop.set()
+        t.join()
+        assert done["status"] == "succeeded", done
+        assert answers and not failures
+        version = done["model_version"]
+        if done["metrics"]["activated"]:
+            new = http.post("/v1/predictions", json={"task_instance": "Grasp_Plier_88"}, headers=client).json()
+            assert new["model_version"] == version and not new["unseen"]["task"]
+        r = http.post("/v1/models/1/activate", headers=admin)
+        assert r.status_code == 200
+        time.sleep(0.5)  # every API process picks it up within model_poll_s
+        back = http.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=client).json()
+        assert back["model_version"] == 1
+
+
+def test_an_accepted_upload_survives_a_killed_trainer(service):
+    service.start("serve", "--no-trainer", "--port", str(service.port))
+    service.wait_ready()
+    admin = {"Authorization": f"Bearer {admin_key(service)}"}
+    with httpx.Client(base_url=service.url, timeout=30) as http:
+        sid = http.post("/v1/sessions", content=UPLOAD, headers={**admin, "Content-Type": "text/tab-separated-values"}).json()["id"]
+        service.env["IRMKG_SESSION_STEPS"] = "20000"  # long enough to be killed mid-session
+        trainer = service.start("trainer")
+        poll_session(http, sid, admin, until=("running",))
+        trainer.kill()
+        trainer.wait()
+        s = http.get(f"/v1/sessions/{sid}", headers=admin).json()
+        assert s["status"] == "running"  # until its heartbeat goes stale
+        assert http.get("/v1/models", headers=admin).json()["active_version"] == 1  # nothing partial activated
+        service.env.update(IRMKG_SESSION_STEPS="200", IRMKG_TRAINER_STALE_AFTER_S="1")
+        time.sleep(1.5)
+        service.start("trainer")
+        done = poll_session(http, sid, admin)
+        assert done["status"] == "succeeded" and done["attempts"] == 2
