@@ -59,8 +59,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
     problems.install(app)
-    for router in (health.router, predictions.router, kg.router, sessions.router, models.router, keys.router):
-        app.include_router(router)
+    app.include_router(health.router)
+    errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}
+              for code, text in ((401, "No or bad API key"), (403, "The key's role may not do this"),
+                                 (404, "Unknown name"), (409, "Conflicts with the graph or the service state"),
+                                 (413, "Body or batch over the limit"), (422, "Malformed or schema-violating input"))}
+    for router in (predictions.router, kg.router, sessions.router, models.router, keys.router):
+        app.include_router(router, responses=errors)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestContext)
     return app

@@ -29,6 +29,12 @@ STATUS = {
 class Problem(BaseModel):
     """The error body of every 4xx/5xx answer."""
 
+    model_config = {"json_schema_extra": {"examples": [{
+        "type": "about:blank", "title": "schema violation", "status": 422, "code": "schema_violation",
+        "detail": "1 triple(s) violate the IRMKG schema",
+        "errors": ["line 3: (Steel, Make, Saw_Handle): 'Steel' is not a Material_Class (allowed: Ceramic, …)"],
+        "request_id": "4f1c…"}]}}
+
     type: str = "about:blank"
     title: str
     status: int

@@ -28,7 +28,7 @@ def available() -> bool:
     return True
 
 
-def peer_runner(schema: GraphSchema, model_name: str, *, dim: int = 128, epochs: int = 150, lr: float = 0.01,
+def peer_runner(schema: GraphSchema, model_name: str, *, dim: int = 100, epochs: int = 60, lr: float = 0.02,
                 seed: int = 0) -> Callable:
     from pykeen.models import model_resolver
     from pykeen.training import SLCWATrainingLoop
@@ -38,7 +38,7 @@ def peer_runner(schema: GraphSchema, model_name: str, *, dim: int = 128, epochs:
         tf = TriplesFactory.from_labeled_triples(np.array(train_triples, dtype=str))
         model = model_resolver.make(model_name, triples_factory=tf, embedding_dim=dim, random_seed=seed)
         loop = SLCWATrainingLoop(model=model, triples_factory=tf, optimizer=torch.optim.Adam(model.parameters(), lr=lr))
-        loop.train(triples_factory=tf, num_epochs=epochs, batch_size=512, use_tqdm=False, use_tqdm_batch=False)
+        loop.train(triples_factory=tf, num_epochs=epochs, batch_size=4096, use_tqdm=False, use_tqdm_batch=False)
         graph = IndexedGraph.build(schema, train_triples)
         index = CandidateIndex(graph, graph.index(train_triples))
         out = {}

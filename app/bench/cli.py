@@ -45,6 +45,15 @@ def _write(data: dict, path: Path | None) -> None:
         err.print(f"wrote {path}")
 
 
+def _measures(title: str, result: dict) -> None:
+    table = Table(title=title)
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    for k, v in result.items():
+        table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
+    out.print(table)
+
+
 JsonOpt = Annotated[Path | None, typer.Option("--json", help="Write the results as JSON to this file.")]
 DimOpt = Annotated[int, typer.Option(help="Embedding dimension d per part.")]
 StepsOpt = Annotated[int, typer.Option(help="Training steps per session.")]
@@ -57,26 +66,34 @@ def table3(
     dim: DimOpt = HakeConfig.dim,
     steps: StepsOpt = TrainConfig.steps,
     seed: int = 0,
+    peers: Annotated[bool, typer.Option(help="Also PyKEEN's TransE, RotatE, DistMult, ComplEx (bench extra).")] = True,
+    only: Annotated[int | None, typer.Option(help="Run only the first ONLY folds (of --folds).")] = None,
+    sihake: Annotated[bool, typer.Option(help="Include SI-HAKE and the paper's baselines.")] = True,
 ) -> None:
     """Table 3: k-fold cross-validation of SI-HAKE and every baseline on the seed graph."""
-    from app.bench.table3 import PAPER, ROWS, baseline_methods, run_table3, sihake_method
+    from app.bench.table3 import PAPER, ROWS, baseline_methods, peer_methods, run_table3, sihake_method
 
     schema, triples, _ = _data()
     with _bar() as bar:
-        task = bar.add_task("SI-HAKE training", total=steps, loss="—")
-        fold_task = bar.add_task("folds", total=folds, loss="")
+        task = bar.add_task("SI-HAKE training", total=steps, loss="—", visible=sihake)
+        fold_task = bar.add_task("folds", total=only or folds, loss="")
 
         def on_step(p):
             bar.update(task, completed=p.step, loss=f"{p.loss:.4f}")
 
         def on_fold(name, i, result):
-            if name == "SI-HAKE":
+            if name == methods[-1].name:
                 bar.update(fold_task, completed=i + 1)
                 bar.update(task, completed=0)
 
-        methods = [sihake_method(schema, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed), on_step), *baseline_methods()]
-        result = run_table3(triples, methods, k=folds, seed=seed, on_fold=on_fold)
-    table = Table(title=f"Table 3: prediction success, {folds}-fold cross-validation (mean ± std; paper in brackets)")
+        methods = [*([sihake_method(schema, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed), on_step),
+                      *baseline_methods()] if sihake else []), *(peer_methods(schema, seed) if peers else [])]
+        result = run_table3(triples, methods, k=folds, seed=seed, on_fold=on_fold,
+                            only_folds=range(only) if only else None)
+    title = f"Table 3: prediction success, {folds}-fold cross-validation"
+    if only:
+        title += f" (first {only} folds)"
+    table = Table(title=title + " — mean ± std over folds; the paper's figure in brackets")
     table.add_column("method")
     for row in ROWS:
         table.add_column(row, justify="right")
@@ -134,12 +151,7 @@ def speed(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsO
 
         result = run_speed(schema, triples, heldout, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed),
                            seed=seed, progress=on_step)
-    table = Table(title="speed (2-core CPU)")
-    table.add_column("measure")
-    table.add_column("value", justify="right")
-    for k, v in result.items():
-        table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
-    out.print(table)
+    _measures("speed (in-process, 2-core CPU)", result)
     _write(result, json_path)
 
 
@@ -151,10 +163,5 @@ def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0
 
     err.print(f"starting a server and measuring 3 phases of {seconds:.0f} s at {concurrency} concurrent clients …")
     result = run_http(concurrency=concurrency, seconds=seconds)
-    table = Table(title=f"HTTP on loopback, {concurrency} concurrent clients")
-    table.add_column("measure")
-    table.add_column("value", justify="right")
-    for k, v in result.items():
-        table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
-    out.print(table)
+    _measures(f"HTTP on loopback, {concurrency} concurrent clients", result)
     _write(result, json_path)

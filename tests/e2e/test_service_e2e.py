@@ -1,5 +1,6 @@
 """End to end through real processes: serve → upload → trainer → new version → predictions change,
-predictions keep answering while the trainer trains, rollback; an accepted upload survives a killed trainer."""
+predictions keep answering while the trainer trains, rollback; an accepted upload survives a killed server
+and a killed trainer."""
 
 from __future__ import annotations
 
@@ -78,12 +79,17 @@ def test_upload_train_activate_rollback_through_real_processes(service):
         assert back["model_version"] == 1
 
 
-def test_an_accepted_upload_survives_a_killed_trainer(service):
-    service.start("serve", "--no-trainer", "--port", str(service.port))
+def test_an_accepted_upload_survives_a_killed_server_and_a_killed_trainer(service):
+    server = service.start("serve", "--no-trainer", "--port", str(service.port))
     service.wait_ready()
     admin = {"Authorization": f"Bearer {admin_key(service)}"}
     with httpx.Client(base_url=service.url, timeout=30) as http:
         sid = http.post("/v1/sessions", content=UPLOAD, headers={**admin, "Content-Type": "text/tab-separated-values"}).json()["id"]
+        server.kill()  # SIGKILL right after the 202
+        server.wait()
+        service.start("serve", "--no-trainer", "--port", str(service.port))
+        service.wait_ready()
+        assert http.get(f"/v1/sessions/{sid}", headers=admin).json()["status"] == "queued"
         service.env["IRMKG_SESSION_STEPS"] = "20000"  # long enough to be killed mid-session
         trainer = service.start("trainer")
         poll_session(http, sid, admin, until=("running",))

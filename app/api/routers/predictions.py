@@ -92,7 +92,25 @@ class Unseen(BaseModel):
     folded_in: list[str] = Field(description="The entities fitted at query time.")
 
 
+PREDICTION_EXAMPLE = {
+    "task_instance": "Lift_Stepper_Motor_BodyMetal_HeadMetal", "object_instance": "Stepper_Motor_BodyMetal_HeadMetal",
+    "model_version": 3,
+    "gripper": {"name": "Parallel_Jaw_Gripper", "probability": 0.71, "setpoint": None, "category": None, "alternatives": [
+        {"name": "Parallel_Jaw_Gripper", "probability": 0.71, "score": 5.2, "setpoint": None},
+        {"name": "Hard_Suction_Cup", "probability": 0.18, "score": 3.8, "setpoint": None}]},
+    "force": {"name": "Strong", "probability": 0.64, "setpoint": {"value": 35.0, "unit": "N"}, "category": None,
+              "alternatives": [{"name": "Strong", "probability": 0.64, "score": 4.9, "setpoint": {"value": 35.0, "unit": "N"}},
+                               {"name": "Medium", "probability": 0.30, "score": 4.1, "setpoint": {"value": 25.0, "unit": "N"}}]},
+    "component": {"name": "Motor_Body_NEMA23", "probability": 0.83, "setpoint": None, "category": "Body",
+                  "alternatives": [{"name": "Motor_Body_NEMA23", "probability": 0.83, "score": 6.0, "setpoint": None}]},
+    "unseen": {"object": True, "task": True, "folded_in": ["Stepper_Motor_BodyMetal_HeadMetal", "Lift_Stepper_Motor_BodyMetal_HeadMetal"]},
+    "evidence": [{"task_instance": "Lift_Stepper_Motor_NEMA23_76", "similarity": 0.93, "gripper": "Parallel_Jaw_Gripper",
+                  "force": "Strong", "component": "Motor_Body_NEMA23"}],
+}
+
+
 class PredictionResponse(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [PREDICTION_EXAMPLE]})
     task_instance: str
     object_instance: str | None
     model_version: int

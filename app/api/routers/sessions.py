@@ -41,6 +41,12 @@ class UploadJson(BaseModel):
 
 
 class SessionOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "id": 2, "kind": "upload", "status": "succeeded", "note": "new pliers", "triple_count": 28, "uploaded": 28,
+        "replaced": [], "progress": 1.0, "loss_curve": [[15, 0.61], [1500, 0.05]],
+        "metrics": {"heldout_accuracy": 1.0, "heldout_accuracy_parent": 0.67, "rem": 0.99, "activated": True},
+        "model_version": 2, "error": None, "attempts": 1, "created_at": "2026-12-13T07:00:00Z",
+        "started_at": "2026-12-13T07:00:01Z", "finished_at": "2026-12-13T07:00:19Z"}]})
     id: int
     kind: str
     status: str = Field(description="queued, running, succeeded or failed (the seed: loaded).")

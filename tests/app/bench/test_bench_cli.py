@@ -1,0 +1,40 @@
+"""The benchmark commands run end to end (tiny settings; the real figures come from `make bench`)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+
+def bench(tmp_path, *args):
+    out = tmp_path / "result.json"
+    env = {**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "bench", *args, "--json", str(out)], env=env,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text()), proc.stdout
+
+
+def test_table3_reports_every_method_in_the_design_form(tmp_path):
+    result, table = bench(tmp_path, "table3", "--folds", "3", "--dim", "8", "--steps", "30", "--no-peers")
+    assert result["folds"] == 3
+    assert {"SI-HAKE", "RD", "DRD", "TM", "NBC", "MLN", "RULE"} <= set(result["methods"])
+    for row in ("gripper", "force", "component", "all"):
+        assert 0.0 <= result["methods"]["SI-HAKE"][row] <= 1.0
+    assert result["methods"]["TM"]["gripper"] > result["methods"]["RD"]["gripper"]  # memory beats chance
+    assert "0.957" in table  # the paper's figure is printed beside ours
+
+
+def test_continual_reports_the_six_metrics_for_both_methods(tmp_path):
+    result, _ = bench(tmp_path, "continual", "--dim", "8", "--steps", "30")
+    for method in ("SI-HAKE", "HAKE"):
+        assert set(result[method]) >= {"ACC_S2_D2", "ACC_S3_D3", "ACC_S3_D2", "FWT_S3", "BWT_S3", "REM_S3"}
+    assert all(s["test_triples"] > 0 for s in result["sessions"])
+
+
+def test_speed_reports_the_design_keys(tmp_path):
+    result, _ = bench(tmp_path, "speed", "--dim", "8", "--steps", "30")
+    assert {"train_seconds", "session_seconds", "predict_known_ms_p50", "predict_foldin_ms_p50"} <= set(result)
+    assert result["foldin_queries"] > 0
