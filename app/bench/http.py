@@ -12,6 +12,7 @@ import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import httpx
@@ -61,8 +62,9 @@ def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None =
     env = {**os.environ, **(env or {})}
     port = _free_port()
     url = f"http://127.0.0.1:{port}"
+    log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: an undrained pipe would block the server's logging
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--port", str(port)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=log, stderr=subprocess.STDOUT, text=True)
     try:
         deadline = time.monotonic() + 600
         while time.monotonic() < deadline:
@@ -72,7 +74,8 @@ def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None =
             except httpx.HTTPError:
                 pass
             if proc.poll() is not None:
-                raise RuntimeError("the server exited:\n" + (proc.stdout.read() if proc.stdout else ""))
+                log.seek(0)
+                raise RuntimeError("the server exited:\n" + log.read()[-3000:])
             time.sleep(0.3)
         key = subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "--role", "client", "--name", "bench http"],
                              env=env, capture_output=True, text=True, check=True).stdout.strip()
@@ -96,6 +99,7 @@ def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None =
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
+        log.close()
     return {"predict_rps": known["rps"], "baseline_rps": baseline["rps"], "ratio": known["rps"] / baseline["rps"],
             "p50_ms": known["p50_ms"], "p99_ms": known["p99_ms"], "foldin_rps": foldin["rps"],
             "foldin_p50_ms": foldin["p50_ms"], "foldin_p99_ms": foldin["p99_ms"], "baseline_p50_ms": baseline["p50_ms"],
