@@ -165,7 +165,7 @@ def _pick_suite(world: ObjectWorld, rng: random.Random) -> list[tuple[str, Objec
 
 def _pick_seed(world: ObjectWorld, suite: set[tuple[str, str]], rng: random.Random) -> list[tuple[str, ObjectInstance]]:
     chosen: list[tuple[str, ObjectInstance]] = []
-    for cls, insts in world.classes.items():
+    for insts in world.classes.values():
         insts = [o for o in insts if o.in_seed]
         if not insts:
             continue

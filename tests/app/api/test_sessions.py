@@ -47,7 +47,7 @@ def test_upload_trains_a_new_version_that_changes_predictions_and_can_be_rolled_
     assert r.status_code == 202, r.text
     session = r.json()
     assert session["status"] == "queued" and session["triple_count"] > 0
-    assert api.get(f"/v1/entities/Grasp_Plier_77", headers=api.key("client")).status_code == 200  # stored at once
+    assert api.get("/v1/entities/Grasp_Plier_77", headers=api.key("client")).status_code == 200  # stored at once
     sid = run_trainer_once(api)
     done = api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()
     assert done["status"] == "succeeded", done
