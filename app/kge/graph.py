@@ -66,7 +66,16 @@ class IndexedGraph:
         return torch.tensor([i for i, t in enumerate(self.entity_types) if t == type_name], dtype=torch.long)
 
     def type_pools(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """Per relation id: the entity ids of its domain type and of its range type."""
+        """Per relation id: the entity ids of its domain type and of its range type (cached until the
+        graph grows; fold-in asks for them on every query)."""
+        cached = self.__dict__.get("_pools")
+        if cached is not None and cached[0] == len(self.entities):
+            return cached[1]
+        pools = self._type_pools()
+        self.__dict__["_pools"] = (len(self.entities), pools)
+        return pools
+
+    def _type_pools(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
         by_type: dict[str, list[int]] = {}
         for i, t in enumerate(self.entity_types):
             by_type.setdefault(t, []).append(i)
