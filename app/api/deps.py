@@ -1,4 +1,8 @@
-"""Typed dependencies: the database, the schema, the active model, the caller's key and role checks."""
+"""Typed dependencies: the database, the schema, the active model, the caller's key and role checks.
+
+They are `async` on purpose: each is a dictionary lookup almost always (the database is asked at most once
+per key per IRMKG_KEY_CACHE_S and once per IRMKG_MODEL_POLL_S), and a sync dependency would cost a
+thread-pool hop per request."""
 
 from __future__ import annotations
 
@@ -14,15 +18,15 @@ from app.kg.schema import GraphSchema
 from app.models.serving import ActiveModel, Loaded
 
 
-def get_db(request: Request) -> Database:
+async def get_db(request: Request) -> Database:
     return request.app.state.db
 
 
-def get_schema(request: Request) -> GraphSchema:
+async def get_schema(request: Request) -> GraphSchema:
     return request.app.state.schema
 
 
-def get_loaded(request: Request) -> Loaded:
+async def get_loaded(request: Request) -> Loaded:
     loaded = request.app.state.models.current()
     if loaded is None:
         raise ApiError(503, "no_active_model", "no model version is active yet; the first one is still training")
@@ -34,7 +38,7 @@ SchemaDep = Annotated[GraphSchema, Depends(get_schema)]
 ModelDep = Annotated[Loaded, Depends(get_loaded)]
 
 
-def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
+async def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
             x_api_key: str | None = Header(default=None, include_in_schema=False)) -> ApiKey:
     presented = x_api_key
     if authorization and authorization.lower().startswith("bearer "):
@@ -56,7 +60,7 @@ def _caller(request: Request, authorization: str | None = Header(default=None, i
 def require(role: str):
     """A dependency that admits keys whose role grants `role` (admin also grants client)."""
 
-    def check(key: Annotated[ApiKey, Depends(_caller)]) -> ApiKey:
+    async def check(key: Annotated[ApiKey, Depends(_caller)]) -> ApiKey:
         if role not in keys.GRANTS[key.role]:
             raise ApiError(403, "forbidden", f"this route needs a {role} key; yours is a {key.role} key")
         return key
@@ -69,5 +73,5 @@ AdminKey = Annotated[ApiKey, Depends(require("admin"))]
 WorkerKey = Annotated[ApiKey, Depends(require("worker"))]
 
 
-def models_holder(request: Request) -> ActiveModel:
+async def models_holder(request: Request) -> ActiveModel:
     return request.app.state.models

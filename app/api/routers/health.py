@@ -21,7 +21,7 @@ class Ready(BaseModel):
 
 
 @router.get("/healthz", response_model=Health, summary="Liveness")
-def healthz():
+async def healthz():
     """The process is up and answering (no database check: use /readyz for that)."""
     return Health(status="ok")
 

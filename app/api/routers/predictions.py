@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ClientKey, DbDep, ModelDep, SchemaDep
 from app.api.problems import ApiError
@@ -154,7 +155,7 @@ def predict_one(request: Request, db, schema, loaded, body: PredictionRequest) -
 
 
 @router.post("/predictions", response_model=PredictionResponse, summary="Predict gripper, force and component")
-def predict(body: PredictionRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
+async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
     """For a task on an object: which end effector to mount, how hard to grip (level and the physical
     setpoint for that gripper: 15/25/35 N jaw force, 1.0/1.5/2.0 MPa pressure, 3/5/8 Nm torque) and which
     component of the object to grasp, each with its probability and the ranked alternatives.
@@ -162,7 +163,9 @@ def predict(body: PredictionRequest, request: Request, db: DbDep, schema: Schema
     Send a known `task_instance`, or a `task` and an `object` described by class and components (category
     and material). Objects and classes the model has never seen are folded in at query time (`unseen`);
     `evidence` lists the most similar known task instances and their parameters."""
-    return predict_one(request, db, schema, loaded, body)
+    if body.task_instance is not None and body.task_instance in loaded.state.graph.entity_id:
+        return predict_one(request, db, schema, loaded, body)  # ~1 ms of tensor work: cheaper than a thread hop
+    return await run_in_threadpool(predict_one, request, db, schema, loaded, body)  # fold-in: tens of ms
 
 
 class BatchRequest(BaseModel):
