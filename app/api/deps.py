@@ -15,7 +15,7 @@ from app.auth import keys
 from app.db.engine import Database
 from app.db.models import ApiKey
 from app.kg.schema import GraphSchema
-from app.models.serving import ActiveModel, Loaded
+from app.models.serving import Loaded
 
 
 async def get_db(request: Request) -> Database:
@@ -70,8 +70,4 @@ def require(role: str):
 
 ClientKey = Annotated[ApiKey, Depends(require("client"))]
 AdminKey = Annotated[ApiKey, Depends(require("admin"))]
-WorkerKey = Annotated[ApiKey, Depends(require("worker"))]
 
-
-async def models_holder(request: Request) -> ActiveModel:
-    return request.app.state.models

@@ -7,6 +7,7 @@ from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
 from app.db.models import Entity, Triple
+from app.kg.views import description_triples
 
 
 def list_entities(db: Database, *, type_name: str | None, prefix: str | None, offset: int, limit: int):
@@ -57,3 +58,19 @@ def entity_detail(db: Database, name: str) -> dict | None:
     as_dict = lambda x: {"head": x[0], "relation": x[1], "tail": x[2], "session_id": x[3]}  # noqa: E731
     return {"name": row[0], "type": row[1], "session_id": row[2],
             "outgoing": [as_dict(x) for x in rows if x[0] == name], "incoming": [as_dict(x) for x in rows if x[2] == name]}
+
+
+def description_from_db(db: Database, task: str) -> list[tuple[str, str, str]]:
+    """`views.description_triples` of a task instance, read from the graph (not from a model)."""
+    with db.read() as session:
+        h, t = aliased(Entity), aliased(Entity)
+        base = select(h.name, Triple.relation_name, t.name).select_from(Triple).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id)
+        first = session.execute(base.where(or_(h.name == task, t.name == task))).all()
+        if not any(r == "Include" for _, r, _ in first):
+            return []
+        obj = next(tl for hd, r, tl in first if r == "Include")
+        task_class = next((hd for hd, r, tl in first if r == "Instantiate_Task"), None)
+        about = session.execute(base.where(or_(t.name == obj, t.name == task_class))).all()
+        comps = [hd for hd, r, tl in about if r == "Is_Component_Of"]
+        parts = session.execute(base.where(t.name.in_(comps), Triple.relation_name.in_(("Specify_Component", "Make")))).all() if comps else []
+        return description_triples(task, [tuple(x) for x in first + about + parts])

@@ -78,6 +78,3 @@ def read_triples_file(path: Path) -> list[SourcedTriple]:
         raise InputFileError(f"{path}: line {line}: not valid UTF-8") from None
     return parse_triples(text, source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t")
 
-
-def format_tsv(triples: list[tuple[str, str, str]]) -> str:
-    return "\t".join(HEADER) + "\n" + "".join(f"{h}\t{r}\t{t}\n" for h, r, t in triples)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import hashlib
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 
 from app.db.engine import Database
 from app.db.models import ModelVersion, ServiceState, utcnow
@@ -107,7 +107,3 @@ def count(db: Database) -> int:
     with db.read() as session:
         return session.scalar(select(func.count()).select_from(ModelVersion)) or 0
 
-
-def reject(db: Database, version: int, reason: str) -> None:
-    with db.write() as session:
-        session.execute(update(ModelVersion).where(ModelVersion.version == version).values(status="rejected", reason=reason))

@@ -9,14 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from sqlalchemy import or_, select
-from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
-from app.db.models import Entity, Triple
 from app.errors import IrmkgError
 from app.kg import views
 from app.kg.describe import task_triples
+from app.kg.queries import description_from_db
 from app.kg.schema import GraphSchema
 from app.kg.semantics import TaskSpec
 from app.kge.predict import FoldedIn, Ranked
@@ -31,10 +29,6 @@ class UnknownTaskInstance(IrmkgError):
 
 class InvalidDescription(IrmkgError):
     code = "invalid_description"
-
-
-class NoActiveModel(IrmkgError):
-    code = "no_active_model"
 
 
 @dataclass
@@ -72,8 +66,7 @@ class PredictionService:
         graph = loaded.state.graph
         if name in graph.entity_id and graph.entity_types[graph.entity_id[name]] == "Task_Instance":
             return self._answer(loaded, name, None, [])
-        with self.db.read() as session:  # the graph may know it though the model was trained before it came
-            described = _description_from_db(session, name)
+        described = description_from_db(self.db, name)  # the graph may know it though the model predates it
         if not described:
             raise UnknownTaskInstance(f"unknown task instance {name!r}")
         new = [x for x in described if x[0] not in graph.entity_id or x[2] not in graph.entity_id]
@@ -121,23 +114,6 @@ class PredictionService:
         top = torch.topk(sims, min(k, len(names)))
         return [{"task_instance": names[i], "similarity": round(float(s), 4), **labelled[names[i]]}
                 for s, i in zip(top.values.tolist(), top.indices.tolist())]
-
-
-def _description_from_db(session, task: str) -> list[tuple[str, str, str]]:
-    """The description triples of a task instance as the graph (not the model) holds them."""
-    h, t = aliased(Entity), aliased(Entity)
-    base = select(h.name, Triple.relation_name, t.name).select_from(Triple).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id)
-    first = session.execute(base.where(or_(h.name == task, t.name == task))).all()
-    if not any(r == "Include" for _, r, _ in first):
-        return []
-    obj = next(tl for hd, r, tl in first if r == "Include")
-    task_class = next((hd for hd, r, tl in first if r == "Instantiate_Task"), None)
-    about = session.execute(base.where(or_(t.name == obj, t.name == task_class))).all()
-    comps = [hd for hd, r, tl in about if r == "Is_Component_Of"]
-    parts = session.execute(base.where(t.name.in_(comps), Triple.relation_name.in_(("Specify_Component", "Make")))).all() if comps else []
-    rows = [tuple(x) for x in first + about + parts]
-    return list(dict.fromkeys(x for x in rows if x[1] not in PARAMETERS))
-
 
 
 class UnknownEntity(IrmkgError):
