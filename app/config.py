@@ -40,6 +40,10 @@ class Settings(BaseSettings):
     trainer_stale_after_s: float = 120.0
     trainer_max_attempts: int = 3
 
+    # Simulation jobs
+    job_lease_s: float = Field(default=60.0, description="A claimed job's lease unless the worker asks for another (s).")
+    job_max_attempts: int = Field(default=3, description="Claims a job gets before an expired lease makes it dead.")
+
     @property
     def heldout_path(self) -> Path:
         """Independent test task instances for the continual benchmark (generated beside the seed)."""

@@ -11,7 +11,7 @@ from fastapi import FastAPI
 
 from app.api import problems
 from app.api.middleware import BodyLimit, RequestContext
-from app.api.routers import health, keys, kg, models, predictions, sessions
+from app.api.routers import health, jobs, keys, kg, models, predictions, sessions
 from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
@@ -62,9 +62,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}
               for code, text in ((401, "No or bad API key"), (403, "The key's role may not do this"),
-                                 (404, "Unknown name"), (409, "Conflicts with the graph or the service state"),
+                                 (404, "Unknown name"), (409, "Conflicts with the graph or the service state, or a stale lease"),
                                  (413, "Body or batch over the limit"), (422, "Malformed or schema-violating input"))}
-    for router in (predictions.router, kg.router, sessions.router, models.router, keys.router):
+    for router in (predictions.router, kg.router, sessions.router, models.router, keys.router, jobs.router,
+                   jobs.outcomes_router):
         app.include_router(router, responses=errors)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestContext)

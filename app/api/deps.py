@@ -15,7 +15,7 @@ from app.auth import keys
 from app.db.engine import Database
 from app.db.models import ApiKey
 from app.kg.schema import GraphSchema
-from app.models.serving import Loaded
+from app.models.serving import Loaded, NoActiveModel
 
 
 async def get_db(request: Request) -> Database:
@@ -26,16 +26,20 @@ async def get_schema(request: Request) -> GraphSchema:
     return request.app.state.schema
 
 
-async def get_loaded(request: Request) -> Loaded:
-    loaded = request.app.state.models.current()
+async def get_loaded_or_none(request: Request) -> Loaded | None:
+    return request.app.state.models.current()
+
+
+async def get_loaded(loaded: Annotated[Loaded | None, Depends(get_loaded_or_none)]) -> Loaded:
     if loaded is None:
-        raise ApiError(503, "no_active_model", "no model version is active yet; the first one is still training")
+        raise NoActiveModel()
     return loaded
 
 
 DbDep = Annotated[Database, Depends(get_db)]
 SchemaDep = Annotated[GraphSchema, Depends(get_schema)]
 ModelDep = Annotated[Loaded, Depends(get_loaded)]
+MaybeModelDep = Annotated[Loaded | None, Depends(get_loaded_or_none)]  # for routes that need a model only sometimes
 
 
 async def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
@@ -70,4 +74,5 @@ def require(role: str):
 
 ClientKey = Annotated[ApiKey, Depends(require("client"))]
 AdminKey = Annotated[ApiKey, Depends(require("admin"))]
+WorkerKey = Annotated[ApiKey, Depends(require("worker"))]
 

@@ -23,6 +23,7 @@ STATUS = {
     "conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
     "model_not_found": 404, "key_not_found": 404, "model_not_activatable": 409, "no_active_model": 503,
     "unauthorized": 401, "forbidden": 403, "payload_too_large": 413, "training_diverged": 422,
+    "invalid_parameters": 422, "job_not_found": 404, "stale_lease": 409,
 }
 
 
@@ -57,6 +58,13 @@ def problem_response(request: Request, status: int, code: str, detail: str, erro
     body = Problem(title=code.replace("_", " "), status=status, code=code, detail=detail, errors=errors or [],
                    request_id=getattr(request.state, "request_id", None))
     return JSONResponse(body.model_dump(), status_code=status, media_type=PROBLEM, headers=headers)
+
+
+def problem_of(exc: IrmkgError, request: Request | None = None) -> Problem:
+    """The problem body an error answers with, e.g. for one failed item of a batch."""
+    status = exc.status if isinstance(exc, ApiError) else STATUS.get(exc.code, 400)
+    return Problem(title=exc.code.replace("_", " "), status=status, code=exc.code, detail=exc.message, errors=exc.details,
+                   request_id=getattr(request.state, "request_id", None) if request else None)
 
 
 def install(app: FastAPI) -> None:

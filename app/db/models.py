@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
-from sqlalchemy import JSON, Boolean, DateTime, Float, ForeignKey, Integer, LargeBinary, MetaData, String, Text, UniqueConstraint
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+from sqlalchemy import (JSON, Boolean, DateTime, Float, ForeignKey, Index, Integer, LargeBinary, MetaData, String, Text,
+                        UniqueConstraint)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 NAMING_CONVENTION = {
     "ix": "ix_%(column_0_label)s",
@@ -128,3 +129,55 @@ class Triple(Base):
     tail_id: Mapped[int] = mapped_column(ForeignKey("entities.id"), index=True)
     session_id: Mapped[int] = mapped_column(ForeignKey("learning_sessions.id"), index=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class Job(Base):
+    """A task on an object for a simulation worker, with everything the worker needs: the object's
+    semantics and the parameters to execute (resolved at submission by the job's method)."""
+
+    __tablename__ = "jobs"
+    __table_args__ = (Index("ix_jobs_state_id", "state", "id"),)  # the claim: oldest queued first
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead
+    method: Mapped[str] = mapped_column(String(16))  # irmkg | rule | explicit
+    task_category: Mapped[str] = mapped_column(String(32))
+    task_instance: Mapped[str] = mapped_column(String(200))
+    object_instance: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    object_class: Mapped[str] = mapped_column(String(200))
+    description: Mapped[list] = mapped_column(JSON)  # the components: [{"category", "material", "class"}]
+    parameters: Mapped[dict] = mapped_column(JSON)  # gripper, force, setpoint, component, component_category, probabilities
+    model_version: Mapped[int | None] = mapped_column(ForeignKey("model_versions.version"), nullable=True)
+    tag: Mapped[str | None] = mapped_column(String(200), nullable=True, index=True)
+    seed: Mapped[int] = mapped_column(Integer, default=0)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    max_attempts: Mapped[int] = mapped_column(Integer)
+    lease_token: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    lease_expires_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    last_error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    claimed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
+
+
+class Outcome(Base):
+    """What happened when a worker executed a job: one per job, with the worker's measured evidence. The
+    job's method, task category, model version, object class and tag are copied for cheap grouping."""
+
+    __tablename__ = "outcomes"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    job_id: Mapped[int] = mapped_column(ForeignKey("jobs.id"), unique=True)
+    success: Mapped[bool] = mapped_column(Boolean)
+    failure_reason: Mapped[str | None] = mapped_column(String(64), nullable=True)  # slip, damage, no_seal, …
+    message: Mapped[str] = mapped_column(Text, default="")
+    evidence: Mapped[dict] = mapped_column(JSON, default=dict)  # opaque: lift height m, tilt deg, peak forces N, …
+    worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    attempt: Mapped[int] = mapped_column(Integer)
+    lease_token: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow, index=True)
+    method: Mapped[str] = mapped_column(String(16))
+    task_category: Mapped[str] = mapped_column(String(32))
+    model_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    object_class: Mapped[str] = mapped_column(String(200))
+    tag: Mapped[str | None] = mapped_column(String(200), nullable=True, index=True)

@@ -61,6 +61,11 @@ class GraphSchema:
         except KeyError:
             raise SchemaViolation(f"unknown relation {name!r}; known: {', '.join(self.relations)}") from None
 
+    def setpoint(self, gripper: str, level: str) -> tuple[float, str] | None:
+        """The physical value and unit (N, MPa, Nm) of a force level on a gripper, if the schema gives one."""
+        sp = self.setpoints.get(gripper)
+        return (sp.levels[level], sp.unit) if sp and level in sp.levels else None
+
     def check_member(self, type_name: str, entity: str) -> str | None:
         """Return a message when `entity` is not allowed in the closed type `type_name`."""
         members = self.entity_types[type_name].members

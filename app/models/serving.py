@@ -11,10 +11,20 @@ import time
 from dataclasses import dataclass
 
 from app.db.engine import Database
+from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kge.predict import Predictor
 from app.kge.state import ModelState
 from app.models import registry
+
+
+class NoActiveModel(IrmkgError):
+    """Asked for model answers before any model version was activated (the first one still trains)."""
+
+    code = "no_active_model"
+
+    def __init__(self) -> None:
+        super().__init__("no model version is active yet; the first one is still training")
 
 
 @dataclass(frozen=True)

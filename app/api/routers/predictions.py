@@ -123,8 +123,8 @@ class PredictionResponse(BaseModel):
 
 
 def _setpoint(schema: GraphSchema, gripper: str, level: str) -> Setpoint | None:
-    sp = schema.setpoints.get(gripper)
-    return Setpoint(value=sp.levels[level], unit=sp.unit) if sp and level in sp.levels else None
+    sp = schema.setpoint(gripper, level)
+    return Setpoint(value=sp[0], unit=sp[1]) if sp else None
 
 
 def _answer(r: Ranked, **extra) -> ParameterAnswer:

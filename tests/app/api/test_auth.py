@@ -17,16 +17,20 @@ def routes():
 
 
 def policy(method: str, path: str) -> set[str]:
-    """Which roles may call a route: admin work (sessions, keys, activation), client work (the rest)."""
+    """Which roles may call a route: admin work (sessions, keys, activation), worker work (leasing jobs and
+    reporting outcomes), client work (the rest)."""
     if path.startswith(("/v1/sessions", "/v1/keys")) or path.endswith("/activate"):
         return {"admin"}
+    if path.startswith("/v1/jobs") and path.endswith(("/claim", "/heartbeat", "/outcome")):
+        return {"worker"}
     return {"admin", "client"}
 
 
 def test_the_service_has_the_routes_we_expect():
     paths = {p for _, p in routes()}
     assert {"/v1/predictions", "/v1/predictions:batch", "/v1/links", "/v1/schema", "/v1/entities", "/v1/triples",
-            "/v1/sessions", "/v1/models", "/v1/keys"} <= paths
+            "/v1/sessions", "/v1/models", "/v1/keys", "/v1/jobs", "/v1/jobs:batch", "/v1/jobs/claim",
+            "/v1/jobs/{job_id}/heartbeat", "/v1/jobs/{job_id}/outcome", "/v1/outcomes", "/v1/outcomes/summary"} <= paths
 
 
 @pytest.mark.parametrize(("method", "path"), routes())

@@ -1,0 +1,401 @@
+"""Simulation jobs and their outcomes: clients submit tasks, workers lease and execute them, the outcome
+history answers "how often does each method succeed"."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, Query, Request, Response
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from app.api.deps import ClientKey, DbDep, MaybeModelDep, SchemaDep, WorkerKey
+from app.api.problems import ApiError, Problem, problem_of
+from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
+from app.db.models import Job, Outcome
+from app.jobs import service
+from app.jobs.service import as_utc
+from app.kg.semantics import Parameters
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+outcomes_router = APIRouter(prefix="/v1/outcomes", tags=["outcomes"])
+
+Method = Literal["irmkg", "rule", "explicit"]
+State = Literal["queued", "leased", "completed", "dead"]
+TOKEN = "pV3m2xQ0c5kz7b1rTn8YwLhA4uJ9sE6d"
+
+
+class ExplicitParameters(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"gripper": "Parallel_Jaw_Gripper", "force": "Medium", "component": "Saw_Handle"}]})
+    gripper: str = Field(pattern=NAME, description="A Gripper_Type, e.g. Parallel_Jaw_Gripper.")
+    force: str = Field(pattern=NAME, description="A force level: Weak, Medium or Strong.")
+    component: str = Field(pattern=NAME, description="A component class of the object, or a component category.")
+
+
+class JobIn(PredictionRequest):
+    """A task on an object (as for predictions) and how to choose the parameters to execute."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"},
+        {"task": "Lift", "object": {"class": "Screwdriver", "name": "Flexible_Screwdriver", "components": [
+            {"category": "Handle", "material": "Plastic", "component_class": "Screwdriver_Handle"},
+            {"category": "Head", "material": "Metal", "component_class": "Screwdriver_Head"}]},
+         "method": "rule", "tag": "eval-1", "seed": 0},
+        {"task_instance": "Grasp_Cross_Saw", "method": "explicit",
+         "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Medium", "component": "Saw_Handle"}},
+    ]})
+    method: Method = Field(default="irmkg", description="irmkg: the active model's parameters; rule: the RULE baseline "
+                                                        "(paper §4.3); explicit: the `parameters` given.")
+    parameters: ExplicitParameters | None = Field(default=None, description="Required with method explicit, refused otherwise.")
+    tag: str | None = Field(default=None, max_length=200, examples=["eval-1"],
+                            description="Groups jobs, e.g. one evaluation run.")
+    seed: int = Field(default=0, ge=0, le=2**31 - 1, description="The simulation's random seed.")
+
+    @model_validator(mode="after")
+    def _parameters_only_with_explicit(self):
+        if (self.method == "explicit") != (self.parameters is not None):
+            raise ValueError("parameters are required with method explicit and allowed only with it")
+        return self
+
+    def request(self) -> service.JobRequest:
+        p = self.parameters
+        return service.JobRequest(method=self.method, task_instance=self.task_instance,
+                                  spec=None if self.task_instance else self.spec(),
+                                  parameters=Parameters(p.gripper, p.force, p.component) if p else None,
+                                  tag=self.tag, seed=self.seed)
+
+
+class ComponentOut(BaseModel):
+    model_config = ConfigDict(populate_by_name=True)
+    category: str = Field(examples=["Handle"])
+    material: str = Field(examples=["Wood"])
+    component_class: str | None = Field(alias="class", examples=["Saw_Handle"], description="The component class, if known.")
+
+
+class JobParameters(BaseModel):
+    gripper: str = Field(description="The end effector to mount.", examples=["Parallel_Jaw_Gripper"])
+    force: str = Field(description="The force level.", examples=["Medium"])
+    setpoint: Setpoint | None = Field(description="The force level's physical value on this gripper: jaw force per "
+                                                  "finger (N), pneumatic pressure (MPa) or torque (Nm).")
+    component: str = Field(description="The component to grasp: a class of the object's components, or a category.",
+                           examples=["Saw_Handle"])
+    component_category: str | None = Field(description="That component's category.", examples=["Handle"])
+    probabilities: dict[str, float] | None = Field(description="Method irmkg: the model's probability of each choice "
+                                                               "(gripper, force, component); null otherwise.")
+
+
+OUTCOME_EXAMPLE = {
+    "id": 7, "job_id": 12, "success": True, "failure_reason": None, "message": "lifted 0.12 m",
+    "evidence": {"lift_height_m": 0.12, "tilt_deg": 1.5, "peak_force_N": {"Saw_Handle": 25.0}, "sim_time_s": 2.4,
+                 "steps": 1200, "wall_time_s": 0.08},
+    "worker": "host-123", "attempt": 1, "created_at": "2026-12-13T08:00:03Z", "method": "irmkg", "task_category": "Grasp",
+    "model_version": 1, "object_class": "Saw", "tag": "eval-1"}
+
+
+class OutcomeOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [OUTCOME_EXAMPLE]})
+    id: int
+    job_id: int
+    success: bool
+    failure_reason: str | None = Field(description="A short code when it failed: slip, damage, no_seal, wrong_tool, "
+                                                   "unreachable, lid_not_opened, not_fastened, …")
+    message: str
+    evidence: dict = Field(description="What the worker measured (lift height m, tilt deg, peak forces N, sim time s, …).")
+    worker: str | None
+    attempt: int = Field(description="The claim of the job that produced this outcome (1 = first).")
+    created_at: datetime
+    method: str
+    task_category: str
+    model_version: int | None
+    object_class: str
+    tag: str | None
+
+
+JOB_EXAMPLE = {
+    "id": 12, "state": "leased", "method": "irmkg", "task_category": "Grasp", "task_instance": "Grasp_Cross_Saw",
+    "object_instance": "Cross_Saw", "object_class": "Saw",
+    "components": [{"category": "Handle", "material": "Wood", "class": "Saw_Handle"},
+                   {"category": "Blade", "material": "Metal", "class": "Saw_Blade"}],
+    "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Medium", "setpoint": {"value": 25.0, "unit": "N"},
+                   "component": "Saw_Handle", "component_category": "Handle",
+                   "probabilities": {"gripper": 0.93, "force": 0.81, "component": 0.97}},
+    "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
+    "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
+    "finished_at": None, "last_error": None, "outcome": None}
+
+
+class JobOut(BaseModel):
+    """Everything a worker needs to execute the task, and where the job stands."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [JOB_EXAMPLE]})
+    id: int
+    state: str = Field(description="queued, leased (a worker holds it), completed (it has its outcome) or dead "
+                                   "(its lease expired max_attempts times).")
+    method: str
+    task_category: str
+    task_instance: str
+    object_instance: str | None = Field(description="The physical object's instance name, when known.")
+    object_class: str
+    components: list[ComponentOut]
+    parameters: JobParameters
+    model_version: int | None = Field(description="The model version that chose the parameters (method irmkg).")
+    tag: str | None
+    seed: int
+    attempts: int = Field(description="How many times it was claimed.")
+    max_attempts: int
+    worker: str | None = Field(description="The worker that claimed it last.")
+    lease_expires_at: datetime | None
+    created_at: datetime
+    claimed_at: datetime | None
+    finished_at: datetime | None
+    last_error: str | None
+    outcome: OutcomeOut | None
+
+
+class JobPage(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"items": [JOB_EXAMPLE], "total": 1}]})
+    items: list[JobOut]
+    total: int
+
+
+def _utc(moment: datetime | None) -> datetime | None:
+    return as_utc(moment) if moment is not None else None
+
+
+def outcome_out(row: Outcome) -> OutcomeOut:
+    return OutcomeOut(id=row.id, job_id=row.job_id, success=row.success, failure_reason=row.failure_reason,
+                      message=row.message, evidence=row.evidence or {}, worker=row.worker, attempt=row.attempt,
+                      created_at=_utc(row.created_at), method=row.method, task_category=row.task_category,
+                      model_version=row.model_version, object_class=row.object_class, tag=row.tag)
+
+
+def job_out(row: Job) -> JobOut:
+    return JobOut(id=row.id, state=row.state, method=row.method, task_category=row.task_category,
+                  task_instance=row.task_instance, object_instance=row.object_instance, object_class=row.object_class,
+                  components=[ComponentOut.model_validate(c) for c in row.description],
+                  parameters=JobParameters.model_validate(row.parameters), model_version=row.model_version, tag=row.tag,
+                  seed=row.seed, attempts=row.attempts, max_attempts=row.max_attempts, worker=row.worker,
+                  lease_expires_at=_utc(row.lease_expires_at), created_at=_utc(row.created_at),
+                  claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,
+                  outcome=outcome_out(row.outcome) if row.outcome is not None else None)
+
+
+@router.post("", status_code=201, response_model=JobOut, summary="Submit a simulation job")
+def submit(body: JobIn, request: Request, response: Response, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep,
+           _: ClientKey):
+    """Queue a task on an object for a simulation worker. Name a known `task_instance` (its object comes
+    from the graph), or give a `task` and an `object` described by class, instance name and components as
+    for predictions.
+
+    The parameters are fixed now and stored with the job: `irmkg` asks the active model (503 while none is
+    active), `rule` applies the RULE baseline, `explicit` takes `parameters` (a gripper type, a force level
+    and a component class or category of the object; anything else is refused naming the field). The
+    answer (201, `Location` header) is the queued job."""
+    job = service.submit(db, schema, loaded, body.request(), max_attempts=request.app.state.settings.job_max_attempts)
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    return job_out(job)
+
+
+class JobBatchIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"items": [
+        {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "tag": "eval-1"},
+        {"task_instance": "Grasp_Cross_Saw", "method": "rule", "tag": "eval-1"}]}]})
+    items: list[JobIn] = Field(min_length=1, description="Up to 500 jobs.")
+
+
+class JobBatchItem(BaseModel):
+    index: int
+    ok: bool
+    job: JobOut | None = None
+    error: Problem | None = Field(default=None, description="The problem a single submission would answer with.")
+
+
+class JobBatchOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"items": [
+        {"index": 0, "ok": True, "job": {**JOB_EXAMPLE, "state": "queued", "attempts": 0, "worker": None,
+                                         "lease_expires_at": None, "claimed_at": None}, "error": None},
+        {"index": 1, "ok": False, "job": None, "error": {
+            "type": "about:blank", "title": "unknown task instance", "status": 404, "code": "unknown_task_instance",
+            "detail": "unknown task instance 'Grasp_Unicorn'", "errors": [], "request_id": None}}],
+        "accepted": 1, "failed": 1}]})
+    items: list[JobBatchItem]
+    accepted: int
+    failed: int
+
+
+@router.post(":batch", response_model=JobBatchOut, summary="Submit many simulation jobs")
+def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep, _: ClientKey):
+    """Up to 500 jobs in one call, e.g. a whole evaluation suite for one method. Each item is accepted or
+    fails on its own (`ok`, and `error` with the problem a single submission would get); the accepted
+    ones are queued together in one transaction, their irmkg parameters all from the same model version."""
+    settings = request.app.state.settings
+    if len(body.items) > settings.batch_max_items:
+        raise ApiError(413, "payload_too_large",
+                       f"a batch holds at most {settings.batch_max_items} items, this one {len(body.items)}")
+    results = service.submit_many(db, schema, loaded, [item.request() for item in body.items],
+                                  max_attempts=settings.job_max_attempts)
+    items = [JobBatchItem(index=i, ok=True, job=job_out(r)) if isinstance(r, Job) else
+             JobBatchItem(index=i, ok=False, error=problem_of(r, request)) for i, r in enumerate(results)]
+    accepted = sum(i.ok for i in items)
+    return JobBatchOut(items=items, accepted=accepted, failed=len(items) - accepted)
+
+
+@router.get("", response_model=JobPage, summary="List simulation jobs")
+def list_jobs(db: DbDep, _: ClientKey, state: State | None = None, method: Method | None = None,
+              tag: Annotated[str | None, Query(max_length=200)] = None, task_category: str | None = None,
+              offset: Annotated[int, Query(ge=0)] = 0, limit: Annotated[int, Query(ge=1, le=500)] = 50):
+    """Jobs newest first, each with its outcome once completed; filter by `state`, `method`, `tag` and
+    `task_category`; paginated."""
+    rows, total = service.list_jobs(db, state=state, method=method, tag=tag, task_category=task_category,
+                                    offset=offset, limit=limit)
+    return JobPage(items=[job_out(r) for r in rows], total=total)
+
+
+class ClaimIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"worker": "host-123", "lease_seconds": 60}]})
+    worker: str = Field(min_length=1, max_length=200, description="Who claims (shown on the job and its outcome).")
+    lease_seconds: float | None = Field(default=None, ge=5, le=600,
+                                        description="Lease length; default IRMKG_JOB_LEASE_S (60 s).")
+
+
+class ClaimOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "job": JOB_EXAMPLE, "lease_token": TOKEN, "lease_expires_at": "2026-12-13T08:01:00Z"}]})
+    job: JobOut
+    lease_token: str = Field(description="Proves the lease: send it with heartbeats and the outcome.")
+    lease_expires_at: datetime
+
+
+@router.post("/claim", response_model=ClaimOut, summary="Lease the next job (workers)",
+             responses={204: {"description": "Nothing is queued; poll again later."}})
+def claim(body: ClaimIn, request: Request, db: DbDep, _: WorkerKey):
+    """Atomically lease the oldest queued job: the job, a lease token and the lease's expiry. Send
+    heartbeats before it expires; an expired lease puts the job back in the queue (after `max_attempts`
+    claims it is `dead`). 204 with no body when nothing is queued."""
+    lease_s = body.lease_seconds or request.app.state.settings.job_lease_s
+    claimed = service.claim(db, body.worker, lease_s)
+    if claimed is None:
+        return Response(status_code=204)
+    job, token = claimed
+    return ClaimOut(job=job_out(job), lease_token=token, lease_expires_at=_utc(job.lease_expires_at))
+
+
+class HeartbeatIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"lease_token": TOKEN, "lease_seconds": 60}]})
+    lease_token: str = Field(min_length=1, max_length=64)
+    lease_seconds: float | None = Field(default=None, ge=5, le=600,
+                                        description="New lease length from now; default IRMKG_JOB_LEASE_S.")
+
+
+class HeartbeatOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"lease_expires_at": "2026-12-13T08:02:00Z"}]})
+    lease_expires_at: datetime
+
+
+@router.post("/{job_id}/heartbeat", response_model=HeartbeatOut, summary="Extend a job's lease (workers)")
+def heartbeat(job_id: int, body: HeartbeatIn, request: Request, db: DbDep, _: WorkerKey):
+    """Keep the lease: it now expires `lease_seconds` from now. 409 `stale_lease` when the token is no
+    longer the job's (the lease expired and the job was claimed again, or the job is finished): stop
+    working on it."""
+    expires = service.heartbeat(db, job_id, body.lease_token, body.lease_seconds or request.app.state.settings.job_lease_s)
+    return HeartbeatOut(lease_expires_at=expires)
+
+
+class OutcomeIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{
+        "lease_token": TOKEN, "success": True, "failure_reason": None, "message": "lifted 0.12 m",
+        "evidence": OUTCOME_EXAMPLE["evidence"]}]})
+    lease_token: str = Field(min_length=1, max_length=64)
+    success: bool
+    failure_reason: str | None = Field(default=None, max_length=64, examples=["slip"],
+                                       description="A short code when it failed: slip, damage, no_seal, wrong_tool, …")
+    message: str = Field(default="", max_length=10_000)
+    evidence: dict = Field(default_factory=dict, description="What was measured; stored as given.")
+    worker: str | None = Field(default=None, max_length=200, description="Default: the worker that claimed the job.")
+
+
+@router.post("/{job_id}/outcome", status_code=201, response_model=OutcomeOut, summary="Record a job's outcome (workers)",
+             responses={200: {"model": OutcomeOut,
+                              "description": "A replay: the outcome was already recorded under this token."}})
+def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, _: WorkerKey):
+    """Record what happened and complete the job (201). Posting again under the same lease token is
+    harmless: the stored outcome comes back with 200 and nothing changes. 409 `stale_lease` when the token
+    is not the job's current lease (nothing is written): a job never gets two outcomes."""
+    outcome, created = service.record_outcome(db, job_id, body.lease_token, success=body.success,
+                                              failure_reason=body.failure_reason, message=body.message,
+                                              evidence=body.evidence, worker=body.worker)
+    if not created:
+        response.status_code = 200
+    return outcome_out(outcome)
+
+
+@router.get("/{job_id}", response_model=JobOut, summary="One simulation job")
+def get_job(job_id: int, db: DbDep, _: ClientKey):
+    """The job with its parameters, state and attempts, and its outcome once completed."""
+    return job_out(service.get_job(db, job_id))
+
+
+class OutcomePage(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"items": [OUTCOME_EXAMPLE], "total": 1}]})
+    items: list[OutcomeOut]
+    total: int
+
+
+def outcome_filter(method: Method | None = None, task_category: str | None = None, model_version: int | None = None,
+                   object_class: str | None = None, success: bool | None = None,
+                   failure_reason: Annotated[str | None, Query(max_length=64)] = None,
+                   tag: Annotated[str | None, Query(max_length=200)] = None,
+                   since: Annotated[datetime | None, Query(description="Recorded at or after (ISO 8601; naive = UTC).")] = None,
+                   until: Annotated[datetime | None, Query(description="Recorded before (ISO 8601; naive = UTC).")] = None,
+                   ) -> service.OutcomeFilter:
+    return service.OutcomeFilter(method=method, task_category=task_category, model_version=model_version,
+                                 object_class=object_class, success=success, failure_reason=failure_reason, tag=tag,
+                                 since=since, until=until)
+
+
+OutcomeFilterDep = Annotated[service.OutcomeFilter, Depends(outcome_filter)]
+
+
+@outcomes_router.get("", response_model=OutcomePage, summary="List outcomes")
+def list_outcomes(db: DbDep, _: ClientKey, filters: OutcomeFilterDep, offset: Annotated[int, Query(ge=0)] = 0,
+                  limit: Annotated[int, Query(ge=1, le=500)] = 50):
+    """Outcomes newest first with their evidence; filter by method, task category, model version, object
+    class, success, failure reason, tag and time (`since` ≤ recorded < `until`); paginated."""
+    rows, total = service.list_outcomes(db, filters, offset=offset, limit=limit)
+    return OutcomePage(items=[outcome_out(r) for r in rows], total=total)
+
+
+class Tally(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"success": 40, "total": 41, "rate": 0.9756}]})
+    success: int
+    total: int
+    rate: float | None = Field(description="success / total, 4 decimals; null when there is nothing to count.")
+
+
+class SummaryGroup(Tally):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756}]})
+    key: dict[str, str | int | None] = Field(description="The group's value of each group_by field.")
+
+
+class SummaryOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "group_by": ["task_category", "method"],
+        "groups": [{"key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756},
+                   {"key": {"task_category": "Grasp", "method": "rule"}, "success": 33, "total": 41, "rate": 0.8049}],
+        "overall": {"success": 73, "total": 82, "rate": 0.8902}}]})
+    group_by: list[str]
+    groups: list[SummaryGroup]
+    overall: Tally
+
+
+@outcomes_router.get("/summary", response_model=SummaryOut, summary="Success rates by group")
+def summary(db: DbDep, _: ClientKey, filters: OutcomeFilterDep,
+            group_by: Annotated[str, Query(description="Comma-separated: " + ", ".join(service.GROUP_BY) + ".",
+                                           examples=["task_category,method,model_version"])] = ""):
+    """Successes, totals and success rates of the outcomes that pass the filters, per group (e.g.
+    `group_by=task_category,method` gives the paper's Table 4) and overall. An unknown group_by field is
+    refused (422) naming it."""
+    fields = [f.strip() for f in group_by.split(",") if f.strip()]
+    return service.summary(db, fields, filters)

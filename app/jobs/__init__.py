@@ -1,0 +1,1 @@
+"""Simulation jobs: a database-backed queue that workers lease tasks from, and the outcome history."""

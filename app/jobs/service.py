@@ -1,0 +1,356 @@
+"""Simulation jobs: submit, lease to workers, record outcomes; the outcome history and its summaries.
+
+A job is fixed when it is submitted: the object's semantics (class, components with category, material
+and class) and the parameters to execute, resolved by its method — `irmkg` (the active model), `rule` (the
+RULE baseline) or `explicit` (the caller's) — so a worker needs nothing else, and a model activated later
+never changes what a queued job does.
+
+Leases: a claim hands out a random token and an expiry. Only the holder of a job's current token may
+extend its lease or record its outcome; a lease that expired but was not yet taken away is still the
+holder's. The next claim after an expiry returns the job to the queue, or makes it `dead` once it has
+been claimed `max_attempts` times. A job gets at most one outcome (a unique key); posting it again under
+the same token is a harmless replay."""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import Integer, String, case, cast, func, literal, select, update
+
+from app.baselines.rule import rule_parameters
+from app.db.engine import Database
+from app.db.models import Job, Outcome, utcnow
+from app.errors import IrmkgError
+from app.kg import views
+from app.kg.describe import task_triples
+from app.kg.queries import description_from_db
+from app.kg.schema import GraphSchema
+from app.kg.semantics import Parameters, TaskSpec
+from app.models.serving import Loaded, NoActiveModel
+from app.predictions.service import PredictionService, UnknownTaskInstance, check_description
+
+METHODS = ("irmkg", "rule", "explicit")
+STATES = ("queued", "leased", "completed", "dead")
+GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag")
+
+
+class JobNotFound(IrmkgError):
+    code = "job_not_found"
+
+
+class StaleLease(IrmkgError):
+    """The lease token is not the job's current one: the lease expired and the job went back to the queue
+    (or to another worker), or the job is finished."""
+
+    code = "stale_lease"
+
+
+class InvalidParameters(IrmkgError):
+    """Explicit parameters that are not a gripper, a force level or a component of the object."""
+
+    code = "invalid_parameters"
+
+
+class InvalidQuery(IrmkgError):
+    code = "invalid_request"
+
+
+@dataclass(frozen=True)
+class JobRequest:
+    """A task on an object to execute: a known task instance, or a task on a described object."""
+
+    method: str  # irmkg | rule | explicit
+    task_instance: str | None = None
+    spec: TaskSpec | None = None
+    parameters: Parameters | None = None  # method explicit only
+    tag: str | None = None
+    seed: int = 0
+
+
+def _now(now: datetime | None) -> datetime:
+    return utcnow() if now is None else as_utc(now)
+
+
+def as_utc(moment: datetime) -> datetime:
+    """Aware UTC; a naive time is taken as UTC (SQLite hands stored times back naive)."""
+    return moment.replace(tzinfo=UTC) if moment.tzinfo is None else moment.astimezone(UTC)
+
+
+# ------------------------------------------------------------------------------------------ submission
+
+def _task(db: Database, schema: GraphSchema, request: JobRequest) -> TaskSpec:
+    """The task's semantics: from the graph for a task instance, else the checked description."""
+    if request.task_instance is not None:
+        spec = views.task_specs(description_from_db(db, request.task_instance)).get(request.task_instance)
+        if spec is None:
+            raise UnknownTaskInstance(f"unknown task instance {request.task_instance!r}")
+        return spec
+    if request.spec is None:
+        raise InvalidQuery("give a task instance, or a task and an object")
+    check_description(schema, request.spec)
+    return request.spec
+
+
+def _category_of(spec: TaskSpec, component: str) -> str | None:
+    """The category of the object's component named by class or, failing that, by category."""
+    comps = spec.object.components
+    return next((c.category for c in comps if c.component_class == component),
+                next((c.category for c in comps if c.category == component), None))
+
+
+def _check_explicit(schema: GraphSchema, spec: TaskSpec, chosen: Parameters | None) -> Parameters:
+    if chosen is None:
+        raise InvalidParameters("method explicit needs parameters", details=["parameters: required with method explicit"])
+    problems = []
+    for field, relation, value in (("gripper", "Which_Gripper", chosen.gripper), ("force", "Which_Force", chosen.force)):
+        msg = schema.check_member(schema.relation(relation).range, value)
+        if msg:
+            problems.append(f"parameters.{field}: {msg}")
+    if _category_of(spec, chosen.component) is None:
+        names = [c.component_class or c.category for c in spec.object.components]
+        problems.append(f"parameters.component: {chosen.component!r} is neither a class nor a category of the object's "
+                        f"components ({', '.join(names)})")
+    if problems:
+        raise InvalidParameters("the explicit parameters do not fit the schema or the object", details=problems)
+    return chosen
+
+
+def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, probabilities: dict | None = None) -> dict:
+    sp = schema.setpoint(chosen.gripper, chosen.force)
+    return {"gripper": chosen.gripper, "force": chosen.force,
+            "setpoint": {"value": sp[0], "unit": sp[1]} if sp else None,
+            "component": chosen.component, "component_category": category, "probabilities": probabilities}
+
+
+def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, max_attempts: int) -> Job:
+    """The job row (not yet stored) with the parameters its method gives."""
+    if request.method not in METHODS:
+        raise InvalidQuery(f"unknown method {request.method!r}", details=[f"method: one of {', '.join(METHODS)}"])
+    if request.method != "explicit" and request.parameters is not None:
+        raise InvalidParameters("parameters are given only with method explicit",
+                                details=[f"parameters: not allowed with method {request.method}"])
+    spec = _task(db, schema, request)
+    task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
+    model_version = None
+    if request.method == "irmkg":
+        if loaded is None:
+            raise NoActiveModel()
+        service = PredictionService(db, schema)
+        p = service.for_task_instance(loaded, task_instance) if request.task_instance else service.for_description(loaded, spec)
+        grip, force, comp = (p.answers[r] for r in views.PARAMETER_RELATIONS)
+        if not (grip.names and force.names and comp.names):
+            raise IrmkgError(f"the model has no candidates for {p.task_instance}")
+        chosen = Parameters(grip.names[0], force.names[0], comp.names[0])
+        probabilities = {"gripper": round(grip.probabilities[0], 6), "force": round(force.probabilities[0], 6),
+                         "component": round(comp.probabilities[0], 6)}
+        category = p.component_categories.get(chosen.component) or _category_of(spec, chosen.component)
+        parameters, model_version = _parameters(schema, chosen, category, probabilities), p.model_version
+    else:
+        chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
+        parameters = _parameters(schema, chosen, _category_of(spec, chosen.component))
+    components = [{"category": c.category, "material": c.material, "class": c.component_class} for c in spec.object.components]
+    return Job(state="queued", method=request.method, task_category=spec.task, task_instance=task_instance,
+               object_instance=spec.object.name, object_class=spec.object.object_class, description=components,
+               parameters=parameters, model_version=model_version, tag=request.tag, seed=request.seed, attempts=0,
+               max_attempts=max_attempts, created_at=utcnow(), outcome=None)
+
+
+def submit(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, *, max_attempts: int = 3) -> Job:
+    """Resolve the parameters and queue the job. `loaded` (the active model) is needed by method irmkg only."""
+    job = _resolve(db, schema, loaded, request, max_attempts)
+    with db.write() as session:
+        session.add(job)
+    return job
+
+
+def submit_many(db: Database, schema: GraphSchema, loaded: Loaded | None, requests: Sequence[JobRequest], *,
+                max_attempts: int = 3) -> list[Job | IrmkgError]:
+    """Each request is accepted (a queued job) or fails on its own (its error); the accepted ones are
+    stored in one transaction, all answered by the same model version."""
+    results: list[Job | IrmkgError] = []
+    for request in requests:
+        try:
+            results.append(_resolve(db, schema, loaded, request, max_attempts))
+        except IrmkgError as exc:
+            results.append(exc)
+    accepted = [r for r in results if isinstance(r, Job)]
+    if accepted:
+        with db.write() as session:
+            session.add_all(accepted)
+    return results
+
+
+# ------------------------------------------------------------------------------------------ leasing
+
+def _expire_leases(session, now: datetime) -> None:
+    """Expired leases: back to the queue, or dead after max_attempts claims. Conditional UPDATEs, so a
+    concurrent claimer that already re-leased a job is never overwritten."""
+    expired = (Job.state == "leased", Job.lease_expires_at < now)
+    cleared = {"lease_token": None, "lease_expires_at": None}
+    plain = {"synchronize_session": False}
+    session.execute(update(Job).where(*expired, Job.attempts >= Job.max_attempts).values(
+        state="dead", finished_at=now, last_error=literal("lease expired ") + cast(Job.attempts, String) + literal(" times"),
+        **cleared).execution_options(**plain))
+    session.execute(update(Job).where(*expired).values(
+        state="queued", last_error=literal("lease expired on attempt ") + cast(Job.attempts, String) + literal("; requeued"),
+        **cleared).execution_options(**plain))
+
+
+def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = None) -> tuple[Job, str] | None:
+    """Lease the oldest queued job to `worker` for `lease_s` seconds: (the job, its lease token), or None
+    when nothing is queued. Expired leases are requeued (or made dead) first, in the same transaction."""
+    now = _now(now)
+    token = secrets.token_urlsafe(24)
+    values = {"state": "leased", "lease_token": token, "lease_expires_at": now + timedelta(seconds=lease_s),
+              "attempts": Job.attempts + 1, "worker": worker, "claimed_at": now}
+    oldest = select(Job.id).where(Job.state == "queued").order_by(Job.id).limit(1)
+    with db.write() as session:
+        _expire_leases(session, now)
+        if db.engine.dialect.name == "sqlite":  # one UPDATE … RETURNING under the immediate transaction's lock
+            job_id = session.execute(update(Job).where(Job.id == oldest.scalar_subquery(), Job.state == "queued")
+                                     .values(**values).returning(Job.id).execution_options(synchronize_session=False)).scalar()
+        else:  # concurrent claimers skip each other's locked rows instead of queueing on them
+            job_id = session.scalar(oldest.with_for_update(skip_locked=True))
+            if job_id is not None:
+                session.execute(update(Job).where(Job.id == job_id).values(**values)
+                                .execution_options(synchronize_session=False))
+        if job_id is None:
+            return None
+        job = session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).one()
+    return job, token
+
+
+def heartbeat(db: Database, job_id: int, token: str, lease_s: float, *, now: datetime | None = None) -> datetime:
+    """Extend the lease to `lease_s` seconds from now; returns the new expiry."""
+    expires = _now(now) + timedelta(seconds=lease_s)
+    with db.write() as session:
+        hit = session.execute(update(Job).where(Job.id == job_id, Job.state == "leased", Job.lease_token == token)
+                              .values(lease_expires_at=expires).execution_options(synchronize_session=False))
+        if hit.rowcount == 0:
+            raise _refusal(session.get(Job, job_id), job_id)
+    return expires
+
+
+def _refusal(job: Job | None, job_id: int) -> IrmkgError:
+    if job is None:
+        return JobNotFound(f"job {job_id} does not exist")
+    if job.state == "leased":
+        return StaleLease(f"job {job_id} is leased under another token (your lease expired and it was claimed again)")
+    return StaleLease(f"job {job_id} is {job.state}; the lease token is no longer valid")
+
+
+def record_outcome(db: Database, job_id: int, token: str, *, success: bool, failure_reason: str | None = None,
+                   message: str = "", evidence: dict | None = None, worker: str | None = None,
+                   now: datetime | None = None) -> tuple[Outcome, bool]:
+    """Store the job's outcome and complete it, in one transaction: (outcome, True). Posting again under
+    the token the outcome was recorded with returns the stored one and writes nothing: (outcome, False)."""
+    now = _now(now)
+    with db.write() as session:
+        job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).first()
+        if job is not None and job.outcome is not None:
+            if secrets.compare_digest(job.outcome.lease_token, token):
+                return job.outcome, False
+            raise StaleLease(f"job {job_id} already has an outcome, recorded under another lease")
+        if job is None or job.state != "leased" or not secrets.compare_digest(job.lease_token or "", token):
+            raise _refusal(job, job_id)
+        outcome = Outcome(job_id=job.id, success=success, failure_reason=failure_reason, message=message,
+                          evidence=evidence or {}, worker=worker or job.worker, attempt=job.attempts, lease_token=token,
+                          created_at=now, method=job.method, task_category=job.task_category,
+                          model_version=job.model_version, object_class=job.object_class, tag=job.tag)
+        session.add(outcome)
+        job.outcome = outcome
+        job.state, job.finished_at, job.lease_token, job.lease_expires_at = "completed", now, None, None
+    return outcome, True
+
+
+# ------------------------------------------------------------------------------------------ reading
+
+def _equal(model, **values) -> list:
+    return [getattr(model, name) == value for name, value in values.items() if value is not None]
+
+
+def get_job(db: Database, job_id: int) -> Job:
+    with db.read() as session:
+        job = session.get(Job, job_id)
+        if job is None:
+            raise JobNotFound(f"job {job_id} does not exist")
+        return job
+
+
+def list_jobs(db: Database, *, state: str | None = None, method: str | None = None, tag: str | None = None,
+              task_category: str | None = None, offset: int = 0, limit: int = 50) -> tuple[list[Job], int]:
+    """Jobs newest first, with their outcomes; paginated."""
+    where = _equal(Job, state=state, method=method, tag=tag, task_category=task_category)
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(Job).where(*where)) or 0
+        rows = session.scalars(select(Job).where(*where).order_by(Job.id.desc()).offset(offset).limit(limit)).all()
+        return list(rows), total
+
+
+def counts(db: Database) -> dict[str, int]:
+    """Queue depth: how many jobs are in each state."""
+    with db.read() as session:
+        found = dict(session.execute(select(Job.state, func.count()).group_by(Job.state)).all())
+    return {state: found.get(state, 0) for state in STATES}
+
+
+@dataclass(frozen=True)
+class OutcomeFilter:
+    """Which outcomes to list or summarise; None admits everything. `since` ≤ created_at < `until`."""
+
+    method: str | None = None
+    task_category: str | None = None
+    model_version: int | None = None
+    object_class: str | None = None
+    success: bool | None = None
+    failure_reason: str | None = None
+    tag: str | None = None
+    since: datetime | None = None
+    until: datetime | None = None
+
+    def where(self) -> list:
+        where = _equal(Outcome, method=self.method, task_category=self.task_category, model_version=self.model_version,
+                       object_class=self.object_class, success=self.success, failure_reason=self.failure_reason, tag=self.tag)
+        if self.since is not None:
+            where.append(Outcome.created_at >= as_utc(self.since))
+        if self.until is not None:
+            where.append(Outcome.created_at < as_utc(self.until))
+        return where
+
+
+def list_outcomes(db: Database, filters: OutcomeFilter = OutcomeFilter(), *, offset: int = 0,
+                  limit: int = 50) -> tuple[list[Outcome], int]:
+    """Outcomes newest first; paginated."""
+    where = filters.where()
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(Outcome).where(*where)) or 0
+        rows = session.scalars(select(Outcome).where(*where).order_by(Outcome.id.desc()).offset(offset).limit(limit)).all()
+        return list(rows), total
+
+
+def _tally(success: int | None, total: int) -> dict:
+    success = int(success or 0)
+    return {"success": success, "total": total, "rate": round(success / total, 4) if total else None}
+
+
+def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = OutcomeFilter()) -> dict:
+    """Successes, totals and success rates per group of outcomes (e.g. per task category and method), and
+    overall: {"group_by": [...], "groups": [{"key": {...}, "success", "total", "rate"}], "overall": {...}}."""
+    unknown = [g for g in group_by if g not in GROUP_BY]
+    if unknown:
+        raise InvalidQuery(f"cannot group outcomes by {', '.join(map(repr, unknown))}",
+                           details=[f"group_by: {g!r} is not a field to group by (allowed: {', '.join(GROUP_BY)})"
+                                    for g in unknown])
+    fields = list(dict.fromkeys(group_by))
+    cols = [getattr(Outcome, g) for g in fields]
+    successes = func.sum(case((Outcome.success.is_(True), 1), else_=0), type_=Integer)
+    where = filters.where()
+    with db.read() as session:
+        success, total = session.execute(select(successes, func.count()).select_from(Outcome).where(*where)).one()
+        rows = session.execute(select(*cols, successes, func.count()).select_from(Outcome).where(*where)
+                               .group_by(*cols).order_by(*cols)).all() if cols else []
+    groups = [{"key": dict(zip(fields, row[:-2], strict=True)), **_tally(row[-2], row[-1])} for row in rows]
+    return {"group_by": fields, "groups": groups, "overall": _tally(success, total)}
