@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from enum import Enum
 from pathlib import Path
@@ -238,8 +239,10 @@ def serve(
     host: Annotated[str | None, typer.Option(help="Bind address (default 127.0.0.1).")] = None,
     port: Annotated[int | None, typer.Option(help="Port (default 8000).")] = None,
     with_trainer: Annotated[bool, typer.Option("--trainer/--no-trainer", help="Start a trainer process.")] = True,
+    with_worker: Annotated[bool, typer.Option("--worker/--no-worker", help="Start a local MuJoCo sim worker.")] = True,
 ) -> None:
-    """Migrate, seed on first start, train the first model if there is none, start the trainer, serve."""
+    """Migrate, seed on first start, train the first model if there is none, start the trainer and a local
+    sim worker, serve."""
     import subprocess
 
     import uvicorn
@@ -261,20 +264,31 @@ def serve(
     if keys.count_keys(db) == 0:
         _, key = keys.create_key(db, secret, "admin", "created on first start")
         out.print(f"admin API key (shown once, stored only as a hash): [bold]{key}[/bold]")
-    trainer_proc = None
+    children: list[subprocess.Popen] = []
     if with_trainer:
-        trainer_proc = subprocess.Popen([sys.executable, "-m", "app.cli", "trainer"])
+        children.append(subprocess.Popen([sys.executable, "-m", "app.cli", "trainer"]))
     host, port = host or settings.host, port or settings.port
+    if with_worker:
+        # The sim worker is a separate program talking HTTP; its worker key lives only in its environment.
+        key = keys.replace_named_key(db, secret, "worker", "local sim worker (irmkg serve)")
+        env = {**os.environ, "IRMKG_SIM_API_KEY": key}
+        children.append(subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server",
+                                          f"http://{_client_host(host)}:{port}"], env=env))
     out.print(f"serving on http://{host}:{port}  (docs: http://{host}:{port}/docs)")
     try:
         uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=20)
     finally:
-        if trainer_proc is not None:
-            trainer_proc.terminate()
+        for proc in children:
+            proc.terminate()
+        for proc in children:
             try:
-                trainer_proc.wait(timeout=60)
+                proc.wait(timeout=60)
             except subprocess.TimeoutExpired:
-                trainer_proc.kill()
+                proc.kill()
+
+
+def _client_host(bind: str) -> str:
+    return "127.0.0.1" if bind in ("0.0.0.0", "::", "") else bind
 
 
 def main() -> None:

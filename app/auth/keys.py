@@ -63,6 +63,15 @@ def count_keys(db: Database) -> int:
         return session.scalar(select(func.count()).select_from(ApiKey).where(ApiKey.revoked_at.is_(None))) or 0
 
 
+def replace_named_key(db: Database, secret: bytes, role: str, name: str) -> str:
+    """A fresh key named `name`, revoking earlier live keys of that name (for processes `irmkg serve` starts:
+    their key lives only in the child's environment, so each start issues a new one)."""
+    with db.write() as session:
+        for row in session.scalars(select(ApiKey).where(ApiKey.name == name, ApiKey.revoked_at.is_(None))):
+            row.revoked_at = utcnow()
+    return create_key(db, secret, role, name)[1]
+
+
 def revoke(db: Database, key_id: int) -> bool:
     with db.write() as session:
         row = session.get(ApiKey, key_id)

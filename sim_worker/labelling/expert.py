@@ -28,7 +28,6 @@ from sim_worker.world.catalog import Component, ObjectInstance
 from sim_worker.world.physics import (
     GRASP_MAX_STRAIN,
     GRIP_SAFETY,
-    G,
     HARD_CUP,
     LEVELS,
     MATERIALS,
@@ -39,6 +38,7 @@ from sim_worker.world.physics import (
     SQUEEZE_MIN_M,
     TABLE_FRICTION,
     FingerGripper,
+    G,
     SuctionCup,
     suction_force_N,
 )

@@ -34,6 +34,7 @@ class Component:
     crush_N: float | None = None
     porous: bool | None = None
     rough: bool | None = None
+    mount: str = "side"  # a Handle: beside the body (side) or across its top (top)
 
     @property
     def grip_width_m(self) -> float:
@@ -144,7 +145,7 @@ _Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _constru
 
 _COMPONENT_KEYS = {
     "category", "class", "material", "shape", "size", "mass", "axis", "lid", "hold_N", "thread_seat_Nm",
-    "stiffness_N_per_m", "crush_N", "porous", "rough",
+    "stiffness_N_per_m", "crush_N", "porous", "rough", "mount",
 }
 _INSTANCE_KEYS = {"components", "pourable", "in_seed"}
 
@@ -189,6 +190,9 @@ def _component(where: str, raw: object) -> Component:
         raise WorldFileError(f"{at('lid')}: expected lift or hinge, on a Lid component")
     if category == "Lid" and lid is None:
         raise WorldFileError(f"{where} (line {raw.line}): a Lid needs `lid: lift|hinge`")
+    mount = raw.get("mount", "side")
+    if mount not in ("side", "top") or ("mount" in raw and category != "Handle"):
+        raise WorldFileError(f"{at('mount')}: expected side or top, on a Handle component")
     opt = lambda key, low, high: None if key not in raw else _number(at(key), raw[key], low=low, high=high)  # noqa: E731
     for flag in ("porous", "rough"):
         if flag in raw and not isinstance(raw[flag], bool):
@@ -198,7 +202,7 @@ def _component(where: str, raw: object) -> Component:
         mass_kg=_number(at("mass"), raw["mass"], low=0.0005, high=25.0), axis=axis, lid=lid,
         hold_N=opt("hold_N", 0.0, 50.0), thread_seat_Nm=opt("thread_seat_Nm", 0.1, 20.0),
         stiffness_N_per_m=opt("stiffness_N_per_m", 10.0, 1e5), crush_N=opt("crush_N", 1.0, 500.0),
-        porous=raw.get("porous"), rough=raw.get("rough"),
+        porous=raw.get("porous"), rough=raw.get("rough"), mount=mount,
     )
 
 

@@ -7,6 +7,7 @@
 #         cylinder [diameter, length] (axis z = upright by default, axis x = lying along the table);
 #         sphere [diameter].
 #   mass: kg of that component, contents included (a full bottle, a packed box).
+#   Handle: `mount: top` for a carrying handle across the top (default: beside the body, with a hand gap).
 #   Lid: `lid: lift|hinge`, `hold_N` = pull needed to open it. Threaded Head: `thread_seat_Nm` = seating torque.
 #   stiffness_N_per_m on deformable parts only; crush_N where a part breaks under a rigid jaw well below what
 #   its material suggests; porous / rough where a surface defeats (or, rough: false, admits) a suction cup
@@ -296,7 +297,7 @@ classes:
       components:
         - {category: Body, class: Toolbox_Body_Metal, material: Metal, shape: box, size: [0.40, 0.20, 0.14], mass: 1.00}
         - {category: Lid, class: Toolbox_Lid_Metal, material: Metal, shape: box, size: [0.40, 0.20, 0.03], mass: 0.33, lid: hinge, hold_N: 6.0}
-        - {category: Handle, class: Toolbox_Handle, material: Plastic, shape: box, size: [0.12, 0.022, 0.03], mass: 0.07}
+        - {category: Handle, class: Toolbox_Handle, material: Plastic, shape: box, size: [0.12, 0.022, 0.03], mass: 0.07, mount: top}
   Storage_Bin:
     Storage_Bin_Small:
       components:
@@ -705,7 +706,7 @@ classes:
     Canvas_Tool_Bag:
       components:
         - {category: Body, class: Bag_Body, material: Fabric, shape: box, size: [0.40, 0.22, 0.25], mass: 0.90}
-        - {category: Handle, class: Bag_Handle, material: Fabric, shape: box, size: [0.25, 0.03, 0.01], mass: 0.02}
+        - {category: Handle, class: Bag_Handle, material: Fabric, shape: box, size: [0.25, 0.03, 0.01], mass: 0.02, mount: top}
     Drawstring_Bag:
       components:
         - {category: Body, class: Bag_Body, material: Fabric, shape: box, size: [0.25, 0.12, 0.08], mass: 0.30}
@@ -738,11 +739,11 @@ classes:
     Ball_Valve:
       components:
         - {category: Body, class: Valve_Body, material: Metal, shape: box, size: [0.065, 0.035, 0.045], mass: 0.25, rough: true}
-        - {category: Handle, class: Valve_Handle, material: Metal, shape: box, size: [0.10, 0.02, 0.006], mass: 0.04}
+        - {category: Handle, class: Valve_Handle, material: Metal, shape: box, size: [0.10, 0.02, 0.006], mass: 0.04, mount: top}
     Gate_Valve:
       components:
         - {category: Body, class: Valve_Body, material: Metal, shape: box, size: [0.09, 0.06, 0.12], mass: 0.95, rough: true}
-        - {category: Handle, class: Valve_Handle, material: Metal, shape: cylinder, size: [0.07, 0.01], mass: 0.10}
+        - {category: Handle, class: Valve_Handle, material: Metal, shape: cylinder, size: [0.07, 0.01], mass: 0.10, mount: top}
   Valve_Cap:
     Tyre_Valve_Cap:
       components:

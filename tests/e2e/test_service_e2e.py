@@ -39,7 +39,7 @@ def poll_session(client, sid, headers, until=("succeeded", "failed"), timeout=24
 
 
 def test_upload_train_activate_rollback_through_real_processes(service):
-    service.start("serve", "--no-trainer", "--port", str(service.port))
+    service.start("serve", "--no-trainer", "--no-worker", "--port", str(service.port))
     service.wait_ready()
     admin = {"Authorization": f"Bearer {admin_key(service)}"}
     client_key = service.cli("keys", "create", "--role", "client").stdout.strip()
@@ -80,14 +80,14 @@ def test_upload_train_activate_rollback_through_real_processes(service):
 
 
 def test_an_accepted_upload_survives_a_killed_server_and_a_killed_trainer(service):
-    server = service.start("serve", "--no-trainer", "--port", str(service.port))
+    server = service.start("serve", "--no-trainer", "--no-worker", "--port", str(service.port))
     service.wait_ready()
     admin = {"Authorization": f"Bearer {admin_key(service)}"}
     with httpx.Client(base_url=service.url, timeout=30) as http:
         sid = http.post("/v1/sessions", content=UPLOAD, headers={**admin, "Content-Type": "text/tab-separated-values"}).json()["id"]
         server.kill()  # SIGKILL right after the 202
         server.wait()
-        service.start("serve", "--no-trainer", "--port", str(service.port))
+        service.start("serve", "--no-trainer", "--no-worker", "--port", str(service.port))
         service.wait_ready()
         assert http.get(f"/v1/sessions/{sid}", headers=admin).json()["status"] == "queued"
         service.env["IRMKG_SESSION_STEPS"] = "20000"  # long enough to be killed mid-session

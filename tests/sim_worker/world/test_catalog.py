@@ -33,6 +33,8 @@ def test_a_good_file_loads_with_derived_geometry():
         (("mass: 0.28}", "mass: 0.28, colour: red}"), "colour: unknown key"),
         (("class: Saw_Blade", "class: Saw_Handle"), "Saw_Handle is a Metal Blade here but a Wood Handle"),
         (("    Cross_Saw:\n", "    Cross_Saw:\n   bad: [\n"), "line 4"),
+        (("mass: 0.28}", "mass: 0.28, mount: top}"), "line 6) mount: expected side or top, on a Handle"),
+        (("mass: 0.20}", "mass: 0.20, mount: under}"), "line 5) mount: expected side or top"),
     ],
 )
 def test_malformed_world_files_name_the_line_and_key(change, expected):

@@ -1,0 +1,3 @@
+from sim_worker.cli import main
+
+main()

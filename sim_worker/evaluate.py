@@ -1,0 +1,194 @@
+"""Evaluations: the paper's Table 4 through the service (every method's parameters come from the service and
+every episode is a job executed by the workers), the same suite offline with the expert's parameters, and the
+check that the expert's parameters work in simulation on the seed task instances."""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+
+from sim_worker.sim.episode import run_episode
+from sim_worker.world.catalog import load_world
+from sim_worker.world.physics import TASKS
+
+SUITES = {"paper-table4": Path(__file__).resolve().parent / "suites" / "paper_table4.json"}
+# The paper's Table 4 (§4.3): successes of the 158 tasks with IRMKG (SI-HAKE) and with the expert rules.
+PAPER_TABLE4 = {
+    "irmkg": {"Grasp": 39, "Lift": 33, "Open": 5, "Pour": 5, "Push": 20, "Pull": 20, "Rotate": 25, "Squeeze": 2,
+              "Screw": 4, "Total": 153},
+    "rule": {"Grasp": 36, "Lift": 31, "Open": 4, "Pour": 4, "Push": 19, "Pull": 19, "Rotate": 24, "Squeeze": 2,
+             "Screw": 3, "Total": 142},
+}
+
+
+def load_suite(name: str) -> dict:
+    path = SUITES.get(name, Path(name))
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SystemExit(f"error: unknown suite {name!r} (known: {', '.join(SUITES)}, or a path)") from None
+
+
+def job_request(task: dict, method: str, tag: str) -> dict:
+    """A suite task as a job submission: the task on the object as the Recognition step describes it."""
+    return {"task": task["task"], "method": method, "tag": tag, "object": {
+        "class": task["object_class"], "name": task["object_instance"],
+        "components": [{"category": c["category"], "material": c["material"], "component_class": c["class"]}
+                       for c in task["components"]]}}
+
+
+def table(counts: dict[str, Counter], totals: dict[str, Counter]) -> dict:
+    out = {}
+    for method in counts:
+        rows = {t: {"success": counts[method][t], "total": totals[method][t]} for t in TASKS if totals[method][t]}
+        rows["Total"] = {"success": sum(counts[method].values()), "total": sum(totals[method].values())}
+        out[method] = rows
+    return out
+
+
+def render(result: dict, methods: Iterable[str]) -> str:
+    methods = list(methods)
+    head = f"{'task':<8}" + "".join(f"{m + ' (sim)':>16}{m + ' (paper)':>16}" for m in methods)
+    lines = [head]
+    for t in [*TASKS, "Total"]:
+        row = f"{t:<8}"
+        for m in methods:
+            cell = result.get(m, {}).get(t)
+            paper = PAPER_TABLE4.get(m, {}).get(t)
+            sim = f"{cell['success']}/{cell['total']}" if cell else "-"
+            rate = f" {cell['success'] / cell['total']:.3f}" if cell and cell["total"] else ""
+            row += f"{sim + rate:>16}{('' if paper is None else str(paper)):>16}"
+        lines.append(row)
+    return "\n".join(lines)
+
+
+@dataclass
+class ServiceEvaluation:
+    server: str
+    api_key: str
+    timeout_s: float = 900.0
+    progress: Callable[[int, int], None] | None = None
+
+    def run(self, suite: dict, methods: list[str]) -> dict:
+        tag = f"{suite['name']}-{uuid.uuid4().hex[:8]}"
+        headers = {"Authorization": f"Bearer {self.api_key}"}
+        started = time.monotonic()
+        with httpx.Client(base_url=self.server, headers=headers, timeout=120.0) as client:
+            submitted = 0
+            for method in methods:
+                items = [job_request(t, method, tag) for t in suite["tasks"]]
+                r = client.post("/v1/jobs:batch", json={"items": items})
+                if r.status_code != 200:
+                    raise SystemExit(f"error: the service refused the jobs: HTTP {r.status_code} {r.text[:400]}")
+                body = r.json()
+                failed = [i for i in body["items"] if not i["ok"]]
+                if failed:
+                    raise SystemExit(f"error: {len(failed)} {method} jobs were refused, first: {failed[0]['error']}")
+                submitted += body["accepted"]
+            params = {"tag": tag, "group_by": "method,task_category"}
+            while True:
+                summary = client.get("/v1/outcomes/summary", params=params).json()
+                done = summary["overall"]["total"]
+                dead = client.get("/v1/jobs", params={"tag": tag, "state": "dead", "limit": 1}).json()["total"]
+                if self.progress:
+                    self.progress(done + dead, submitted)
+                if done + dead >= submitted:
+                    break
+                if time.monotonic() - started > self.timeout_s:
+                    raise SystemExit(f"error: only {done} of {submitted} outcomes after {self.timeout_s:.0f} s "
+                                     "(are workers running? `irmkg-sim work`)")
+                time.sleep(1.0)
+            counts: dict[str, Counter] = defaultdict(Counter)
+            totals: dict[str, Counter] = defaultdict(Counter)
+            for g in summary["groups"]:
+                counts[g["key"]["method"]][g["key"]["task_category"]] += g["success"]
+                totals[g["key"]["method"]][g["key"]["task_category"]] += g["total"]
+            failures = client.get("/v1/outcomes", params={"tag": tag, "success": "false", "limit": 500}).json()
+        result = table({m: counts[m] for m in methods}, {m: totals[m] for m in methods})
+        result["tag"] = tag
+        result["dead_jobs"] = dead
+        result["wall_seconds"] = round(time.monotonic() - started, 1)
+        result["failures"] = [{"method": o["method"], "task_category": o["task_category"], "job_id": o["job_id"],
+                               "failure_reason": o["failure_reason"], "message": o["message"]}
+                              for o in failures["items"]]
+        return result
+
+
+def _episode(args: tuple[str, str, str, str, str]) -> dict:
+    name, task, gripper, force, component = args
+    world = _world()
+    r = run_episode(world.instances[name], task, gripper, force, component)
+    return {"object": name, "task": task, "gripper": gripper, "force": force, "component": component, **r.as_dict()}
+
+
+_WORLD = None
+
+
+def _world():
+    global _WORLD
+    if _WORLD is None:
+        _WORLD = load_world()
+    return _WORLD
+
+
+def run_local(episodes: list[tuple[str, str, str, str, str]], workers: int,
+              progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Run episodes in `workers` local processes (in order of submission in the result)."""
+    out: list[dict] = []
+    if workers <= 1:
+        for i, e in enumerate(episodes):
+            out.append(_episode(e))
+            if progress:
+                progress(i + 1, len(episodes))
+        return out
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for i, r in enumerate(pool.map(_episode, episodes, chunksize=4)):
+            out.append(r)
+            if progress:
+                progress(i + 1, len(episodes))
+    return out
+
+
+def offline_expert(suite: dict, workers: int, progress=None) -> dict:
+    episodes = [(t["object_instance"], t["task"], t["expert"]["gripper"], t["expert"]["force"], t["expert"]["component"])
+                for t in suite["tasks"]]
+    started = time.monotonic()
+    results = run_local(episodes, workers, progress)
+    counts, totals = {"expert": Counter()}, {"expert": Counter()}
+    for r in results:
+        totals["expert"][r["task"]] += 1
+        counts["expert"][r["task"]] += r["success"]
+    out = table(counts, totals)
+    out["wall_seconds"] = round(time.monotonic() - started, 1)
+    out["failures"] = [r for r in results if not r["success"]]
+    return out
+
+
+def validate_seed(workers: int, progress=None) -> dict:
+    """Every seed task instance with the expert's parameters, in simulation."""
+    from sim_worker.labelling.seedgen import build
+
+    tasks = build().seed_tasks
+    episodes = [(t.obj.name, t.task, t.expert.gripper, t.expert.force, t.expert.component) for t in tasks]
+    started = time.monotonic()
+    results = run_local(episodes, workers, progress)
+    wall = time.monotonic() - started
+    by_task: dict[str, Counter] = defaultdict(Counter)
+    for r in results:
+        by_task[r["task"]]["total"] += 1
+        by_task[r["task"]]["success"] += r["success"]
+    ok = sum(r["success"] for r in results)
+    sim_s = sum(r["evidence"].get("sim_time_s", 0.0) for r in results)
+    return {"episodes": len(results), "success": ok, "rate": round(ok / len(results), 4),
+            "by_task": {t: dict(c) for t, c in by_task.items()}, "wall_seconds": round(wall, 1),
+            "sim_seconds": round(sim_s, 1), "real_time_factor_per_worker": round(sim_s / wall / max(1, workers), 1),
+            "failures": [{k: r[k] for k in ("object", "task", "gripper", "force", "component", "failure_reason", "message")}
+                         for r in results if not r["success"]]}

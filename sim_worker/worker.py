@@ -1,0 +1,186 @@
+"""The sim worker: lease task jobs from the service, run each in MuJoCo, post the outcome with its evidence.
+
+Reliability: a lease is extended by a heartbeat thread while the episode runs; if the worker dies the lease
+expires and the service hands the job to another worker. Posting an outcome is retried (the service treats a
+replay under the same lease token as harmless) until it lands or the lease is known to be stale. When the
+service is down the worker backs off (1 s doubling to 30 s) and carries on when it returns. SIGTERM or
+SIGINT stop the worker after the current episode's outcome is posted.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import signal
+import socket
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+
+from sim_worker.sim.episode import Result, run_episode
+from sim_worker.world.catalog import WORLD_PATH, ObjectWorld, load_world
+
+log = logging.getLogger("irmkg.sim.worker")
+MAX_BACKOFF_S = 30.0
+
+
+@dataclass
+class WorkerConfig:
+    server: str
+    api_key: str
+    name: str = ""
+    lease_s: float = 60.0
+    poll_s: float = 1.0
+    world_path: Path = WORLD_PATH
+    max_jobs: int | None = None  # stop after this many jobs (tests, batch runs)
+    idle_exit_s: float | None = None  # stop after this long with an empty queue
+
+
+def execute(job: dict, world: ObjectWorld) -> Result:
+    """Run one job's episode. Jobs the cell cannot set up become failed outcomes with the reason."""
+    params = job.get("parameters") or {}
+    name = job.get("object_instance")
+    obj = world.instances.get(name) if name else None
+    if obj is None:
+        return Result(False, "object_not_in_cell", f"the simulated cell has no object {name!r} "
+                      f"(it stocks the {len(world.instances)} objects of {world.source})")
+    component = params.get("component") or ""
+    classes = {c.component_class for c in obj.components}
+    if component not in classes and params.get("component_category"):
+        component = params["component_category"]
+    return run_episode(obj, job["task_category"], params.get("gripper", ""), params.get("force", ""), component)
+
+
+class Worker:
+    def __init__(self, config: WorkerConfig, client: httpx.Client | None = None):
+        self.config = config
+        self.name = config.name or f"{socket.gethostname()}-{os.getpid()}"
+        self.client = client or httpx.Client(base_url=config.server, timeout=30.0,
+                                             headers={"Authorization": f"Bearer {config.api_key}"})
+        self.world = load_world(config.world_path)
+        self.stopping = threading.Event()
+        self.done = 0
+
+    # ------------------------------------------------------------------ HTTP with backoff
+    def _call(self, method: str, path: str, *, stop_aware: bool, deadline: float | None = None, **kw) -> httpx.Response | None:
+        """One request, retried with backoff while the service is unreachable or answers 5xx/429. None when
+        `stop_aware` and the worker is stopping, or when the deadline (monotonic seconds) has passed."""
+        delay = 1.0
+        while True:
+            try:
+                r = self.client.request(method, path, **kw)
+                if r.status_code < 500 and r.status_code != 429:
+                    return r
+                reason = f"HTTP {r.status_code}"
+            except httpx.TransportError as exc:
+                reason = type(exc).__name__
+            if (stop_aware and self.stopping.is_set()) or (deadline is not None and time.monotonic() > deadline):
+                return None
+            log.warning("service unavailable (%s) for %s %s; retrying in %.0f s", reason, method, path, delay)
+            if stop_aware:
+                self.stopping.wait(delay)
+            else:
+                time.sleep(delay)
+            delay = min(delay * 2, MAX_BACKOFF_S)
+
+    def claim(self) -> tuple[dict, str] | None:
+        r = self._call("POST", "/v1/jobs/claim", stop_aware=True,
+                       json={"worker": self.name, "lease_seconds": self.config.lease_s})
+        if r is None or r.status_code == 204:
+            return None
+        if r.status_code != 200:
+            raise RuntimeError(f"claim refused: HTTP {r.status_code} {r.text[:300]}")
+        body = r.json()
+        return body["job"], body["lease_token"]
+
+    def _heartbeat(self, job_id: int, token: str, finished: threading.Event) -> None:
+        while not finished.wait(self.config.lease_s / 3):
+            try:
+                r = self.client.post(f"/v1/jobs/{job_id}/heartbeat",
+                                     json={"lease_token": token, "lease_seconds": self.config.lease_s})
+                if r.status_code == 409:
+                    log.warning("job %s: lease lost (%s)", job_id, r.json().get("detail"))
+                    return
+            except httpx.TransportError:
+                pass  # the next beat or the outcome post will retry
+
+    def post_outcome(self, job_id: int, token: str, result: Result) -> bool:
+        body = {"lease_token": token, **result.as_dict()}
+        # Keep trying for as long as the lease could still be valid; after that the job runs again elsewhere.
+        r = self._call("POST", f"/v1/jobs/{job_id}/outcome", stop_aware=False,
+                       deadline=time.monotonic() + 3 * self.config.lease_s, json=body)
+        if r is not None and r.status_code in (200, 201):
+            return True
+        detail = r.text[:300] if r is not None else "stopped"
+        log.warning("job %s: outcome not recorded (%s): %s", job_id, r.status_code if r is not None else "-", detail)
+        return False
+
+    # ------------------------------------------------------------------ loop
+    def run_one(self) -> bool:
+        """Claim and execute one job; False when the queue was empty."""
+        claimed = self.claim()
+        if claimed is None:
+            return False
+        job, token = claimed
+        finished = threading.Event()
+        beat = threading.Thread(target=self._heartbeat, args=(job["id"], token, finished), daemon=True)
+        beat.start()
+        try:
+            result = execute(job, self.world)
+        except Exception as exc:  # a bug in the simulator must not take the worker down; the job still ends
+            log.exception("job %s: episode crashed", job["id"])
+            result = Result(False, "simulator_error", f"{type(exc).__name__}: {exc}")
+        finally:
+            finished.set()
+        self.post_outcome(job["id"], token, result)
+        self.done += 1
+        log.info("job %s %s %s: %s (%s)", job["id"], job["method"], job.get("task_instance"),
+                 "success" if result.success else f"failure: {result.failure_reason}", result.message)
+        return True
+
+    def serve_forever(self) -> int:
+        idle_since = time.monotonic()
+        while not self.stopping.is_set():
+            if self.config.max_jobs is not None and self.done >= self.config.max_jobs:
+                break
+            if self.run_one():
+                idle_since = time.monotonic()
+                continue
+            if self.config.idle_exit_s is not None and time.monotonic() - idle_since > self.config.idle_exit_s:
+                break
+            self.stopping.wait(self.config.poll_s)
+        return self.done
+
+
+def _process_main(config: WorkerConfig, index: int) -> None:
+    logging.basicConfig(level=logging.INFO, format='{"t": "%(asctime)s", "level": "%(levelname)s", '
+                        '"logger": "%(name)s", "msg": "%(message)s"}')
+    worker = Worker(WorkerConfig(**{**config.__dict__, "name": config.name and f"{config.name}-{index}"}))
+    signal.signal(signal.SIGTERM, lambda *_: worker.stopping.set())
+    signal.signal(signal.SIGINT, lambda *_: worker.stopping.set())
+    worker.serve_forever()
+
+
+def run_workers(config: WorkerConfig, concurrency: int) -> None:
+    """Run `concurrency` worker processes (one episode at a time each) until they stop."""
+    if concurrency == 1:
+        _process_main(config, 0)
+        return
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_process_main, args=(config, i), daemon=False) for i in range(concurrency)]
+    for p in procs:
+        p.start()
+
+    def _stop(*_):
+        for p in procs:
+            if p.is_alive():
+                os.kill(p.pid, signal.SIGTERM)
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    for p in procs:
+        p.join()

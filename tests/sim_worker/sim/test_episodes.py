@@ -1,0 +1,118 @@
+"""The simulated robot on clear cases: each end effector's physics and each task's success criterion are
+decided by what MuJoCo does to the object."""
+
+from __future__ import annotations
+
+import pytest
+
+from sim_worker.sim.episode import run_episode
+from sim_worker.world.catalog import load_world
+
+WORLD = load_world()
+
+
+def episode(obj: str, task: str, gripper: str, force: str, component: str):
+    return run_episode(WORLD.instances[obj], task, gripper, force, component)
+
+
+def test_a_weak_jaw_lets_a_heavy_motor_slip_that_a_strong_jaw_holds():
+    weak = episode("Stepper_Motor_NEMA23_76", "Lift", "Parallel_Jaw_Gripper", "Weak", "Stepper_Motor_Body")
+    strong = episode("Stepper_Motor_NEMA23_76", "Lift", "Parallel_Jaw_Gripper", "Strong", "Stepper_Motor_Body")
+    assert not weak.success and weak.failure_reason == "slip"
+    assert weak.evidence["lift_height_m"] < 0.05
+    assert strong.success, strong.message
+    assert strong.evidence["lift_height_m"] >= 0.10 and strong.evidence["slip_m"] < 0.01
+
+
+def test_a_suction_cup_does_not_seal_on_fabric():
+    r = episode("Canvas_Tool_Bag", "Lift", "Hard_Suction_Cup", "Strong", "Bag_Body")
+    assert not r.success and r.failure_reason == "no_seal"
+    assert "porous" in r.evidence["seal"] or "narrower" in r.evidence["seal"]
+
+
+def test_suction_holds_a_flat_sheet_of_metal():
+    r = episode("Steel_Sheet_1", "Lift", "Hard_Suction_Cup", "Medium", "Steel_Sheet_Body")
+    assert r.success, r.message
+    assert r.evidence["seal"] == "sealed"
+
+
+def test_a_strong_rigid_jaw_damages_glass_that_a_soft_gripper_takes():
+    jaw = episode("Glass_Bottle", "Lift", "Parallel_Jaw_Gripper", "Strong", "Bottle_Body_Glass")
+    soft = episode("Glass_Bottle", "Lift", "Soft_Gripper", "Medium", "Bottle_Body_Glass")
+    assert not jaw.success and jaw.failure_reason == "damage"
+    assert jaw.evidence["peak_contact_force_N"]["Bottle_Body_Glass"] > 20.0
+    assert soft.success, soft.message
+
+
+def test_the_screwdriver_at_3_Nm_cannot_seat_a_screw_that_needs_5_Nm():
+    weak = episode("M6_Screw", "Screw", "Electric_Screwdriver", "Weak", "Screw_Head")
+    medium = episode("M6_Screw", "Screw", "Electric_Screwdriver", "Medium", "Screw_Head")
+    assert not weak.success and weak.failure_reason == "not_fastened"
+    assert weak.evidence["clamp_torque_Nm"] < 5.0
+    assert medium.success, medium.message
+    assert medium.evidence["screw_turn_deg"] >= 360 and medium.evidence["clamp_torque_Nm"] >= 4.85
+
+
+def test_too_much_torque_strips_a_small_thread():
+    r = episode("M3_Screw", "Screw", "Electric_Screwdriver", "Strong", "Screw_Head")
+    assert not r.success and r.failure_reason == "stripped"
+
+
+def test_a_gripper_cannot_turn_a_thread():
+    r = episode("M6_Screw", "Screw", "Parallel_Jaw_Gripper", "Strong", "Screw_Head")
+    assert not r.success and r.failure_reason == "not_fastened"
+    assert abs(r.evidence["screw_turn_deg"]) < 360
+
+
+@pytest.mark.parametrize(("obj", "task", "gripper", "force", "component", "measure", "at_least"), [
+    ("Cross_Saw", "Grasp", "Parallel_Jaw_Gripper", "Medium", "Saw_Handle", "lift_height_m", 0.025),
+    ("Cross_Saw", "Lift", "Parallel_Jaw_Gripper", "Medium", "Saw_Handle", "lift_height_m", 0.10),
+    ("Glass_Jar", "Open", "Soft_Gripper", "Medium", "Jar_Lid", "lid_raise_m", 0.10),
+    ("Cardboard_Box_Large", "Open", "Soft_Suction_Cup", "Weak", "Carton_Lid", "lid_angle_deg", 60.0),
+    ("Water_Bottle", "Pour", "Parallel_Jaw_Gripper", "Medium", "Bottle_Body_Plastic", "tilt_deg", 30.0),
+    ("Claw_Hammer", "Push", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle", "displacement_m", 0.10),
+    ("Claw_Hammer", "Pull", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle", "displacement_m", 0.10),
+    ("Claw_Hammer", "Rotate", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle", "turn_deg", 30.0),
+    ("Kitchen_Sponge", "Squeeze", "Parallel_Jaw_Gripper", "Medium", "Sponge_Body", "compression_m", 0.005),
+    ("M6_Bolt", "Screw", "Electric_Screwdriver", "Strong", "Hex_Head", "screw_turn_deg", 360.0),
+])
+def test_each_task_succeeds_by_its_measured_criterion(obj, task, gripper, force, component, measure, at_least):
+    r = episode(obj, task, gripper, force, component)
+    assert r.success, f"{r.failure_reason}: {r.message}"
+    assert abs(r.evidence[measure]) >= at_least
+
+
+def test_opening_fails_when_the_body_is_taken_instead_of_the_lid():
+    r = episode("Glass_Jar", "Open", "Soft_Gripper", "Medium", "Jar_Body_Glass")
+    assert not r.success and r.failure_reason == "lid_not_opened"
+    assert r.evidence["lid_raise_m"] < 0.10
+
+
+def test_a_suction_cup_cannot_squeeze():
+    r = episode("Kitchen_Sponge", "Squeeze", "Soft_Suction_Cup", "Strong", "Sponge_Body")
+    assert not r.success and r.failure_reason in ("not_squeezed", "no_seal")
+    assert r.evidence.get("compression_m", 0.0) < 0.005
+
+
+def test_a_screwdriver_cannot_lift_an_object():
+    r = episode("Cross_Saw", "Lift", "Electric_Screwdriver", "Medium", "Saw_Handle")
+    assert not r.success and r.failure_reason == "wrong_tool"
+
+
+def test_an_unknown_component_or_tool_fails_without_simulating():
+    assert episode("Cross_Saw", "Lift", "Parallel_Jaw_Gripper", "Medium", "Motor_Shaft").failure_reason == "no_such_component"
+    assert episode("Cross_Saw", "Lift", "Vacuum_Hand", "Medium", "Saw_Handle").failure_reason == "unknown_tool"
+
+
+def test_episodes_are_deterministic():
+    a = episode("Claw_Hammer", "Rotate", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle")
+    b = episode("Claw_Hammer", "Rotate", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle")
+    strip = lambda e: {k: v for k, v in e.items() if k not in ("wall_time_s", "real_time_factor")}  # noqa: E731
+    assert strip(a.evidence) == strip(b.evidence) and a.message == b.message
+
+
+def test_evidence_reports_time_and_units():
+    r = episode("Cross_Saw", "Lift", "Parallel_Jaw_Gripper", "Medium", "Saw_Handle")
+    ev = r.evidence
+    assert ev["setpoint"] == {"value": 25.0, "unit": "N"}
+    assert ev["sim_time_s"] > 1.0 and ev["steps"] > 1000 and ev["wall_time_s"] > 0
