@@ -44,6 +44,27 @@ class Settings(BaseSettings):
     job_lease_s: float = Field(default=60.0, description="A claimed job's lease unless the worker asks for another (s).")
     job_max_attempts: int = Field(default=3, description="Claims a job gets before an expired lease makes it dead.")
 
+    # MES integration: idempotent submissions and webhooks
+    idempotency_ttl_s: float = Field(default=24 * 3600.0, description="How long an Idempotency-Key is remembered (s).")
+    idempotency_stale_s: float = Field(default=300.0, description="An in-progress key older than this (its request's "
+                                                                  "process died) may be taken over (s).")
+    webhook_dispatcher: bool = Field(default=True, description="Run the webhook dispatcher thread in API processes.")
+    webhook_poll_s: float = Field(default=1.0, description="How often the dispatcher looks for due deliveries (s).")
+    webhook_timeout_s: float = Field(default=10.0, description="Timeout of one delivery attempt (s).")
+    webhook_lease_s: float = Field(default=60.0, description="A claimed delivery's lease; after it another process "
+                                                             "may retry it (s).")
+    webhook_retry_schedule_s: list[float] = Field(
+        default=[5.0, 30.0, 120.0, 600.0, 3600.0, 6 * 3600.0],
+        description="Delay before the 2nd, 3rd, … attempt (s); the last one repeats. JSON list in the environment.")
+    webhook_max_attempts: int = Field(default=8, description="Attempts before a delivery is given up (failed).")
+    webhook_allow_http: bool = Field(default=False, description="Accept http:// webhook URLs to hosts other than "
+                                                                "loopback (e.g. a private container network).")
+
+    # Operations
+    metrics_enabled: bool = Field(default=True, description="Serve /metrics (Prometheus text format).")
+    metrics_allow_from: list[str] = Field(default=[], description="Networks (CIDR) allowed to scrape /metrics; "
+                                                                  "empty: anyone. JSON list in the environment.")
+
     @property
     def heldout_path(self) -> Path:
         """Independent test task instances for the continual benchmark (generated beside the seed)."""

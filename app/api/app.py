@@ -10,8 +10,11 @@ import torch
 from fastapi import FastAPI
 
 from app.api import problems
+from app.api.idempotency import Idempotency
+from app.api.metrics import Metrics, RequestMetrics
 from app.api.middleware import BodyLimit, RequestContext
-from app.api.routers import health, jobs, keys, kg, models, predictions, sessions
+from app.api.routers import health, jobs, keys, kg, models, predictions, sessions, webhooks
+from app.api.routers import metrics as metrics_routes
 from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
@@ -19,6 +22,7 @@ from app.db.engine import Database
 from app.kg import service as kg_service
 from app.kg.schema import load_schema
 from app.models.serving import ActiveModel
+from app.webhooks.dispatcher import Dispatcher
 
 log = logging.getLogger("irmkg.api")
 
@@ -54,19 +58,29 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         torch.set_num_threads(1)  # requests run in a thread pool: one thread each beats contention
         app.state.models = ActiveModel(db, schema, poll_s=settings.model_poll_s)
         app.state.models.refresh()
+        dispatcher = Dispatcher(db, settings) if settings.webhook_dispatcher else None
+        if dispatcher:
+            dispatcher.start()
         yield
+        if dispatcher:  # after uvicorn drained the requests in flight: let the attempt in flight finish
+            dispatcher.stop()
         db.dispose()
 
     app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
     problems.install(app)
+    app.state.metrics = Metrics(app)
     app.include_router(health.router)
+    if settings.metrics_enabled:
+        app.include_router(metrics_routes.router)
     errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}
               for code, text in ((401, "No or bad API key"), (403, "The key's role may not do this"),
                                  (404, "Unknown name"), (409, "Conflicts with the graph or the service state, or a stale lease"),
                                  (413, "Body or batch over the limit"), (422, "Malformed or schema-violating input"))}
     for router in (predictions.router, kg.router, sessions.router, models.router, keys.router, jobs.router,
-                   jobs.outcomes_router):
+                   jobs.outcomes_router, webhooks.router):
         app.include_router(router, responses=errors)
+    app.add_middleware(Idempotency)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(RequestMetrics)
     app.add_middleware(RequestContext)
     return app

@@ -42,19 +42,30 @@ ModelDep = Annotated[Loaded, Depends(get_loaded)]
 MaybeModelDep = Annotated[Loaded | None, Depends(get_loaded_or_none)]  # for routes that need a model only sometimes
 
 
+def presented_key(authorization: str | None, x_api_key: str | None) -> str | None:
+    """The key the caller sent: `Authorization: Bearer <key>` or `X-API-Key`."""
+    if authorization and authorization.lower().startswith("bearer "):
+        return authorization[7:].strip()
+    return x_api_key
+
+
+def known_key(state, presented: str) -> ApiKey | None:
+    """The key's row if it is valid (from the cache, else one database lookup), else None."""
+    row = state.key_cache.get(presented)
+    if row is None:
+        row = keys.verify(state.db, state.secret, presented)
+        if row is not None:
+            state.key_cache.put(presented, row)
+    return row
+
+
 async def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
             x_api_key: str | None = Header(default=None, include_in_schema=False)) -> ApiKey:
-    presented = x_api_key
-    if authorization and authorization.lower().startswith("bearer "):
-        presented = authorization[7:].strip()
+    presented = presented_key(authorization, x_api_key)
     if not presented:
         raise ApiError(401, "unauthorized", "an API key is required (Authorization: Bearer <key>)",
                        headers={"WWW-Authenticate": "Bearer"})
-    row = request.app.state.key_cache.get(presented)
-    if row is None:
-        row = keys.verify(request.app.state.db, request.app.state.secret, presented)
-        if row is not None:
-            request.app.state.key_cache.put(presented, row)
+    row = known_key(request.app.state, presented)
     if row is None:
         raise ApiError(401, "unauthorized", "the API key is not valid", headers={"WWW-Authenticate": "Bearer"})
     request.state.key_id = row.id

@@ -8,6 +8,7 @@ import time
 import uuid
 
 log = logging.getLogger("irmkg.access")
+QUIET_PATHS = frozenset({"/metrics"})  # scraped every few seconds: its latency is in the metrics, not the log
 
 
 class RequestContext:
@@ -34,8 +35,18 @@ class RequestContext:
         try:
             await self.app(scope, receive, send_with_id)
         finally:
-            log.info(json.dumps({"request_id": rid, "method": scope["method"], "path": scope["path"],
-                                 "status": status[0], "ms": round((time.perf_counter() - start) * 1000, 2)}))
+            if scope["path"] not in QUIET_PATHS:
+                log.info(json.dumps({"request_id": rid, "method": scope["method"], "path": scope["path"],
+                                     "status": status[0], "ms": round((time.perf_counter() - start) * 1000, 2)}))
+
+
+async def send_problem(send, scope, status: int, code: str, detail: str, errors: list[str] | None = None) -> None:
+    """Answer with a problem+json body from ASGI middleware (outside FastAPI's exception handlers)."""
+    body = json.dumps({"type": "about:blank", "title": code.replace("_", " "), "status": status, "code": code,
+                       "detail": detail, "errors": errors or [], "request_id": scope.get("state", {}).get("request_id")}).encode()
+    await send({"type": "http.response.start", "status": status,
+                "headers": [(b"content-type", b"application/problem+json"), (b"content-length", str(len(body)).encode())]})
+    await send({"type": "http.response.body", "body": body})
 
 
 class BodyLimit:
@@ -45,13 +56,7 @@ class BodyLimit:
         self.app, self.max_bytes = app, max_bytes
 
     async def _reject(self, send, scope) -> None:
-        rid = scope.get("state", {}).get("request_id")
-        body = json.dumps({"type": "about:blank", "title": "payload too large", "status": 413, "code": "payload_too_large",
-                           "detail": f"the request body is over the {self.max_bytes} byte limit", "errors": [],
-                           "request_id": rid}).encode()
-        await send({"type": "http.response.start", "status": 413,
-                    "headers": [(b"content-type", b"application/problem+json"), (b"content-length", str(len(body)).encode())]})
-        await send({"type": "http.response.body", "body": body})
+        await send_problem(send, scope, 413, "payload_too_large", f"the request body is over the {self.max_bytes} byte limit")
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":

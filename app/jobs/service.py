@@ -31,6 +31,7 @@ from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
 from app.models.serving import Loaded, NoActiveModel
 from app.predictions.service import PredictionService, UnknownTaskInstance, check_description
+from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
 STATES = ("queued", "leased", "completed", "dead")
@@ -191,9 +192,13 @@ def _expire_leases(session, now: datetime) -> None:
     expired = (Job.state == "leased", Job.lease_expires_at < now)
     cleared = {"lease_token": None, "lease_expires_at": None}
     plain = {"synchronize_session": False}
-    session.execute(update(Job).where(*expired, Job.attempts >= Job.max_attempts).values(
+    dead = session.execute(update(Job).where(*expired, Job.attempts >= Job.max_attempts).values(
         state="dead", finished_at=now, last_error=literal("lease expired ") + cast(Job.attempts, String) + literal(" times"),
-        **cleared).execution_options(**plain))
+        **cleared).returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.attempts, Job.last_error)
+        .execution_options(**plain)).all()
+    for job_id, task_instance, method, tag, attempts, last_error in dead:
+        emit(session, "job.dead", {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag,
+                                   "attempts": attempts, "last_error": last_error}, now=now)
     session.execute(update(Job).where(*expired).values(
         state="queued", last_error=literal("lease expired on attempt ") + cast(Job.attempts, String) + literal("; requeued"),
         **cleared).execution_options(**plain))
@@ -263,7 +268,21 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
         session.add(outcome)
         job.outcome = outcome
         job.state, job.finished_at, job.lease_token, job.lease_expires_at = "completed", now, None, None
+        session.flush()
+        emit(session, "job.completed", completed_event(job, outcome), now=now)
     return outcome, True
+
+
+def completed_event(job: Job, outcome: Outcome) -> dict:
+    """The `data` of a job.completed webhook: the job, what it executed and what happened."""
+    p = job.parameters
+    return {"job_id": job.id, "task_instance": job.task_instance, "task_category": job.task_category,
+            "object_instance": job.object_instance, "object_class": job.object_class, "method": job.method,
+            "model_version": job.model_version, "tag": job.tag,
+            "parameters": {k: p.get(k) for k in ("gripper", "force", "setpoint", "component")},
+            "outcome": {"id": outcome.id, "success": outcome.success, "failure_reason": outcome.failure_reason,
+                        "message": outcome.message, "attempt": outcome.attempt, "worker": outcome.worker,
+                        "evidence": outcome.evidence}}
 
 
 # ------------------------------------------------------------------------------------------ reading

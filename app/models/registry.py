@@ -12,6 +12,7 @@ from app.db.models import ModelVersion, ServiceState, utcnow
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kge.state import ModelState
+from app.webhooks.outbox import emit
 
 
 class ModelNotFound(IrmkgError):
@@ -49,10 +50,13 @@ def save_version(
 
 def _set_active(session, version: int) -> None:
     state = session.get(ServiceState, 1)
+    previous = state.active_version if state is not None else None
     if state is None:
         session.add(ServiceState(id=1, active_version=version, activated_at=utcnow()))
     else:
         state.active_version, state.activated_at = version, utcnow()
+    emit(session, "model.activated", {"version": version, "previous_version": previous,
+                                      "session_id": session.get(ModelVersion, version).session_id})
 
 
 def activate(db: Database, version: int) -> ModelVersion:

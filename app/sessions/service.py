@@ -17,6 +17,7 @@ from app.kg import repository as repo
 from app.kg.schema import GraphSchema
 from app.kg.service import validate_triples, write_batch
 from app.kg.triples_io import SourcedTriple
+from app.webhooks.outbox import emit
 
 
 class UploadConflict(IrmkgError):
@@ -51,6 +52,7 @@ def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple
         ls.triple_count = write_batch(session, batch, ls)
         if ls.triple_count == 0 and not replaced:
             ls.status, ls.note, ls.progress, ls.finished_at = "succeeded", (note + " (nothing new: no training)").strip(), 1.0, utcnow()
+            emit(session, "session.succeeded", finished_event(ls.id, "succeeded", None, None, None))
         session.flush()
         session.expunge(ls)
         return ls
@@ -123,6 +125,13 @@ def finish(db: Database, session_id: int, *, status: str, metrics: dict | None =
     values = {k: v for k, v in values.items() if v is not None or k in ("error",)}
     with db.write() as session:
         session.execute(update(LearningSession).where(LearningSession.id == session_id).values(**values))
+        if status in ("succeeded", "failed"):
+            emit(session, f"session.{status}", finished_event(session_id, status, model_version, metrics, error))
+
+
+def finished_event(session_id: int, status: str, model_version: int | None, metrics: dict | None, error: str | None) -> dict:
+    """The `data` of a session.succeeded / session.failed webhook."""
+    return {"session_id": session_id, "status": status, "model_version": model_version, "metrics": metrics, "error": error}
 
 
 def requeue_stale(db: Database, *, stale_after_s: float, max_attempts: int) -> list[int]:
@@ -134,6 +143,7 @@ def requeue_stale(db: Database, *, stale_after_s: float, max_attempts: int) -> l
         for row in stale:
             if row.attempts >= max_attempts:
                 row.status, row.error, row.finished_at = "failed", f"trainer died {row.attempts} times", utcnow()
+                emit(session, "session.failed", finished_event(row.id, "failed", None, None, row.error))
             else:
                 row.status, row.error = "queued", "trainer stopped; requeued"
         return [r.id for r in stale]

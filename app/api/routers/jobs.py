@@ -7,13 +7,16 @@ from datetime import datetime
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from app.api.deps import ClientKey, DbDep, MaybeModelDep, SchemaDep, WorkerKey
+from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError, Problem, problem_of
 from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
 from app.db.models import Job, Outcome
 from app.jobs import service
+from app.jobs.export import COLUMNS, outcome_csv
 from app.jobs.service import as_utc
 from app.kg.semantics import Parameters
 
@@ -181,7 +184,8 @@ def job_out(row: Job) -> JobOut:
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
 
 
-@router.post("", status_code=201, response_model=JobOut, summary="Submit a simulation job")
+@router.post("", status_code=201, response_model=JobOut, summary="Submit a simulation job",
+             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def submit(body: JobIn, request: Request, response: Response, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep,
            _: ClientKey):
     """Queue a task on an object for a simulation worker. Name a known `task_instance` (its object comes
@@ -224,7 +228,8 @@ class JobBatchOut(BaseModel):
     failed: int
 
 
-@router.post(":batch", response_model=JobBatchOut, summary="Submit many simulation jobs")
+@router.post(":batch", response_model=JobBatchOut, summary="Submit many simulation jobs",
+             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep, _: ClientKey):
     """Up to 500 jobs in one call, e.g. a whole evaluation suite for one method. Each item is accepted or
     fails on its own (`ok`, and `error` with the problem a single submission would get); the accepted
@@ -364,6 +369,20 @@ def list_outcomes(db: DbDep, _: ClientKey, filters: OutcomeFilterDep, offset: An
     class, success, failure reason, tag and time (`since` ≤ recorded < `until`); paginated."""
     rows, total = service.list_outcomes(db, filters, offset=offset, limit=limit)
     return OutcomePage(items=[outcome_out(r) for r in rows], total=total)
+
+
+@outcomes_router.get("/export", summary="Export outcomes as CSV", response_class=StreamingResponse,
+                     responses={200: {"content": {"text/csv": {"example": ",".join(COLUMNS[:6]) + ",…\r\n"}},
+                                      "description": "RFC 4180 CSV with a header row"}})
+def export_outcomes(db: DbDep, _: ClientKey, filters: OutcomeFilterDep,
+                    format: Annotated[Literal["csv"], Query(description="Only csv for now.")] = "csv"):
+    """The whole outcome history that passes the filters (the same as for listing), oldest first, streamed
+    as CSV: a header row, one row per outcome with the job's task, parameters (the force setpoint in the
+    column of its unit: `setpoint_N`, `setpoint_MPa` or `setpoint_Nm`) and the measured evidence with
+    units in the column names (`lift_height_m`, `tilt_deg`, `peak_force_N`, `sim_time_s`, …), and the
+    full evidence as JSON. Text that a spreadsheet would evaluate as a formula is prefixed with `'`."""
+    return StreamingResponse(outcome_csv(db, filters), media_type="text/csv; charset=utf-8",
+                             headers={"Content-Disposition": 'attachment; filename="outcomes.csv"'})
 
 
 class Tally(BaseModel):

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ClientKey, DbDep, ModelDep, SchemaDep
+from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
+from app.api.metrics import count_prediction
 from app.api.problems import ApiError
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
@@ -164,8 +166,11 @@ async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: 
     and material). Objects and classes the model has never seen are folded in at query time (`unseen`);
     `evidence` lists the most similar known task instances and their parameters."""
     if body.task_instance is not None and body.task_instance in loaded.state.graph.entity_id:
-        return predict_one(request, db, schema, loaded, body)  # ~1 ms of tensor work: cheaper than a thread hop
-    return await run_in_threadpool(predict_one, request, db, schema, loaded, body)  # fold-in: tens of ms
+        answer = predict_one(request, db, schema, loaded, body)  # ~1 ms of tensor work: cheaper than a thread hop
+    else:
+        answer = await run_in_threadpool(predict_one, request, db, schema, loaded, body)  # fold-in: tens of ms
+    count_prediction(request, "folded_in" if answer.unseen.folded_in else "known")
+    return answer
 
 
 class BatchRequest(BaseModel):
@@ -185,7 +190,8 @@ class BatchResponse(BaseModel):
     items: list[BatchItem]
 
 
-@router.post("/predictions:batch", response_model=BatchResponse, summary="Predict for many tasks at once")
+@router.post("/predictions:batch", response_model=BatchResponse, summary="Predict for many tasks at once",
+             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def predict_batch(body: BatchRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
     """Up to 500 prediction requests in one call, all answered by the same model version. Each item is
     answered or fails on its own (`ok`, `error` with the same codes as single predictions)."""
@@ -198,6 +204,7 @@ def predict_batch(body: BatchRequest, request: Request, db: DbDep, schema: Schem
             out.append(BatchItem(index=i, ok=True, prediction=predict_one(request, db, schema, loaded, item)))
         except IrmkgError as exc:
             out.append(BatchItem(index=i, ok=False, error={"code": exc.code, "detail": exc.message, "errors": exc.details}))
+    count_prediction(request, "batch", sum(item.ok for item in out))
     return BatchResponse(model_version=loaded.version, items=out)
 
 

@@ -6,11 +6,12 @@ import json
 from datetime import datetime
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import AdminKey, DbDep, SchemaDep
+from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError
 from app.db.models import LearningSession
 from app.kg.triples_io import SourcedTriple, parse_triples
@@ -85,7 +86,7 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {
 
 
 @router.post("", status_code=202, response_model=SessionOut, summary="Upload triples and start a learning session",
-             openapi_extra=UPLOAD_BODY)
+             openapi_extra=UPLOAD_BODY, dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
                  replace: Annotated[bool, Query(description="For TSV/CSV bodies: replace contradicted parameter triples.")] = False,
                  note: Annotated[str, Query(max_length=2000)] = ""):

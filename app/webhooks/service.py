@@ -1,0 +1,205 @@
+"""Webhook subscriptions and deliveries: register, list, delete; claim due deliveries and record each
+attempt (the delivery log) with exponential backoff between attempts.
+
+A claim is atomic (SQLite: one UPDATE … RETURNING in an immediate transaction; PostgreSQL: FOR UPDATE
+SKIP LOCKED) and leases the delivery under a token, so two API processes never send the same attempt; a
+process that dies mid-attempt loses nothing: the lease expires and the next claim is the next attempt."""
+
+from __future__ import annotations
+
+import ipaddress
+import secrets
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from urllib.parse import urlsplit
+
+from sqlalchemy import and_, func, or_, select, update
+
+from app.db.engine import Database
+from app.db.models import WebhookAttempt, WebhookDelivery, WebhookEvent, WebhookSubscription, utcnow
+from app.errors import IrmkgError
+from app.jobs.service import as_utc
+from app.webhooks import signing
+from app.webhooks.outbox import EVENTS, body_of
+
+
+class WebhookNotFound(IrmkgError):
+    code = "webhook_not_found"
+
+
+class InvalidWebhook(IrmkgError):
+    code = "invalid_webhook"
+
+
+def _now(now: datetime | None) -> datetime:
+    return utcnow() if now is None else as_utc(now)
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_url(url: str, *, allow_http: bool) -> None:
+    parts = urlsplit(url)
+    if parts.scheme not in ("https", "http") or not parts.hostname:
+        raise InvalidWebhook("the webhook URL must be an absolute https:// URL", details=[f"url: {url!r}"])
+    if parts.scheme == "http" and not (allow_http or _loopback(parts.hostname)):
+        raise InvalidWebhook("plain http:// is accepted only for loopback receivers (or with IRMKG_WEBHOOK_ALLOW_HTTP)",
+                             details=[f"url: {url!r}"])
+
+
+def create(db: Database, url: str, events: Sequence[str], description: str = "", *, allow_http: bool = False) -> WebhookSubscription:
+    """Register a receiver; the returned row carries the signing secret (shown to the caller once)."""
+    check_url(url, allow_http=allow_http)
+    unknown = [e for e in events if e not in EVENTS]
+    if unknown or not events:
+        raise InvalidWebhook("unknown or no event types", details=[f"events: {e!r} is not one of {', '.join(EVENTS)}"
+                                                                   for e in unknown] or ["events: give at least one"])
+    row = WebhookSubscription(url=url, events=list(dict.fromkeys(events)), description=description,
+                              secret=signing.new_secret(), created_at=utcnow())
+    with db.write() as session:
+        session.add(row)
+    return row
+
+
+def get(db: Database, subscription_id: int) -> WebhookSubscription:
+    with db.read() as session:
+        row = session.get(WebhookSubscription, subscription_id)
+        if row is None or row.deleted_at is not None:
+            raise WebhookNotFound(f"webhook {subscription_id} does not exist")
+        return row
+
+
+def list_all(db: Database, *, offset: int = 0, limit: int = 50) -> tuple[list[WebhookSubscription], int]:
+    live = WebhookSubscription.deleted_at.is_(None)
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(WebhookSubscription).where(live)) or 0
+        rows = session.scalars(select(WebhookSubscription).where(live).order_by(WebhookSubscription.id.desc())
+                               .offset(offset).limit(limit)).all()
+        return list(rows), total
+
+
+def delete(db: Database, subscription_id: int) -> None:
+    """Stop sending to it: deliveries not yet made are cancelled; its delivery log stays readable."""
+    now = utcnow()
+    with db.write() as session:
+        row = session.get(WebhookSubscription, subscription_id)
+        if row is None or row.deleted_at is not None:
+            raise WebhookNotFound(f"webhook {subscription_id} does not exist")
+        row.deleted_at = now
+        session.execute(update(WebhookDelivery).where(WebhookDelivery.subscription_id == subscription_id,
+                                                      WebhookDelivery.state.in_(("pending", "sending")))
+                        .values(state="cancelled", finished_at=now, claim_token=None, next_attempt_at=None)
+                        .execution_options(synchronize_session=False))
+
+
+def deliveries(db: Database, subscription_id: int, *, state: str | None = None, offset: int = 0,
+               limit: int = 50) -> tuple[list[WebhookDelivery], int]:
+    """A subscription's deliveries newest first, each with its attempts."""
+    get(db, subscription_id)
+    where = [WebhookDelivery.subscription_id == subscription_id] + ([WebhookDelivery.state == state] if state else [])
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(WebhookDelivery).where(*where)) or 0
+        rows = session.scalars(select(WebhookDelivery).where(*where).order_by(WebhookDelivery.id.desc())
+                               .offset(offset).limit(limit)).all()
+        return list(rows), total
+
+
+# ------------------------------------------------------------------------------------------ dispatching
+
+@dataclass(frozen=True)
+class Claimed:
+    """One attempt to make: where, with which secret, what to send."""
+
+    delivery_id: int
+    token: str
+    attempt: int
+    url: str
+    secret: str
+    msg_id: str
+    event_type: str
+    body: bytes
+
+
+def _due(now: datetime, max_attempts: int):
+    return or_(and_(WebhookDelivery.state == "pending", WebhookDelivery.next_attempt_at <= now),
+               and_(WebhookDelivery.state == "sending", WebhookDelivery.lease_expires_at < now,
+                    WebhookDelivery.attempts < max_attempts))
+
+
+def any_due(db: Database, *, max_attempts: int, now: datetime | None = None) -> bool:
+    """A cheap read, so an idle dispatcher does not take the write lock every poll."""
+    now = _now(now)
+    with db.read() as session:
+        return session.scalar(select(WebhookDelivery.id).where(_due(now, max_attempts)).limit(1)) is not None
+
+
+def claim_due(db: Database, *, limit: int, lease_s: float, max_attempts: int, now: datetime | None = None) -> list[Claimed]:
+    """Lease up to `limit` due deliveries (oldest due first) for one attempt each."""
+    now = _now(now)
+    token = secrets.token_urlsafe(24)
+    values = {"state": "sending", "claim_token": token, "lease_expires_at": now + timedelta(seconds=lease_s),
+              "attempts": WebhookDelivery.attempts + 1}
+    plain = {"synchronize_session": False}
+    due = select(WebhookDelivery.id).where(_due(now, max_attempts)).order_by(WebhookDelivery.next_attempt_at,
+                                                                              WebhookDelivery.id).limit(limit)
+    with db.write() as session:
+        # An attempt whose process died after the last allowed attempt was claimed: give up on it.
+        session.execute(update(WebhookDelivery).where(
+            WebhookDelivery.state == "sending", WebhookDelivery.lease_expires_at < now,
+            WebhookDelivery.attempts >= max_attempts).values(
+            state="failed", finished_at=now, claim_token=None, last_error="the last attempt's sender stopped").execution_options(**plain))
+        if db.engine.dialect.name == "sqlite":
+            ids = session.execute(update(WebhookDelivery).where(WebhookDelivery.id.in_(due))
+                                  .values(**values).returning(WebhookDelivery.id).execution_options(**plain)).scalars().all()
+        else:
+            ids = session.scalars(due.with_for_update(skip_locked=True)).all()
+            if ids:
+                session.execute(update(WebhookDelivery).where(WebhookDelivery.id.in_(ids)).values(**values)
+                                .execution_options(**plain))
+        if not ids:
+            return []
+        rows = session.execute(
+            select(WebhookDelivery.id, WebhookDelivery.attempts, WebhookSubscription.url, WebhookSubscription.secret,
+                   WebhookEvent).join(WebhookSubscription, WebhookDelivery.subscription_id == WebhookSubscription.id)
+            .join(WebhookEvent, WebhookDelivery.event_id == WebhookEvent.id).where(WebhookDelivery.id.in_(ids))
+            .order_by(WebhookDelivery.id)).all()
+    return [Claimed(r[0], token, r[1], r[2], r[3], r[4].msg_id, r[4].type, body_of(r[4])) for r in rows]
+
+
+def backoff_s(attempt: int, schedule: Sequence[float]) -> float:
+    """The wait after failed attempt number `attempt` (1 = the first): the schedule's entry, the last repeating."""
+    return float(schedule[min(attempt, len(schedule)) - 1]) if schedule else 0.0
+
+
+def record_attempt(db: Database, claimed: Claimed, *, status_code: int | None, error: str | None, started_at: datetime,
+                   finished_at: datetime, schedule: Sequence[float], max_attempts: int) -> WebhookAttempt:
+    """Log the attempt; the delivery succeeds (2xx), waits for its next attempt, or fails after the last.
+    A sender whose lease was taken over meanwhile only logs (its delivery belongs to the new claimer)."""
+    ok = status_code is not None and 200 <= status_code < 300
+    retry_at = None if ok or claimed.attempt >= max_attempts else \
+        as_utc(finished_at) + timedelta(seconds=backoff_s(claimed.attempt, schedule))
+    attempt = WebhookAttempt(delivery_id=claimed.delivery_id, attempt=claimed.attempt, status_code=status_code,
+                             error=error, started_at=started_at, finished_at=finished_at, next_attempt_at=retry_at)
+    state = "succeeded" if ok else ("pending" if retry_at else "failed")
+    with db.write() as session:
+        session.add(attempt)
+        session.execute(update(WebhookDelivery).where(WebhookDelivery.id == claimed.delivery_id,
+                                                      WebhookDelivery.claim_token == claimed.token,
+                                                      WebhookDelivery.state == "sending").values(
+            state=state, claim_token=None, lease_expires_at=None, next_attempt_at=retry_at, last_status_code=status_code,
+            last_error=error, finished_at=None if retry_at else finished_at).execution_options(synchronize_session=False))
+    return attempt
+
+
+def counts(db: Database) -> dict[str, int]:
+    """Deliveries in each state (for /metrics)."""
+    with db.read() as session:
+        found = dict(session.execute(select(WebhookDelivery.state, func.count()).group_by(WebhookDelivery.state)).all())
+    return {s: found.get(s, 0) for s in ("pending", "sending", "succeeded", "failed", "cancelled")}

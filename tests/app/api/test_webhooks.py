@@ -1,0 +1,120 @@
+"""Webhooks through the HTTP API with the dispatcher thread of the running app and a real receiver on
+loopback: signed deliveries, a retry after a failed attempt, the delivery log, giving up, registration
+rules and roles."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.webhooks import signing
+from tests.webhook_receiver import Receiver
+
+JOB = {"task_instance": "Grasp_Cross_Saw", "method": "explicit",
+       "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Saw_Handle"}}
+
+
+@pytest.fixture
+def fast_retries(monkeypatch):
+    monkeypatch.setenv("IRMKG_WEBHOOK_POLL_S", "0.05")
+    monkeypatch.setenv("IRMKG_WEBHOOK_RETRY_SCHEDULE_S", "[0.2, 0.4]")
+    monkeypatch.setenv("IRMKG_WEBHOOK_MAX_ATTEMPTS", "3")
+
+
+@pytest.fixture
+def hooks(fast_retries, api):
+    return api
+
+
+def register(api, url: str, events: list[str]) -> dict:
+    r = api.post("/v1/webhooks", json={"url": url, "events": events, "description": "test receiver"},
+                 headers=api.key("admin"))
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
+def complete_a_job(api, success: bool = True) -> int:
+    job_id = api.post("/v1/jobs", json=JOB, headers=api.key("client")).json()["id"]
+    lease = api.post("/v1/jobs/claim", json={"worker": "w"}, headers=api.key("worker")).json()
+    assert lease["job"]["id"] == job_id
+    r = api.post(f"/v1/jobs/{job_id}/outcome", headers=api.key("worker"), json={
+        "lease_token": lease["lease_token"], "success": success, "message": "held", "evidence": {"lift_height_m": 0.12}})
+    assert r.status_code == 201
+    return job_id
+
+
+def deliveries(api, webhook_id: int) -> dict:
+    return api.get(f"/v1/webhooks/{webhook_id}/deliveries", headers=api.key("admin")).json()
+
+
+def wait_delivery_state(api, webhook_id: int, state: str, receiver: Receiver) -> dict:
+    receiver.wait_for(lambda _: deliveries(api, webhook_id)["items"][:1] and
+                      deliveries(api, webhook_id)["items"][0]["state"] == state)
+    return deliveries(api, webhook_id)["items"][0]
+
+
+def test_a_completed_job_is_signed_and_a_failed_attempt_is_retried_and_logged(hooks):
+    with Receiver(statuses=[500]) as receiver:
+        hook = register(hooks, receiver.url, ["job.completed"])
+        assert hook["secret"].startswith("whsec_") and hook["events"] == ["job.completed"]
+        receiver.secret = hook["secret"]
+        job_id = complete_a_job(hooks)
+        got = receiver.wait_for(lambda r: len(r) >= 2)
+        delivery = wait_delivery_state(hooks, hook["id"], "succeeded", receiver)
+    first, second = got[:2]
+    assert first["invalid"] is None and second["invalid"] is None  # both verify with the secret
+    assert (first["status"], second["status"]) == (500, 200)
+    assert first["headers"]["webhook-id"] == second["headers"]["webhook-id"] == delivery["event_id"]
+    assert first["body"] == second["body"]
+    event = second["event"]
+    assert event["type"] == "job.completed" and event["timestamp"].endswith("Z")
+    assert event["data"]["job_id"] == job_id and event["data"]["outcome"]["success"] is True
+    assert event["data"]["outcome"]["evidence"] == {"lift_height_m": 0.12}
+    with pytest.raises(signing.InvalidSignature):  # the secret matters
+        signing.verify(signing.new_secret(), second["headers"], second["body"])
+    assert delivery["event_type"] == "job.completed" and delivery["attempts"] == 2 and delivery["next_attempt_at"] is None
+    one, two = delivery["log"]
+    assert (one["attempt"], one["status_code"], two["attempt"], two["status_code"]) == (1, 500, 2, 200)
+    assert "500" in one["error"] and one["next_attempt_at"] is not None and two["error"] is None
+    assert delivery["last_status_code"] == 200 and delivery["finished_at"] is not None
+
+
+def test_a_receiver_that_keeps_failing_is_given_up_after_the_last_attempt(hooks):
+    with Receiver(statuses=[503, 503, 503, 503]) as receiver:
+        hook = register(hooks, receiver.url, ["job.completed"])
+        complete_a_job(hooks, success=False)
+        delivery = wait_delivery_state(hooks, hook["id"], "failed", receiver)
+    assert delivery["attempts"] == 3 and [a["status_code"] for a in delivery["log"]] == [503, 503, 503]
+    assert delivery["log"][-1]["next_attempt_at"] is None and len(receiver.received) == 3
+
+
+def test_activating_a_model_notifies_its_subscribers_only(hooks):
+    with Receiver() as models, Receiver() as jobs_only:
+        models.secret = register(hooks, models.url, ["model.activated"])["secret"]
+        register(hooks, jobs_only.url, ["job.dead"])
+        assert hooks.post("/v1/models/1/activate", headers=hooks.key("admin")).status_code == 200
+        [got] = models.wait_for(lambda r: len(r) == 1)
+    assert got["invalid"] is None and got["event"]["type"] == "model.activated"
+    assert got["event"]["data"] == {"version": 1, "previous_version": 1, "session_id": None}
+    assert jobs_only.received == []
+
+
+def test_registration_rules_listing_and_deletion(hooks):
+    admin = hooks.key("admin")
+    for body, code in [({"url": "http://mes.example.com/hooks", "events": ["job.completed"]}, "invalid_webhook"),
+                       ({"url": "ftp://mes.example.com/hooks", "events": ["job.completed"]}, "invalid_webhook"),
+                       ({"url": "https://mes.example.com/hooks", "events": ["job.exploded"]}, "invalid_request"),
+                       ({"url": "https://mes.example.com/hooks", "events": []}, "invalid_request")]:
+        r = hooks.post("/v1/webhooks", json=body, headers=admin)
+        assert r.status_code == 422 and r.json()["code"] == code, (body, r.text)
+    assert hooks.post("/v1/webhooks", json={"url": "https://mes.example.com/h", "events": ["job.dead"]},
+                      headers=hooks.key("client")).status_code == 403
+    created = register(hooks, "https://mes.example.com/hooks", ["job.dead", "session.failed"])
+    listed = hooks.get("/v1/webhooks", headers=admin).json()
+    assert listed["total"] == 1 and "secret" not in listed["items"][0]
+    assert hooks.get(f"/v1/webhooks/{created['id']}", headers=admin).json()["url"] == "https://mes.example.com/hooks"
+    assert hooks.delete(f"/v1/webhooks/{created['id']}", headers=admin).status_code == 204
+    for path in (f"/v1/webhooks/{created['id']}", f"/v1/webhooks/{created['id']}/deliveries"):
+        r = hooks.get(path, headers=admin)
+        assert r.status_code == 404 and r.json()["code"] == "webhook_not_found"
+    assert hooks.delete(f"/v1/webhooks/{created['id']}", headers=admin).status_code == 404
+    assert hooks.get("/v1/webhooks", headers=admin).json()["total"] == 0
