@@ -165,3 +165,20 @@ def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0
     result = run_http(concurrency=concurrency, seconds=seconds)
     _measures(f"HTTP on loopback, {concurrency} concurrent clients", result)
     _write(result, json_path)
+
+
+@bench_cli.command("load")
+def load(json_path: JsonOpt = None, clients: int = 200, seconds: float = 60.0) -> None:
+    """CLIENTS concurrent clients on loopback mixing predictions, job submissions and reads for SECONDS,
+    idle and then while a learning session trains and two sim workers run; throughput, errors, p50/p99."""
+    from app.bench.load import run_load
+
+    result = run_load(clients=clients, seconds=seconds, progress=lambda m: err.print(m))
+    for phase in ("idle", "busy"):
+        p = result[phase]
+        typer.echo(f"{phase}: {p['rps']} req/s, {p['errors']} errors, p50 {p['p50_ms']} ms, p99 {p['p99_ms']} ms")
+        for kind, k in p["kinds"].items():
+            typer.echo(f"  {kind:<15} {k['rps']:>7} req/s  errors {k['errors']:>4}  p50 {k['p50_ms']:>8} ms  p99 {k['p99_ms']:>8} ms")
+    typer.echo(f"learning session after the busy phase: {result['session_status_after']} "
+               f"(progress {result['session_progress_after']:.2f}); jobs executed: {result['jobs_executed_during_busy_phase']}")
+    _write(result, json_path)

@@ -57,51 +57,73 @@ async def _load(url: str, headers: dict, make_request, *, concurrency: int, seco
             "p50_ms": statistics.median(latencies), "p99_ms": percentile(latencies, 99)}
 
 
-def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None = None) -> dict:
-    """Start `irmkg serve --no-trainer` on a free loopback port, measure, stop it."""
-    env = {**os.environ, **(env or {})}
-    port = _free_port()
-    url = f"http://127.0.0.1:{port}"
-    log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: an undrained pipe would block the server's logging
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--port", str(port)], env=env,
-                            stdout=log, stderr=subprocess.STDOUT, text=True)
-    try:
+class Server:
+    """`irmkg serve` on a free loopback port for the duration of a `with` block."""
+
+    def __init__(self, *args: str, env: dict | None = None) -> None:
+        self.env = {**os.environ, **(env or {})}
+        self.port = _free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.args = args
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> Server:
+        self.log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: an undrained pipe would block logging
+        proc = self.spawn("app.cli", "serve", *self.args, "--port", str(self.port))
         deadline = time.monotonic() + 600
         while time.monotonic() < deadline:
             try:
-                if httpx.get(url + "/readyz", timeout=2).status_code == 200:
-                    break
+                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
+                    return self
             except httpx.HTTPError:
                 pass
             if proc.poll() is not None:
-                log.seek(0)
-                raise RuntimeError("the server exited:\n" + log.read()[-3000:])
+                self.log.seek(0)
+                raise RuntimeError("the server exited:\n" + self.log.read()[-3000:])
             time.sleep(0.3)
-        key = subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "--role", "client", "--name", "bench http"],
-                             env=env, capture_output=True, text=True, check=True).stdout.strip()
-        headers = {"Authorization": f"Bearer {key}"}
+        raise RuntimeError("the server did not become ready in 600 s")
+
+    def spawn(self, module: str, *args: str, env: dict | None = None) -> subprocess.Popen:
+        proc = subprocess.Popen([sys.executable, "-m", module, *args], env={**self.env, **(env or {})},
+                                stdout=self.log, stderr=subprocess.STDOUT, text=True)
+        self.procs.append(proc)
+        return proc
+
+    def key(self, role: str, name: str) -> str:
+        return subprocess.run([sys.executable, "-m", "app.cli", "keys", "create", "--role", role, "--name", name],
+                              env=self.env, capture_output=True, text=True, check=True).stdout.strip()
+
+    def __exit__(self, *exc) -> None:
+        for p in reversed(self.procs):
+            p.terminate()
+        for p in self.procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        self.log.close()
+
+
+def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None = None) -> dict:
+    """Start `irmkg serve --no-trainer --no-worker` on a free loopback port, measure, stop it."""
+    with Server("--no-trainer", "--no-worker", env=env) as server:
+        url = server.url
+        headers = {"Authorization": f"Bearer {server.key('client', 'bench http')}"}
         tasks = [t["head"] for t in httpx.get(url + "/v1/triples", params={"relation": "Which_Gripper", "limit": 1000},
                                                headers=headers).json()["items"]]
         baseline = asyncio.run(_load(url, headers, lambda rng: ("GET", "/healthz", None), concurrency=concurrency, seconds=seconds))
         known = asyncio.run(_load(url, headers, lambda rng: ("POST", "/v1/predictions", {"task_instance": rng.choice(tasks)}),
                                   concurrency=concurrency, seconds=seconds))
-
-        def unseen(rng):
-            task, cls, comps = rng.choice(UNSEEN)
-            name = f"Bench_{cls}_{rng.randrange(10**9)}"
-            return "POST", "/v1/predictions", {"task": task, "object": {"class": cls, "name": name, "components": [
-                {"category": c, "material": m} for c, m in comps]}}
-
-        foldin = asyncio.run(_load(url, headers, unseen, concurrency=concurrency, seconds=seconds))
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+        foldin = asyncio.run(_load(url, headers, unseen_request, concurrency=concurrency, seconds=seconds))
     return {"predict_rps": known["rps"], "baseline_rps": baseline["rps"], "ratio": known["rps"] / baseline["rps"],
             "p50_ms": known["p50_ms"], "p99_ms": known["p99_ms"], "foldin_rps": foldin["rps"],
             "foldin_p50_ms": foldin["p50_ms"], "foldin_p99_ms": foldin["p99_ms"], "baseline_p50_ms": baseline["p50_ms"],
             "baseline_p99_ms": baseline["p99_ms"], "errors": baseline["errors"] + known["errors"] + foldin["errors"],
             "concurrency": concurrency, "seconds_per_phase": seconds}
+
+
+def unseen_request(rng: random.Random) -> tuple[str, str, dict]:
+    task, cls, comps = rng.choice(UNSEEN)
+    name = f"Bench_{cls}_{rng.randrange(10**9)}"
+    return "POST", "/v1/predictions", {"task": task, "object": {"class": cls, "name": name, "components": [
+        {"category": c, "material": m} for c, m in comps]}}
