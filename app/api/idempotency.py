@@ -73,24 +73,31 @@ class Idempotency:
                 return {"type": "http.request", "body": body, "more_body": False}
             return await receive()
 
-        status, kept, chunks, done = [500], [], [], [False]
+        start, chunks, stored = [None], [], [False]
 
-        async def capture(message):
+        async def store_then_send(message):
+            # The answer is held back until it is stored: a caller that got it and retries must get the replay.
             if message["type"] == "http.response.start":
-                status[0] = message["status"]
-                kept.extend([k.decode("latin-1"), v.decode("latin-1")] for k, v in message.get("headers", [])
-                            if k.decode("latin-1").lower() in KEPT_HEADERS)
-            elif message["type"] == "http.response.body":
-                chunks.append(message.get("body", b""))
-                done[0] = not message.get("more_body", False)
-            await send(message)
+                start[0] = message
+                return
+            if message["type"] != "http.response.body":
+                return await send(message)
+            chunks.append(message.get("body", b""))
+            if message.get("more_body", False):
+                return
+            status = start[0]["status"]
+            if status < 500:
+                kept = [[k.decode("latin-1"), v.decode("latin-1")] for k, v in start[0].get("headers", [])
+                        if k.decode("latin-1").lower() in KEPT_HEADERS]
+                await run_in_threadpool(service.complete, state.db, reservation, status, kept, b"".join(chunks))
+                stored[0] = True
+            await send(start[0])
+            await send({"type": "http.response.body", "body": b"".join(chunks)})
 
         try:
-            await self.app(scope, replay_receive, capture)
+            await self.app(scope, replay_receive, store_then_send)
         finally:
-            if done[0] and status[0] < 500:
-                await run_in_threadpool(service.complete, state.db, reservation, status[0], kept, b"".join(chunks))
-            else:  # failed or interrupted: nothing to replay, the caller may try again
+            if not stored[0]:  # failed, interrupted or 5xx: nothing to replay, the caller may try again
                 await run_in_threadpool(service.release, state.db, reservation)
 
 

@@ -1,0 +1,199 @@
+"""An example MES client for the IRMKG service: submit a work order's tasks, receive signed webhooks,
+print the results.
+
+What it does, in the order an MES integration would:
+1. starts a tiny webhook receiver (http.server on 127.0.0.1) that verifies every request's Standard
+   Webhooks signature (`app/webhooks/signing.py`: standard library only, copy it into your MES) and
+   refuses forged or stale ones with 401;
+2. registers it for `job.completed` and `job.dead` (an admin key; the answer carries the signing secret);
+3. submits the work order's tasks as one batch of jobs with an `Idempotency-Key`, and sends the same
+   request again as a network retry would: the service replays its first answer (the same job ids,
+   `Idempotent-Replayed: true`) instead of queueing the tasks twice;
+4. waits until every job's `job.completed` (or `job.dead`) event has arrived, then prints a results table
+   (gripper, force and its setpoint, component, success, failure reason, lift height) and deletes the webhook.
+
+Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and prints
+an admin key on its first start; more keys: `irmkg keys create --role admin`):
+
+    irmkg serve &
+    python examples/mes_client.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> \\
+        [--client-key <CLIENT_KEY>] [--work-order WO-4711] [--method irmkg|rule] [--task Grasp_Cross_Saw ...]
+
+Keys may also come from IRMKG_ADMIN_KEY and IRMKG_CLIENT_KEY. When the service runs elsewhere (e.g. in
+Docker), let it reach the receiver: `--listen 0.0.0.0:9000 --callback-url http://<this host>:9000/hooks`
+(a non-loopback http:// URL needs IRMKG_WEBHOOK_ALLOW_HTTP=true on the service; use https in production).
+Exit status 0 when every task ended, 1 when some did not arrive in time (--timeout, default 300 s).
+Needs httpx and the standard library."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import sys
+import threading
+import time
+import uuid
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+
+import httpx
+
+try:
+    from app.webhooks import signing
+except ImportError:  # run from a checkout without the package installed
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from app.webhooks import signing
+
+DEFAULT_TASKS = ["Grasp_Cross_Saw", "Lift_Plier_1", "Open_Biscuit_Tin_1", "Pour_Oil_Can_1"]
+# A task on an object the graph has never seen, described by its components (folded in by the model).
+NEW_MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_WO", "components": [
+    {"category": "Body", "material": "Metal", "component_class": "Stepper_Motor_Body"},
+    {"category": "Head", "material": "Metal", "component_class": "Motor_Shaft"}]}}
+
+
+class WebhookReceiver:
+    """Receives webhooks, verifies them with the subscription's secret and queues the genuine events."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.secret = ""
+        self.events: queue.Queue[dict] = queue.Queue()
+        self.rejected = 0
+        receiver = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self):  # noqa: N802 - http.server's naming
+                body = self.rfile.read(int(self.headers.get("content-length", 0)))
+                try:
+                    signing.verify(receiver.secret, dict(self.headers.items()), body)
+                except (signing.InvalidSignature, ValueError) as exc:
+                    receiver.rejected += 1
+                    print(f"  rejected a webhook: {exc}", file=sys.stderr)
+                    self.send_response(401)
+                    self.end_headers()
+                    return
+                self.send_response(204)  # acknowledge first, process after: the sender must not wait on us
+                self.end_headers()
+                receiver.events.put(json.loads(body))
+
+            def log_message(self, *args):
+                pass
+
+        self.server = ThreadingHTTPServer((host, port), Handler)
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    @property
+    def url(self) -> str:
+        host, port = self.server.server_address[:2]
+        return f"http://{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}/hooks"
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def check(r: httpx.Response, *expected: int) -> httpx.Response:
+    if r.status_code not in expected:
+        sys.exit(f"{r.request.method} {r.request.url.path} → {r.status_code}: {r.text[:500]}")
+    return r
+
+
+def submit(http: httpx.Client, items: list[dict], key: str) -> list[dict]:
+    """Submit the batch; then the same request again, as after a lost answer: replayed, not queued twice."""
+    first = check(http.post("/v1/jobs:batch", json={"items": items}, headers={"Idempotency-Key": key}), 200)
+    retry = check(http.post("/v1/jobs:batch", json={"items": items}, headers={"Idempotency-Key": key}), 200)
+    replayed = retry.headers.get("idempotent-replayed") == "true" and retry.content == first.content
+    print(f"submitted {first.json()['accepted']} job(s) with Idempotency-Key {key}; "
+          f"the retry was {'replayed' if replayed else 'NOT replayed'}")
+    for item in first.json()["items"]:
+        if not item["ok"]:
+            print(f"  task {item['index']} refused: {item['error']['code']}: {item['error']['detail']}", file=sys.stderr)
+    return [item["job"] for item in first.json()["items"] if item["ok"]]
+
+
+def wait_for_events(receiver: WebhookReceiver, http: httpx.Client, jobs: list[dict], timeout: float) -> dict[int, dict]:
+    """job id → its event data, from webhooks; jobs that had already ended (a replayed order) are read back."""
+    waiting = {j["id"] for j in jobs}
+    ended: dict[int, dict] = {}
+    for job_id in list(waiting):
+        job = check(http.get(f"/v1/jobs/{job_id}"), 200).json()
+        if job["state"] in ("completed", "dead"):
+            ended[job_id] = {"job_id": job_id, "outcome": job["outcome"], "dead": job["state"] == "dead"}
+            waiting.discard(job_id)
+    deadline = time.monotonic() + timeout
+    while waiting and time.monotonic() < deadline:
+        try:
+            event = receiver.events.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        data = event["data"]
+        if data.get("job_id") in waiting:
+            ended[data["job_id"]] = {**data, "dead": event["type"] == "job.dead"}
+            waiting.discard(data["job_id"])
+            print(f"  {event['type']}: job {data['job_id']} ({len(ended)}/{len(jobs)})")
+    return ended
+
+
+def table(jobs: list[dict], ended: dict[int, dict]) -> str:
+    head = ["job", "task instance", "method", "gripper", "force", "setpoint", "component", "result", "lift_height_m"]
+    rows = []
+    for j in jobs:
+        p, e = j["parameters"], ended.get(j["id"])
+        sp = p.get("setpoint") or {}
+        outcome = (e or {}).get("outcome") or {}
+        result = "—" if e is None else "dead" if e["dead"] else "ok" if outcome.get("success") else \
+            f"failed: {outcome.get('failure_reason')}"
+        lift = (outcome.get("evidence") or {}).get("lift_height_m")
+        rows.append([str(j["id"]), j["task_instance"], j["method"], p["gripper"], p["force"],
+                     f"{sp.get('value')} {sp.get('unit')}" if sp else "", p["component"], result,
+                     "" if lift is None else f"{lift:.3f}"])
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
+    line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
+    return "\n".join([line(head), line(["-" * w for w in widths]), *map(line, rows)])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--server", default="http://127.0.0.1:8000")
+    ap.add_argument("--admin-key", default=os.environ.get("IRMKG_ADMIN_KEY"), help="Registers the webhook.")
+    ap.add_argument("--client-key", default=os.environ.get("IRMKG_CLIENT_KEY"), help="Submits jobs (default: the admin key).")
+    ap.add_argument("--work-order", default="WO-4711")
+    ap.add_argument("--method", default="irmkg", choices=["irmkg", "rule"])
+    ap.add_argument("--task", action="append", dest="tasks", help="A task instance (repeat); default: a small work order.")
+    ap.add_argument("--idempotency-key", help="Default: the work order and a random suffix.")
+    ap.add_argument("--listen", default="127.0.0.1:0", help="host:port of the webhook receiver.")
+    ap.add_argument("--callback-url", help="The URL the service posts to (default: the receiver's own).")
+    ap.add_argument("--timeout", type=float, default=300.0)
+    args = ap.parse_args(argv)
+    if not args.admin_key:
+        ap.error("an admin key is needed (--admin-key or IRMKG_ADMIN_KEY)")
+    host, _, port = args.listen.rpartition(":")
+    receiver = WebhookReceiver(host or "127.0.0.1", int(port))
+    admin = httpx.Client(base_url=args.server, headers={"Authorization": f"Bearer {args.admin_key}"}, timeout=60)
+    client = httpx.Client(base_url=args.server, headers={"Authorization": f"Bearer {args.client_key or args.admin_key}"},
+                          timeout=60)
+    hook = check(admin.post("/v1/webhooks", json={"url": args.callback_url or receiver.url, "events": ["job.completed", "job.dead"],
+                                                  "description": f"example MES client, {args.work_order}"}), 201).json()
+    receiver.secret = hook["secret"]
+    print(f"webhook {hook['id']} → {hook['url']}")
+    try:
+        tag = args.work_order
+        items = [{"task_instance": t, "method": args.method, "tag": tag} for t in (args.tasks or DEFAULT_TASKS)]
+        if not args.tasks:
+            items.append({**NEW_MOTOR, "method": args.method, "tag": tag})
+        jobs = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
+        ended = wait_for_events(receiver, client, jobs, args.timeout)
+        print(f"\nwork order {args.work_order}: {sum(1 for e in ended.values() if (e.get('outcome') or {}).get('success'))}"
+              f"/{len(jobs)} succeeded\n")
+        print(table(jobs, ended))
+        if receiver.rejected:
+            print(f"\n{receiver.rejected} webhook(s) with a bad signature were rejected", file=sys.stderr)
+        return 0 if len(ended) == len(jobs) else 1
+    finally:
+        admin.delete(f"/v1/webhooks/{hook['id']}")
+        receiver.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""MES integration end to end through real processes on loopback: `irmkg serve` (with its local sim
+worker and its webhook dispatcher) runs a job submitted with an Idempotency-Key, and a webhook receiver
+gets a signed job.completed; the example MES client runs a work order the same way."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import pytest
+
+from app.webhooks import signing
+from tests.e2e.conftest import Service
+from tests.webhook_receiver import Receiver
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "mes_client.py"
+MOTOR_STRONG = {"task": "Lift", "method": "explicit", "object": {
+    "class": "Stepper_Motor", "name": "Stepper_Motor_NEMA23_76", "components": [
+        {"category": "Body", "material": "Metal", "component_class": "Stepper_Motor_Body"},
+        {"category": "Head", "material": "Metal", "component_class": "Motor_Shaft"}]},
+    "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Stepper_Motor_Body"}}
+
+
+@pytest.fixture(scope="module")
+def mes(tmp_path_factory):
+    """One real `irmkg serve` (local sim worker, webhook dispatcher) for this module, with an admin and a client key."""
+    service = Service(tmp_path_factory.mktemp("mes"))
+    service.env["IRMKG_WEBHOOK_POLL_S"] = "0.2"
+    service.start("serve", "--no-trainer", "--port", str(service.port))
+    try:
+        service.wait_ready()
+        admin = service.cli("keys", "create", "--role", "admin").stdout.strip()
+        client = service.cli("keys", "create", "--role", "client").stdout.strip()
+        yield service, admin, client
+    finally:
+        service.stop()
+
+
+def test_a_completed_job_reaches_the_registered_receiver_signed(mes):
+    service, admin, client = mes
+    with Receiver() as receiver, httpx.Client(base_url=service.url, timeout=60) as http:
+        hook = http.post("/v1/webhooks", json={"url": receiver.url, "events": ["job.completed"]},
+                         headers={"Authorization": f"Bearer {admin}"})
+        assert hook.status_code == 201, hook.text
+        receiver.secret = hook.json()["secret"]
+        headers = {"Authorization": f"Bearer {client}", "Idempotency-Key": "wo-1-task-1"}
+        first = http.post("/v1/jobs", json=MOTOR_STRONG, headers=headers)
+        retry = http.post("/v1/jobs", json=MOTOR_STRONG, headers=headers)
+        assert first.status_code == retry.status_code == 201 and retry.content == first.content
+        job_id = first.json()["id"]
+        [got] = receiver.wait_for(lambda r: len(r) >= 1, timeout=180)
+        assert http.delete(f"/v1/webhooks/{hook.json()['id']}", headers={"Authorization": f"Bearer {admin}"}).status_code == 204
+    assert got["invalid"] is None, got["invalid"]
+    signing.verify(receiver.secret, got["headers"], got["body"])
+    event = got["event"]
+    assert event["type"] == "job.completed" and event["data"]["job_id"] == job_id
+    assert event["data"]["outcome"]["success"] is True and event["data"]["outcome"]["evidence"]["lift_height_m"] >= 0.10
+
+
+def test_the_example_mes_client_runs_a_work_order(mes):
+    service, admin, client = mes
+    run = subprocess.run([sys.executable, str(EXAMPLE), "--server", service.url, "--admin-key", admin,
+                          "--client-key", client, "--work-order", "WO-E2E", "--method", "rule", "--timeout", "240"],
+                         capture_output=True, text=True, timeout=300, env=service.env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "the retry was replayed" in run.stdout and "work order WO-E2E:" in run.stdout
+    assert run.stdout.count("job.completed: job") == 5 and "rejected" not in run.stderr
+    with httpx.Client(base_url=service.url, timeout=60) as http:
+        jobs = http.get("/v1/jobs", params={"tag": "WO-E2E"}, headers={"Authorization": f"Bearer {client}"}).json()
+        assert jobs["total"] == 5  # the retried submission did not queue the work order twice
+        hooks = http.get("/v1/webhooks", headers={"Authorization": f"Bearer {admin}"}).json()
+        assert hooks["total"] == 0  # the client cleaned up
