@@ -6,14 +6,27 @@ BIN    := $(VENV)/bin
 # PyTorch comes first and pinned: on these machines torch==2.13.0 is a CPU build on local disk; a looser
 # requirement would pull a multi-GB CUDA build from PyPI.
 TORCH  := torch==2.13.0
+# The browser tests (tests/browser) drive Debian's Chromium through Playwright; Playwright's own browser
+# download cannot work here.
+CHROMIUM := /usr/bin/chromium
 
-.PHONY: run test bench install install-test clean
+.PHONY: run test bench install install-test chromium clean
 
 run: $(VENV)/.installed
 	$(BIN)/irmkg serve
 
-test: $(VENV)/.installed-test
+test: $(VENV)/.installed-test chromium
 	$(BIN)/python -m pytest
+
+chromium:
+	@if [ -x $(CHROMIUM) ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing Debian's chromium for the browser tests"; \
+		apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium >/dev/null; \
+	else \
+		echo "NOTE: $(CHROMIUM) is missing and this is not root: the browser tests skip (and fail under CI=true)."; \
+		echo "      Install it with: sudo apt-get install chromium"; \
+	fi
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)

@@ -15,6 +15,7 @@ from app.api.metrics import Metrics, RequestMetrics
 from app.api.middleware import BodyLimit, RequestContext
 from app.api.routers import health, jobs, keys, kg, models, predictions, sessions, webhooks
 from app.api.routers import metrics as metrics_routes
+from app.api.routers import dashboard
 from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
@@ -70,6 +71,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     problems.install(app)
     app.state.metrics = Metrics(app)
     app.include_router(health.router)
+    app.include_router(dashboard.router)  # HTML pages, not in the OpenAPI document
     if settings.metrics_enabled:
         app.include_router(metrics_routes.router)
     errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}

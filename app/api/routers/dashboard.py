@@ -1,0 +1,169 @@
+"""The dashboard: read-only HTML pages over the outcome history, learning sessions and the graph, for
+engineers and managers. Filters live in the URL query; admin actions stay in the API.
+
+Pages need a client or admin key: given once on /dashboard/login, then held as a signed session cookie
+(see app.dashboard.auth). Without one a page redirects to the login form; a worker key is refused (403)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Annotated
+from urllib.parse import parse_qs, quote, urlsplit
+
+import plotly
+from fastapi import APIRouter, Depends, Request, Response
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+from fastapi.routing import APIRoute
+
+from app.api.deps import DbDep, MaybeModelDep, SchemaDep
+from app.dashboard import auth, pages
+from app.dashboard.filters import PRESETS, DashboardFilter
+from app.dashboard.queries import filter_options
+from app.dashboard.render import STATIC, render
+
+PREFIX = "/dashboard"
+# plotly.js ships inside the plotly package: served from here, nothing is fetched from elsewhere.
+ASSETS = {"plotly.min.js": Path(plotly.__file__).with_name("package_data") / "plotly.min.js",
+          **{name: STATIC / name for name in ("dashboard.js", "dashboard.css", "favicon.svg")}}
+MEDIA = {".js": "text/javascript", ".css": "text/css", ".svg": "image/svg+xml"}
+# Plotly sets inline styles on the nodes it draws; scripts run only from files this service serves.
+CSP = ("default-src 'none'; script-src 'self'; style-src 'self' 'unsafe-inline'; img-src 'self' data:; "
+       "font-src 'self'; connect-src 'self'; form-action 'self'; frame-ancestors 'none'; base-uri 'none'")
+PAGE_HEADERS = {"Content-Security-Policy": CSP, "X-Content-Type-Options": "nosniff", "Referrer-Policy": "same-origin",
+                "X-Frame-Options": "DENY", "Cache-Control": "no-store"}
+
+
+class DashboardRoute(APIRoute):
+    """Answers a page's auth failures with HTML (a redirect to the login form, or 403) instead of
+    problem+json, and gives every dashboard response its security headers."""
+
+    def get_route_handler(self) -> Callable:
+        handler = super().get_route_handler()
+
+        async def run(request: Request) -> Response:
+            try:
+                response = await handler(request)
+            except auth.LoginRequired:
+                response = RedirectResponse(f"{PREFIX}/login?next={quote(_here(request), safe='')}", status_code=303)
+                if auth.COOKIE in request.cookies:
+                    response.delete_cookie(auth.COOKIE, path=PREFIX)
+            except auth.NotAllowed as exc:
+                response = HTMLResponse(render("login.html", error=str(exc), next=_here(request), viewer=None), 403)
+            for name, value in PAGE_HEADERS.items():
+                response.headers.setdefault(name, value)
+            return response
+
+        return run
+
+
+router = APIRouter(prefix=PREFIX, include_in_schema=False, route_class=DashboardRoute)
+
+
+def _here(request: Request) -> str:
+    return request.url.path + (f"?{request.url.query}" if request.url.query else "")
+
+
+def _safe_next(target: str | None) -> str:
+    """Only a dashboard path of this service (never another host: no open redirect)."""
+    target = target or ""
+    parts = urlsplit(target)
+    if parts.scheme or parts.netloc or not parts.path.startswith(PREFIX) or "\\" in target:
+        return PREFIX
+    return target
+
+
+def viewer(request: Request) -> auth.Viewer:
+    state = request.app.state
+    header = request.headers.get("authorization", "")
+    if header.lower().startswith("bearer "):
+        return auth.by_key(state.db, state.secret, header[7:])
+    cookie = request.cookies.get(auth.COOKIE)
+    if not cookie:
+        raise auth.LoginRequired("log in with a client or admin API key")
+    return auth.by_cookie(state.db, state.secret, cookie)
+
+
+ViewerDep = Annotated[auth.Viewer, Depends(viewer)]
+
+
+def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.Viewer, body: dict, *,
+          keep: dict | None = None) -> HTMLResponse:
+    """Render a page with the filter form; `keep`: the page's own query values, kept when filters change."""
+    now = datetime.now(UTC)
+    keep = keep or {}
+    presets = {label: f.last(span, now).query(**keep) for label, span in PRESETS.items()}
+    return HTMLResponse(render(template, f=f, options=filter_options(db), presets=presets, viewer=viewer,
+                               path=request.url.path, keep=keep, **body))
+
+
+@router.get("", response_class=HTMLResponse)
+def outcomes(request: Request, db: DbDep, schema: SchemaDep, me: ViewerDep):
+    """Success by task category × method (Table 4, live), over time, by model version; failure reasons;
+    recent jobs with their evidence."""
+    f = DashboardFilter.parse(request.query_params)
+    return _page("outcomes.html", request, db, f, me, pages.outcomes(db, schema, f))
+
+
+@router.get("/learning", response_class=HTMLResponse)
+def learning(request: Request, db: DbDep, loaded: MaybeModelDep, me: ViewerDep):
+    """Learning sessions with their loss curves and continual metrics (REM, held-out accuracy); model versions."""
+    f = DashboardFilter.parse(request.query_params)
+    return _page("learning.html", request, db, f, me, pages.learning(db, loaded, f))
+
+
+@router.get("/graph", response_class=HTMLResponse)
+def graph(request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep, me: ViewerDep, view: str = "entities"):
+    """Knowledge-graph statistics (Tables 1–2) and the embeddings in polar coordinates (Fig. 3); `view`:
+    entities (one point each) or dimensions (one point per embedding dimension, as in the paper)."""
+    f = DashboardFilter.parse(request.query_params)
+    body = pages.graph(db, schema, loaded, f, view)
+    return _page("graph.html", request, db, f, me, body, keep={"view": body["view"]})
+
+
+@router.get("/login", response_class=HTMLResponse)
+def login_form(next: str = PREFIX):
+    return HTMLResponse(render("login.html", error=None, next=_safe_next(next), viewer=None))
+
+
+def _same_origin(request: Request) -> bool:
+    origin = request.headers.get("origin")
+    return origin is None or origin == f"{request.url.scheme}://{request.url.netloc}"
+
+
+@router.post("/login", response_class=HTMLResponse)
+async def login(request: Request):
+    """Check the key from the form; a client or admin key gets a session cookie and goes on to `next`."""
+    form = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=10)
+    target = _safe_next((form.get("next") or [PREFIX])[0])
+    if not _same_origin(request):
+        return HTMLResponse(render("login.html", error="the form was sent from another site", next=target, viewer=None), 403)
+    state = request.app.state
+    try:
+        who = auth.by_key(state.db, state.secret, (form.get("api_key") or [""])[0])
+    except auth.LoginRequired as exc:
+        return HTMLResponse(render("login.html", error=str(exc), next=target, viewer=None), 401)
+    except auth.NotAllowed as exc:
+        return HTMLResponse(render("login.html", error=str(exc), next=target, viewer=None), 403)
+    response = RedirectResponse(target, status_code=303)
+    response.set_cookie(auth.COOKIE, auth.session_cookie(state.secret, who.key_id), max_age=auth.SESSION_S, path=PREFIX,
+                        httponly=True, samesite="strict", secure=request.url.scheme == "https")
+    return response
+
+
+@router.post("/logout")
+async def logout(request: Request):
+    response = RedirectResponse(f"{PREFIX}/login", status_code=303)
+    if _same_origin(request):
+        response.delete_cookie(auth.COOKIE, path=PREFIX)
+    return response
+
+
+@router.get("/static/{name}")
+def asset(name: str):
+    """plotly.js from the installed plotly package, and the dashboard's own script and styles."""
+    path = ASSETS.get(name)
+    if path is None:
+        return Response(status_code=404)
+    return FileResponse(path, media_type=MEDIA[path.suffix], headers={"Cache-Control": "public, max-age=3600"})

@@ -1,0 +1,89 @@
+"""Who may look at the dashboard: a client or admin API key, given once on the login form.
+
+The browser then holds a session cookie, never the key: `<key id>.<expiry>.<HMAC-SHA256 under the server
+secret>`, HttpOnly, SameSite=Strict, Path=/dashboard (Secure over https). Every page checks the signature,
+the expiry and that the key is still live and may read (client or admin), so revoking the key ends its
+dashboard sessions too. Scripts may send `Authorization: Bearer <key>` instead, as for the API."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import time
+from dataclasses import dataclass
+
+from sqlalchemy import select
+
+from app.auth import keys
+from app.db.engine import Database
+from app.db.models import ApiKey
+
+COOKIE = "irmkg_dashboard"
+SESSION_S = 8 * 3600  # one working shift
+ROLE = "client"  # what a key must grant to read the dashboard (admin grants client)
+_PURPOSE = b"irmkg dashboard session\x00"  # the server secret also hashes API keys: keep the two apart
+
+
+@dataclass(frozen=True)
+class Viewer:
+    key_id: int
+    role: str
+    name: str
+    prefix: str
+
+
+class LoginRequired(Exception):
+    """No credentials, or a session that expired, was forged or whose key was revoked."""
+
+
+class NotAllowed(Exception):
+    """A live key whose role may not read the dashboard (a worker key)."""
+
+    def __init__(self, role: str) -> None:
+        super().__init__(f"a {role} key cannot open the dashboard; use a client or admin key")
+        self.role = role
+
+
+def _sign(secret: bytes, payload: str) -> str:
+    return hmac.new(secret, _PURPOSE + payload.encode(), hashlib.sha256).hexdigest()
+
+
+def session_cookie(secret: bytes, key_id: int, *, now: float | None = None) -> str:
+    payload = f"{key_id}.{int((now if now is not None else time.time()) + SESSION_S)}"
+    return f"{payload}.{_sign(secret, payload)}"
+
+
+def session_key_id(secret: bytes, cookie: str, *, now: float | None = None) -> int | None:
+    """The key id of a genuine, unexpired session cookie; None otherwise."""
+    parts = cookie.split(".")
+    if len(parts) != 3 or not (parts[0].isdigit() and parts[1].isdigit()):
+        return None
+    key_id, expires, signature = parts
+    if not hmac.compare_digest(signature, _sign(secret, f"{key_id}.{expires}")):
+        return None
+    return int(key_id) if int(expires) > (now if now is not None else time.time()) else None
+
+
+def _viewer(row: ApiKey) -> Viewer:
+    if ROLE not in keys.GRANTS[row.role]:
+        raise NotAllowed(row.role)
+    return Viewer(row.id, row.role, row.name, row.prefix)
+
+
+def by_key(db: Database, secret: bytes, presented: str) -> Viewer:
+    """The viewer a presented API key stands for (the login form, or a Bearer header)."""
+    row = keys.verify(db, secret, presented.strip())
+    if row is None:
+        raise LoginRequired("the API key is not valid")
+    return _viewer(row)
+
+
+def by_cookie(db: Database, secret: bytes, cookie: str) -> Viewer:
+    key_id = session_key_id(secret, cookie)
+    if key_id is None:
+        raise LoginRequired("the dashboard session expired; log in again")
+    with db.read() as session:
+        row = session.scalars(select(ApiKey).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None))).first()
+    if row is None:
+        raise LoginRequired("the key of this session was revoked; log in again")
+    return _viewer(row)

@@ -1,0 +1,94 @@
+"""The dashboard's filters: parsed from and written back to the URL query, so a view can be shared.
+
+A value that does not parse is dropped with a note the page shows, rather than failing the whole page."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from datetime import UTC, date, datetime, timedelta
+from urllib.parse import urlencode
+
+from app.jobs.service import METHODS, OutcomeFilter, as_utc
+
+NAME = re.compile(r"^[A-Za-z0-9_\-]{1,200}$")
+FORM_TIME = "%Y-%m-%dT%H:%M"  # what <input type="datetime-local"> shows and sends
+PRESETS = {"24 h": timedelta(hours=24), "7 d": timedelta(days=7), "30 d": timedelta(days=30)}
+
+
+@dataclass(frozen=True)
+class DashboardFilter:
+    """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class."""
+
+    since: datetime | None = None
+    until: datetime | None = None
+    method: str | None = None
+    task_category: str | None = None
+    object_class: str | None = None
+    problems: tuple[str, ...] = field(default=(), compare=False)
+
+    @classmethod
+    def parse(cls, query: Mapping[str, str]) -> DashboardFilter:
+        problems: list[str] = []
+
+        def name(key: str) -> str | None:
+            value = (query.get(key) or "").strip()
+            if value and not NAME.match(value):
+                problems.append(f"{key}: {value!r} is not a name; ignored")
+                return None
+            return value or None
+
+        since, until = (_moment(query, key, problems, end=key == "until") for key in ("since", "until"))
+        if since and until and since >= until:
+            problems.append("until is not after since; the time range is ignored")
+            since = until = None
+        method = name("method")
+        if method is not None and method not in METHODS:
+            problems.append(f"method: {method!r} is not one of {', '.join(METHODS)}; ignored")
+            method = None
+        return cls(since, until, method, name("task_category"), name("object_class"), tuple(problems))
+
+    def outcomes(self, **extra) -> OutcomeFilter:
+        return OutcomeFilter(method=self.method, task_category=self.task_category, object_class=self.object_class,
+                             since=self.since, until=self.until, **extra)
+
+    def form(self) -> dict[str, str]:
+        """The values the filter form shows (and the query a link carries)."""
+        values = {"since": _form_time(self.since), "until": _form_time(self.until), "method": self.method,
+                  "task_category": self.task_category, "object_class": self.object_class}
+        return {k: v for k, v in values.items() if v}
+
+    def query(self, **changes) -> str:
+        """`?…` for a link to this view, with `changes` applied (None clears a field); '' for no filter."""
+        values = {**self.form(), **changes}
+        values = {k: v for k, v in values.items() if v}
+        return "?" + urlencode(values) if values else ""
+
+    def last(self, span: timedelta, now: datetime | None = None) -> DashboardFilter:
+        now = as_utc(now or datetime.now(UTC)).replace(second=0, microsecond=0)
+        return replace(self, since=now - span, until=None)
+
+    @property
+    def active(self) -> bool:
+        return bool(self.form())
+
+
+def _moment(query: Mapping[str, str], key: str, problems: list[str], *, end: bool) -> datetime | None:
+    """A date (`until` then means the end of that day) or an ISO 8601 time; naive times are UTC."""
+    raw = (query.get(key) or "").strip()
+    if not raw:
+        return None
+    try:
+        if len(raw) == 10:
+            day = date.fromisoformat(raw)
+            moment = datetime(day.year, day.month, day.day, tzinfo=UTC)
+            return moment + timedelta(days=1) if end else moment
+        return as_utc(datetime.fromisoformat(raw))  # Python 3.11 reads a trailing Z too
+    except ValueError:
+        problems.append(f"{key}: {raw!r} is not a date or time (YYYY-MM-DD or YYYY-MM-DDTHH:MM, UTC); ignored")
+        return None
+
+
+def _form_time(moment: datetime | None) -> str | None:
+    return as_utc(moment).strftime(FORM_TIME) if moment else None

@@ -1,0 +1,150 @@
+"""What each dashboard page shows: the numbers and figures for one filter, from the domain services and
+the dashboard's own queries. No HTTP here; the router renders these dictionaries."""
+
+from __future__ import annotations
+
+from app.dashboard import embeddings as fig3
+from app.dashboard import figures, queries
+from app.dashboard.evidence import describe
+from app.dashboard.filters import DashboardFilter
+from app.db.engine import Database
+from app.jobs import service as jobs
+from app.jobs.service import METHODS, as_utc
+from app.kg import service as kg
+from app.kg.schema import GraphSchema
+from app.models.serving import Loaded
+
+NO_VERSION = "no model"  # the x label of outcomes without a model version (methods rule and explicit)
+
+
+def _by(groups: list[dict], outer: str, inner: str) -> dict[str, dict[str, dict]]:
+    """Summary groups as {outer value: {inner value: tally}}, outer values in METHODS order first."""
+    out: dict[str, dict[str, dict]] = {}
+    for g in groups:
+        out.setdefault(str(g["key"][outer]), {})[_label(inner, g["key"][inner])] = g
+    return dict(sorted(out.items(), key=lambda kv: (METHODS.index(kv[0]) if kv[0] in METHODS else len(METHODS), kv[0])))
+
+
+def _label(field: str, value) -> str:
+    if field == "model_version":
+        return f"v{value}" if value is not None else NO_VERSION
+    return "—" if value is None else str(value)
+
+
+def task_categories(schema: GraphSchema, seen) -> list[str]:
+    """The schema's task categories in its order (the paper's Table 4 order), then any others seen."""
+    members = list(schema.entity_types["Task_Category"].members or ())
+    return members + sorted(set(seen) - set(members))
+
+
+def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
+    """Table 4 live, success over time and by model version, failure reasons, recent jobs."""
+    table4 = jobs.summary(db, ["task_category", "method"], f.outcomes())
+    per_method = jobs.summary(db, ["method"], f.outcomes())
+    by_method = _by(table4["groups"], "method", "task_category")
+    categories = [c for c in task_categories(schema, {g["key"]["task_category"] for g in table4["groups"]})
+                  if any(c in cells for cells in by_method.values())]
+    for g in per_method["groups"]:  # the paper's "Total tasks" row
+        by_method[g["key"]["method"]]["Total"] = g
+    versions = jobs.summary(db, ["model_version", "method"], f.outcomes())
+    by_version = _by(versions["groups"], "method", "model_version")
+    version_labels = sorted({label for cells in by_version.values() for label in cells},
+                            key=lambda v: (v == NO_VERSION, int(v[1:]) if v != NO_VERSION else 0))
+    failures = jobs.summary(db, ["failure_reason", "method"], f.outcomes(success=False))
+    by_reason = {m: {r: t["total"] for r, t in cells.items()} for m, cells in
+                 _by(failures["groups"], "method", "failure_reason").items()}
+    timeline, bucket = figures.over_time(queries.outcome_points(db, f))
+    recent, job_total = queries.recent_jobs(db, f)
+    return {
+        "overall": table4["overall"],
+        "methods": list(by_method),
+        "table4": [{"category": c, "cells": {m: by_method[m].get(c) for m in by_method}} for c in [*categories, "Total"]]
+        if by_method else [],
+        "figures": {
+            "table4": figures.rate_bars(by_method, [*categories, "Total"], x_title="task category"),
+            "timeline": timeline,
+            "versions": figures.rate_bars(by_version, version_labels, x_title="model version"),
+            "failures": figures.failure_reasons(by_reason),
+        },
+        "bucket": bucket,
+        "failure_total": failures["overall"]["total"],
+        "jobs": [_job(j) for j in recent],
+        "job_total": job_total,
+        "job_states": queries.job_states(db, f),
+    }
+
+
+def _job(job) -> dict:
+    p, o = job.parameters or {}, job.outcome
+    setpoint = p.get("setpoint") or {}
+    return {
+        "id": job.id, "state": job.state, "method": job.method, "task_instance": job.task_instance,
+        "task_category": job.task_category, "object_class": job.object_class, "model_version": job.model_version,
+        "created_at": as_utc(job.created_at), "gripper": p.get("gripper"), "force": p.get("force"),
+        "setpoint": f"{setpoint['value']:g} {setpoint['unit']}" if setpoint.get("value") is not None else None,
+        "component": p.get("component"), "last_error": job.last_error,
+        "outcome": None if o is None else {"success": o.success, "failure_reason": o.failure_reason,
+                                           "message": o.message, "evidence": describe(o.evidence), "worker": o.worker},
+    }
+
+
+CONTINUAL = (("rem", "REM"), ("heldout_accuracy", "held-out accuracy"),
+             ("heldout_accuracy_parent", "held-out accuracy (parent)"), ("earlier_accuracy_after", "earlier accuracy"))
+
+
+def learning(db: Database, loaded: Loaded | None, f: DashboardFilter) -> dict:
+    """Learning sessions in the time range with their loss curves and continual metrics; model versions."""
+    sessions = queries.learning_sessions(db, f)
+    versions = queries.model_versions(db)
+    curves = [(f"session {s.id} ({s.kind})", s.loss_curve) for s in reversed(sessions) if s.loss_curve]
+    first = next((v for v in versions if v["session_id"] is None), None)
+    if loaded is not None and first is not None and loaded.version == first["version"] and loaded.state.loss_curve \
+            and _in_range(f, first["created_at"]):
+        curves.insert(0, (f"initial training (v{first['version']})", [list(p) for p in loaded.state.loss_curve]))
+    return {
+        "sessions": [{"id": s.id, "kind": s.kind, "status": s.status, "note": s.note, "triples": s.triple_count,
+                      "progress": s.progress, "model_version": s.model_version, "error": s.error,
+                      "created_at": as_utc(s.created_at), "finished_at": as_utc(s.finished_at) if s.finished_at else None,
+                      "metrics": [(label, (s.metrics or {}).get(key)) for key, label in CONTINUAL],
+                      "activated": (s.metrics or {}).get("activated"),
+                      "not_activated_because": (s.metrics or {}).get("not_activated_because")} for s in sessions],
+        "versions": [{**v, "created_at": as_utc(v["created_at"]),
+                      "metrics": [(label, (v["metrics"] or {}).get(key)) for key, label in CONTINUAL]}
+                     for v in reversed(versions)],
+        "active_version": loaded.version if loaded else None,
+        "figures": {"loss": figures.loss_curves(curves)} if curves else {},
+        "continual": CONTINUAL,
+    }
+
+
+def _in_range(f: DashboardFilter, moment) -> bool:
+    moment = as_utc(moment)
+    return (f.since is None or moment >= f.since) and (f.until is None or moment < f.until)
+
+
+def graph(db: Database, schema: GraphSchema, loaded: Loaded | None, f: DashboardFilter, view: str = "entities") -> dict:
+    """Tables 1–2 (entities by type, triples by relation; what entered in the time range) and Fig. 3 in
+    one of `figures.VIEWS`."""
+    view = view if view in figures.VIEWS else figures.VIEWS[0]
+    stats = kg.graph_stats(db)
+    growth = queries.graph_growth(db, f)
+    entities = {t: stats["entities"].get(t, 0) for t in schema.entity_types}
+    triples = {r: stats["triples"].get(r, 0) for r in schema.relations}
+    pictures = fig3.hierarchies(loaded, object_class=f.object_class, task_category=f.task_category) if loaded else []
+    return {
+        "entity_rows": [{"name": t, "description": e.description, "count": entities[t],
+                         "added": growth["entities"].get(t, 0) if growth else None} for t, e in schema.entity_types.items()],
+        "relation_rows": [{"name": r, "domain": rel.domain, "range": rel.range, "parameter": rel.parameter,
+                           "count": triples[r], "added": growth["triples"].get(r, 0) if growth else None}
+                          for r, rel in schema.relations.items()],
+        "totals": {"entities": sum(entities.values()), "triples": sum(triples.values())},
+        "figures": {
+            "entities": figures.counts(entities, x_title="entity type", added=growth and growth["entities"]),
+            "triples": figures.counts(triples, x_title="relation", colour="#2a9d3a", added=growth and growth["triples"]),
+            **{f"fig3-{h.key}": figures.embeddings(h, view) for h in pictures},
+        },
+        "pictures": pictures,
+        "view": view,
+        "pairs_max": fig3.PAIRS_MAX,
+        "model_version": loaded.version if loaded else None,
+    }

@@ -1,0 +1,107 @@
+"""The dashboard's reads that the domain services do not offer: outcome points over time, recent jobs
+with their outcomes, learning sessions and graph growth in a time window, the values filters can take."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime
+
+from sqlalchemy import func, select
+
+from app.dashboard.filters import DashboardFilter
+from app.db.engine import Database
+from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, Triple
+from app.jobs.service import METHODS, as_utc
+
+TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
+
+
+@dataclass(frozen=True)
+class OutcomePoint:
+    at: datetime  # UTC
+    success: bool
+    method: str
+
+
+def outcome_points(db: Database, f: DashboardFilter) -> list[OutcomePoint]:
+    """The filtered outcomes' times, results and methods, oldest first (at most TIMELINE_MAX, the newest)."""
+    with db.read() as session:
+        rows = session.execute(select(Outcome.created_at, Outcome.success, Outcome.method).where(*f.outcomes().where())
+                               .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
+    return [OutcomePoint(as_utc(at), bool(ok), method) for at, ok, method in reversed(rows)]
+
+
+def _job_where(f: DashboardFilter) -> list:
+    where = [getattr(Job, k) == v for k, v in
+             (("method", f.method), ("task_category", f.task_category), ("object_class", f.object_class)) if v]
+    if f.since:
+        where.append(Job.created_at >= f.since)
+    if f.until:
+        where.append(Job.created_at < f.until)
+    return where
+
+
+def recent_jobs(db: Database, f: DashboardFilter, limit: int = 25) -> tuple[list[Job], int]:
+    """Jobs submitted in the window that pass the filters, newest first, with their outcomes; and how many."""
+    where = _job_where(f)
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(Job).where(*where)) or 0
+        rows = session.scalars(select(Job).where(*where).order_by(Job.id.desc()).limit(limit)).all()
+    return list(rows), total
+
+
+def job_states(db: Database, f: DashboardFilter) -> dict[str, int]:
+    with db.read() as session:
+        return dict(session.execute(select(Job.state, func.count()).where(*_job_where(f)).group_by(Job.state)).all())
+
+
+def learning_sessions(db: Database, f: DashboardFilter, limit: int = 20) -> list[LearningSession]:
+    """Learning sessions created in the window, newest first (the seed load included)."""
+    where = []
+    if f.since:
+        where.append(LearningSession.created_at >= f.since)
+    if f.until:
+        where.append(LearningSession.created_at < f.until)
+    with db.read() as session:
+        rows = session.scalars(select(LearningSession).where(*where).order_by(LearningSession.id.desc()).limit(limit)).all()
+        for row in rows:
+            session.expunge(row)
+    return list(rows)
+
+
+def model_versions(db: Database) -> list[dict]:
+    """Every model version without its artifact: version, parent, session, status, metrics, created_at."""
+    cols = (ModelVersion.version, ModelVersion.parent_version, ModelVersion.session_id, ModelVersion.status,
+            ModelVersion.metrics, ModelVersion.created_at)
+    with db.read() as session:
+        rows = session.execute(select(*cols).order_by(ModelVersion.version)).all()
+    return [dict(r._mapping) for r in rows]
+
+
+def graph_growth(db: Database, f: DashboardFilter) -> dict[str, dict[str, int]] | None:
+    """Entities by type and triples by relation that entered the graph in the window; None without one."""
+    if not (f.since or f.until):
+        return None
+
+    def window(col) -> list:
+        return [c for c in ((col >= f.since) if f.since else None, (col < f.until) if f.until else None) if c is not None]
+
+    with db.read() as session:
+        entities = dict(session.execute(select(Entity.type_name, func.count()).where(*window(Entity.created_at))
+                                        .group_by(Entity.type_name)).all())
+        triples = dict(session.execute(select(Triple.relation_name, func.count()).where(*window(Triple.created_at))
+                                       .group_by(Triple.relation_name)).all())
+    return {"entities": entities, "triples": triples}
+
+
+def filter_options(db: Database) -> dict[str, list[str]]:
+    """The values the filter form offers: methods, and the task categories and object classes that the
+    graph or the job history knows."""
+    with db.read() as session:
+        def names(type_name: str, column) -> list[str]:
+            graph = session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all()
+            history = session.scalars(select(column).distinct()).all()
+            return sorted({*graph, *history})
+
+        return {"method": list(METHODS), "task_category": names("Task_Category", Job.task_category),
+                "object_class": names("Object_Class", Job.object_class)}

@@ -1,0 +1,258 @@
+"""The dashboard through HTTP in-process (real SQLite file, the tiny trained model): who may look, what
+each page shows for the data in the database, filters from the URL, escaping, local assets only."""
+
+from __future__ import annotations
+
+import json
+import re
+from datetime import UTC, datetime, timedelta
+from html import unescape
+from pathlib import Path
+
+import plotly
+import pytest
+
+from app.auth import keys
+from app.dashboard import auth
+from app.db.models import LearningSession
+from app.kg.service import graph_stats
+
+XSS = "</script><script>alert(1)</script>"
+PAGES = ("/dashboard", "/dashboard/learning", "/dashboard/graph")
+SAW_RULE = {"task_instance": "Grasp_Cross_Saw", "method": "rule"}
+PLIER_EXPLICIT = {"task_instance": "Lift_Plier_1", "method": "explicit",
+                  "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Plier_Handle"}}
+
+
+def run(api, body: dict, success: bool, reason: str | None = None, message: str = "", evidence: dict | None = None) -> int:
+    """Submit a job, claim it and record its outcome as a worker would; returns the job id."""
+    assert api.post("/v1/jobs", json=body, headers=api.key("client")).status_code == 201
+    got = api.post("/v1/jobs/claim", json={"worker": "w1"}, headers=api.key("worker")).json()
+    r = api.post(f"/v1/jobs/{got['job']['id']}/outcome", headers=api.key("worker"), json={
+        "lease_token": got["lease_token"], "success": success, "failure_reason": reason, "message": message,
+        "evidence": evidence or {}})
+    assert r.status_code == 201, r.text
+    return got["job"]["id"]
+
+
+@pytest.fixture
+def history(api):
+    """Saw/rule: 2 of 3 succeed (one failure's reason and message try a script injection); plier/explicit: 1 of 2."""
+    run(api, SAW_RULE, True, evidence={"lift_height_m": 0.1234, "tilt_deg": 1.5, "peak_contact_force_N": {"Saw_Handle": 24.8},
+                                       "setpoint": {"value": 25.0, "unit": "N"}, "torque_limit_Nm": 5})
+    run(api, SAW_RULE, True)
+    run(api, SAW_RULE, False, XSS, XSS, {XSS: 1.0})
+    run(api, PLIER_EXPLICIT, True)
+    run(api, PLIER_EXPLICIT, False, "slip", "slipped 3 cm")
+    return api
+
+
+def page(api, path: str, role: str = "client", **params):
+    r = api.get(path, params=params, headers=api.key(role), follow_redirects=False)
+    assert r.status_code == 200, r.text[:2000]
+    return r.text
+
+
+def figures(html: str) -> dict[str, dict]:
+    """The figures a page embeds, by id, decoded as the browser's JSON.parse would."""
+    found = re.findall(r'<script type="application/json" data-figure="fig-([\w-]+)">(.*?)</script>', html, re.DOTALL)
+    return {name: json.loads(body) for name, body in found}
+
+
+def bars(figure: dict) -> dict[str, dict[str, list[int]]]:
+    """{trace name: {x: [successes, total]}} of a success-rate bar chart."""
+    return {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in figure["data"]}
+
+
+# ------------------------------------------------------------------------------------------ access
+
+def test_without_a_key_a_page_sends_the_browser_to_the_login_form_and_remembers_the_view(api):
+    r = api.get("/dashboard?method=rule", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/dashboard/login?next=%2Fdashboard%3Fmethod%3Drule"
+    form = api.get(r.headers["location"])
+    assert form.status_code == 200 and 'name="api_key"' in form.text and 'value="/dashboard?method=rule"' in form.text
+
+
+def test_a_client_key_logs_in_once_and_the_browser_keeps_only_a_signed_http_only_strict_cookie(api):
+    r = api.post("/dashboard/login", data={"api_key": api.tokens["client"], "next": "/dashboard/graph?object_class=Plier"},
+                 follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/dashboard/graph?object_class=Plier"
+    cookie = r.headers["set-cookie"]
+    assert cookie.startswith(f"{auth.COOKIE}=") and "HttpOnly" in cookie and "SameSite=strict" in cookie
+    assert "Path=/dashboard" in cookie and f"Max-Age={auth.SESSION_S}" in cookie
+    assert api.tokens["client"] not in cookie
+    assert api.get("/dashboard/graph", follow_redirects=False).status_code == 200  # the client's jar sends it
+    r = api.post("/dashboard/logout", follow_redirects=False)
+    assert r.status_code == 303 and 'Max-Age=0' in r.headers["set-cookie"]
+    assert api.get("/dashboard", follow_redirects=False).status_code == 303
+
+
+def test_admin_keys_may_look_and_bearer_headers_work_for_scripts(api):
+    page(api, "/dashboard", role="admin")
+    page(api, "/dashboard", role="client")
+
+
+def test_a_worker_key_is_refused_on_the_form_and_as_a_bearer(api):
+    r = api.post("/dashboard/login", data={"api_key": api.tokens["worker"]}, follow_redirects=False)
+    assert r.status_code == 403 and "worker key cannot open the dashboard" in r.text and "set-cookie" not in r.headers
+    r = api.get("/dashboard", headers=api.key("worker"), follow_redirects=False)
+    assert r.status_code == 403 and "worker key cannot open the dashboard" in r.text
+
+
+def test_a_wrong_key_gets_the_form_again_with_401(api):
+    r = api.post("/dashboard/login", data={"api_key": "irmkg_c_not-a-key"}, follow_redirects=False)
+    assert r.status_code == 401 and "not valid" in r.text and "set-cookie" not in r.headers
+
+
+def test_a_forged_expired_or_revoked_session_is_sent_back_to_the_login_form(api):
+    secret = api.app.state.secret
+    key_id = next(k["id"] for k in api.get("/v1/keys", headers=api.key("admin")).json()["items"] if k["role"] == "client")
+    good = auth.session_cookie(secret, key_id)
+    forged = auth.session_cookie(b"another secret", key_id)
+    expired = auth.session_cookie(secret, key_id, now=datetime.now(UTC).timestamp() - auth.SESSION_S - 1)
+    other = good.replace(f"{key_id}.", f"{key_id + 1}.", 1)
+    for value in (forged, expired, other, "garbage"):
+        api.cookies.set(auth.COOKIE, value)
+        r = api.get("/dashboard", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].startswith("/dashboard/login"), value
+        api.cookies.clear()
+    api.cookies.set(auth.COOKIE, good)
+    assert api.get("/dashboard", follow_redirects=False).status_code == 200
+    keys.revoke(api.app.state.db, key_id)
+    assert api.get("/dashboard", follow_redirects=False).status_code == 303
+
+
+def test_login_never_redirects_off_the_dashboard_and_refuses_forms_from_other_sites(api):
+    for target in ("https://evil.example/dashboard", "//evil.example/dashboard", "/v1/keys", "/\\evil.example"):
+        r = api.post("/dashboard/login", data={"api_key": api.tokens["client"], "next": target}, follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"] == "/dashboard", target
+    r = api.post("/dashboard/login", data={"api_key": api.tokens["client"]}, headers={"Origin": "https://evil.example"},
+                 follow_redirects=False)
+    assert r.status_code == 403 and "set-cookie" not in r.headers
+
+
+def test_pages_forbid_framing_and_foreign_scripts_and_are_not_cached(api):
+    r = api.get("/dashboard", headers=api.key("client"))
+    assert "script-src 'self'" in r.headers["content-security-policy"] and "frame-ancestors 'none'" in r.headers["content-security-policy"]
+    assert r.headers["cache-control"] == "no-store" and r.headers["x-content-type-options"] == "nosniff"
+
+
+def test_the_pages_are_not_part_of_the_openapi_document(api):
+    assert not [p for p in api.get("/openapi.json").json()["paths"] if p.startswith("/dashboard")]
+
+
+# ------------------------------------------------------------------------------------------ assets
+
+def test_plotly_js_is_served_from_the_installed_plotly_package(api):
+    r = api.get("/dashboard/static/plotly.min.js")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/javascript")
+    assert r.content == (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_bytes()
+    assert api.get("/dashboard/static/dashboard.js").status_code == 200
+    assert api.get("/dashboard/static/..%2Fauth.py").status_code == 404
+
+
+def test_no_page_references_anything_outside_the_service(history):
+    for path in PAGES:
+        html = page(history, path)
+        assert not re.search(r"https?://|//[a-z0-9.-]+\.[a-z]{2,}", html, re.IGNORECASE), path
+        links = re.findall(r'(?:src|href|action)="([^"]*)"', html)
+        assert links and all(u.startswith("/dashboard") for u in links), (path, links)
+    for asset in ("dashboard.js", "dashboard.css"):
+        assert not re.search(r"https?://", history.get(f"/dashboard/static/{asset}").text)
+
+
+# ------------------------------------------------------------------------------------------ escaping
+
+def test_text_from_workers_is_escaped_in_html_and_inert_inside_the_embedded_json(history):
+    html = page(history, "/dashboard")
+    assert XSS not in html and "<script>alert" not in html
+    assert "&lt;/script&gt;&lt;script&gt;alert(1)&lt;/script&gt;" in html  # the message and reason, shown as text
+    failures = figures(html)["failures"]
+    assert XSS in [reason for t in failures["data"] for reason in t["y"]]  # the JSON still holds the exact text
+
+
+# ------------------------------------------------------------------------------------------ what pages show
+
+def test_table4_shows_the_outcome_history_by_task_category_and_method(history):
+    html = page(history, "/dashboard")
+    assert bars(figures(html)["table4"]) == {"rule": {"Grasp": [2, 3], "Total": [2, 3]},
+                                              "explicit": {"Lift": [1, 2], "Total": [1, 2]}}
+    table = unescape(re.search(r'<table id="table4">.*?</table>', html, re.DOTALL).group(0))
+    assert re.search(r"Grasp</td>\s*<td[^>]*>0\.667 \(2/3\)</td>\s*<td[^>]*>—</td>", table)
+    assert re.search(r"Total</td>\s*<td[^>]*>0\.667 \(2/3\)</td>\s*<td[^>]*>0\.500 \(1/2\)</td>", table)
+
+
+def test_every_outcome_panel_honours_the_filters_in_the_url(history):
+    html = page(history, "/dashboard", method="explicit")
+    figs = figures(html)
+    assert bars(figs["table4"]) == {"explicit": {"Lift": [1, 2], "Total": [1, 2]}}
+    assert [t["name"] for t in figs["timeline"]["data"]] == ["explicit"]
+    assert bars(figs["versions"]) == {"explicit": {"no model": [1, 2]}}
+    assert [(t["name"], t["y"], t["x"]) for t in figs["failures"]["data"]] == [("explicit", ["slip"], [1])]
+    assert "Grasp_Cross_Saw" not in html and html.count('<tr data-job="') == 2
+    assert 'option value="explicit" selected' in html
+    by_class = page(history, "/dashboard", object_class="Saw", task_category="Grasp")
+    assert bars(figures(by_class)["table4"]) == {"rule": {"Grasp": [2, 3], "Total": [2, 3]}}
+    tomorrow = (datetime.now(UTC) + timedelta(days=1)).strftime("%Y-%m-%d")
+    later = page(history, "/dashboard", since=tomorrow)
+    assert "No outcomes match the filters yet." in later and "table4" not in figures(later)
+    assert 'data-job="' not in later
+
+
+def test_values_that_do_not_parse_are_ignored_with_a_note(history):
+    html = page(history, "/dashboard", since="yesterday", method="magic", object_class="<b>")
+    assert "since: &#39;yesterday&#39; is not a date or time" in html
+    assert "method: &#39;magic&#39; is not one of irmkg, rule, explicit" in html and "&lt;b&gt;" in html
+    assert bars(figures(html)["table4"])["rule"]["Total"] == [2, 3]  # nothing was filtered
+    reversed_range = page(history, "/dashboard", since="2026-02-01", until="2026-01-01")
+    assert "until is not after since" in reversed_range
+
+
+def test_recent_jobs_show_their_parameters_and_evidence_with_units(history):
+    html = unescape(page(history, "/dashboard"))
+    row = re.search(r'<tr data-job="1">.*?</tr>', html, re.DOTALL).group(0)
+    for text in ("Grasp_Cross_Saw", "rule", "Parallel_Jaw_Gripper", "Medium (25 N)", "Saw_Handle", "success",
+                 "<dt>lift height</dt><dd>0.1234 m</dd>", "<dt>tilt</dt><dd>1.5°</dd>",
+                 "<dt>peak contact force</dt><dd>Saw_Handle 24.8 N</dd>", "<dt>setpoint</dt><dd>25 N</dd>",
+                 "<dt>torque limit</dt><dd>5 Nm</dd>"):
+        assert text in row, text
+
+
+def test_the_learning_page_shows_loss_curves_and_continual_metrics(api):
+    with api.app.state.db.write() as s:
+        s.add(LearningSession(kind="upload", status="succeeded", note="new pliers", triple_count=12, model_version=1,
+                              loss_curve=[[10, 0.9], [20, 0.7], [30, 0.5]],
+                              metrics={"rem": 0.97, "heldout_accuracy": 0.8125, "heldout_accuracy_parent": 0.75,
+                                       "earlier_accuracy_after": 0.9, "activated": False,
+                                       "not_activated_because": "forgets: REM 0.970 < 0.98"}))
+    html = page(api, "/dashboard/learning")
+    loss = figures(html)["loss"]["data"]
+    session = next(t for t in loss if t["name"].endswith("(upload)"))
+    assert session["x"] == [10, 20, 30] and session["y"] == [0.9, 0.7, 0.5]
+    assert any(t["name"].startswith("initial training (v1)") for t in loss)  # the first model's own curve
+    row = unescape(re.search(r'<tr data-session="2">.*?</tr>', html, re.DOTALL).group(0))
+    for text in ("upload", "succeeded", "0.970", "0.812", "0.750", "0.900", "forgets: REM 0.970 < 0.98"):
+        assert text in row, text
+    assert '<tr data-version="1">' in html and "(active)" in html
+    earlier = page(api, "/dashboard/learning", until="2000-01-01")
+    assert "No learning sessions in the time range." in earlier and "loss" not in figures(earlier)
+
+
+def test_the_graph_page_shows_tables_1_and_2_and_the_embeddings_of_the_chosen_entities(api):
+    figs = figures(page(api, "/dashboard/graph"))
+    counts = graph_stats(api.app.state.db)
+    entities = figs["entities"]["data"][0]
+    assert dict(zip(entities["x"], entities["y"], strict=True)) == {t: counts["entities"].get(t, 0) for t in entities["x"]}
+    triples = figs["triples"]["data"][0]
+    assert dict(zip(triples["x"], triples["y"], strict=True)) == counts["triples"]
+    saw = figs["fig3-object"]["data"]
+    assert saw[0]["text"] == ["Saw"] and sorted(saw[1]["text"]) == ["Cross_Saw", "Forest_Saw"]
+    assert figs["fig3-task"]["data"][0]["text"] == ["Grasp_Cross_Saw"]
+    plier = figures(page(api, "/dashboard/graph", object_class="Plier", task_category="Lift"))
+    assert plier["fig3-object"]["data"][0]["text"] == ["Plier"]
+    assert plier["fig3-task"]["data"][0]["text"][0].startswith("Lift_Plier")
+    assert plier["fig3-task_category"]["data"][0]["text"] == ["Lift"]
+    dims = figures(page(api, "/dashboard/graph", view="dimensions"))["fig3-object"]["data"]
+    assert len(dims[0]["r"]) == 16 and dims[0]["name"].startswith("Saw ")  # one point per dimension (d = 16 here)
+    window = page(api, "/dashboard/graph", since="2000-01-01")
+    assert "added in the time range" in json.dumps(figures(window)["entities"])

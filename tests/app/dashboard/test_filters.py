@@ -1,0 +1,51 @@
+"""Dashboard filters round-trip through the URL query; bad values are dropped with a note."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+from urllib.parse import parse_qsl
+
+from app.dashboard.filters import DashboardFilter
+
+
+def test_a_filter_parses_from_the_query_and_writes_the_same_view_back():
+    f = DashboardFilter.parse({"since": "2026-03-01T08:30", "until": "2026-03-02", "method": "rule",
+                               "task_category": "Grasp", "object_class": "Saw"})
+    assert f.since == datetime(2026, 3, 1, 8, 30, tzinfo=UTC)
+    assert f.until == datetime(2026, 3, 3, tzinfo=UTC)  # a date as `until` includes that whole day
+    assert (f.method, f.task_category, f.object_class, f.problems) == ("rule", "Grasp", "Saw", ())
+    again = DashboardFilter.parse(dict(parse_qsl(f.query()[1:])))
+    assert again == f
+    o = f.outcomes(success=False)
+    assert (o.method, o.task_category, o.object_class, o.since, o.until, o.success) == \
+        ("rule", "Grasp", "Saw", f.since, f.until, False)
+
+
+def test_empty_fields_mean_no_filter_and_an_empty_query():
+    f = DashboardFilter.parse({"since": "", "method": "", "object_class": "  "})
+    assert f == DashboardFilter() and f.query() == "" and not f.active
+
+
+def test_times_with_offsets_are_taken_to_utc():
+    f = DashboardFilter.parse({"since": "2026-03-01T10:00+02:00", "until": "2026-03-01T09:00Z"})
+    assert f.since == datetime(2026, 3, 1, 8, tzinfo=UTC) and f.until == datetime(2026, 3, 1, 9, tzinfo=UTC)
+
+
+def test_values_that_do_not_parse_are_dropped_with_a_note_each():
+    f = DashboardFilter.parse({"since": "soon", "method": "magic", "task_category": "<script>", "object_class": "Saw"})
+    assert (f.since, f.method, f.task_category, f.object_class) == (None, None, None, "Saw")
+    assert len(f.problems) == 3 and "since: 'soon'" in f.problems[0]
+    f = DashboardFilter.parse({"since": "2026-03-02", "until": "2026-03-01"})
+    assert (f.since, f.until) == (None, None) and "until is not after since" in f.problems[0]
+
+
+def test_a_preset_keeps_the_other_filters_and_starts_a_span_before_now():
+    now = datetime(2026, 3, 1, 12, 0, 42, tzinfo=UTC)
+    f = DashboardFilter.parse({"until": "2026-01-01", "method": "irmkg"}).last(timedelta(days=7), now)
+    assert f.query() == "?since=2026-02-22T12%3A00&method=irmkg"
+
+
+def test_changes_apply_to_a_link_without_changing_the_filter():
+    f = DashboardFilter(method="rule")
+    assert f.query(view="dimensions") == "?method=rule&view=dimensions"
+    assert f.query(method=None) == "" and f.method == "rule"

@@ -1,0 +1,153 @@
+"""The dashboard in a real headless Chromium against a real `irmkg serve` on loopback: the login, every
+page without console errors or failed requests, charts drawn from the data in the database, filters in
+the URL and in the form, no script injection, laptop and tablet layouts (screenshots in artifacts/)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.browser.conftest import VIEWPORTS, XSS, Watch, draw, login, screenshot
+
+PAGES = {"outcomes": "/dashboard", "learning": "/dashboard/learning", "graph": "/dashboard/graph"}
+
+
+def figure_data(page, figure: str) -> list[dict]:
+    """The traces plotly drew in a figure's node (name, x, y, customdata)."""
+    return page.evaluate("""id => document.getElementById(id).data.map(
+        t => ({name: t.name, x: t.x, y: t.y, r: t.r, customdata: t.customdata, type: t.type}))""", f"fig-{figure}")
+
+
+@pytest.mark.parametrize("viewport", list(VIEWPORTS))
+def test_every_page_loads_clean_and_fits_the_screen(browser, dashboard, viewport):
+    ctx = browser.new_context(viewport=VIEWPORTS[viewport])
+    try:
+        page = ctx.new_page()
+        watch = Watch(page, dashboard.url)
+        login(page, dashboard)
+        for name, path in PAGES.items():
+            page.goto(dashboard.url + path)
+            draw(page)
+            assert page.locator(".js-plotly-plot").count() >= 1, name
+            overflow = page.evaluate("() => document.documentElement.scrollWidth - window.innerWidth")
+            assert overflow <= 1, f"{name} is {overflow}px wider than the {viewport} screen"
+            screenshot(page, f"{name}-{viewport}")
+        assert watch.problems == []
+    finally:
+        ctx.close()
+
+
+def test_the_login_form_admits_client_keys_only_and_keeps_the_key_out_of_reach_of_scripts(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    page.goto(dashboard.url + "/dashboard?method=rule")
+    assert page.url.startswith(dashboard.url + "/dashboard/login?next=")
+    for role, status, message in (("worker", 403, "worker key cannot open the dashboard"), (None, 401, "not valid")):
+        page.fill("input[name=api_key]", dashboard.keys[role] if role else "irmkg_c_wrong")
+        with page.expect_response(lambda r: r.url.endswith("/dashboard/login") and r.request.method == "POST") as answer:
+            page.click("button[type=submit]")
+        assert answer.value.status == status
+        assert message in page.inner_text("[role=alert]") and context.cookies() == []
+    watch.problems.clear()  # the two refusals were meant to answer 4xx
+    page.fill("input[name=api_key]", dashboard.keys["client"])
+    page.click("button[type=submit]")
+    page.wait_for_url(dashboard.url + "/dashboard?method=rule")  # back to the view that was asked for
+    (cookie,) = context.cookies()
+    assert cookie["httpOnly"] and cookie["sameSite"] == "Strict" and cookie["path"] == "/dashboard"
+    assert dashboard.keys["client"] not in cookie["value"] and page.evaluate("document.cookie") == ""
+    page.click("text=Log out")
+    page.wait_for_url(dashboard.url + "/dashboard/login")
+    page.goto(dashboard.url + "/dashboard")
+    assert page.url.startswith(dashboard.url + "/dashboard/login") and context.cookies() == []
+    assert watch.problems == []
+
+
+def test_the_table4_chart_holds_the_counts_in_the_database(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+    want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method")
+    per_method = dashboard.api("/v1/outcomes/summary", group_by="method")
+    expected = {}
+    for g in want["groups"]:
+        expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
+    for g in per_method["groups"]:
+        expected[g["key"]["method"]]["Total"] = [g["success"], g["total"]]
+    drawn = {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in figure_data(page, "table4")}
+    assert drawn == expected and set(drawn) == {"irmkg", "rule", "explicit"}
+    for t in figure_data(page, "table4"):  # bar heights are the rates of those counts
+        assert t["y"] == [round(100 * s / n, 1) for s, n in t["customdata"]]
+    assert page.locator("#fig-table4 .bars .point").count() == sum(len(v) for v in expected.values())
+    assert page.inner_text("#stat-success") .startswith(f"{want['overall']['success'] / want['overall']['total']:.3f}")
+    assert watch.problems == []
+
+
+def test_a_filter_chosen_in_the_form_goes_into_the_url_and_changes_every_chart(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+    page.select_option("select[name=method]", "rule")
+    page.select_option("select[name=object_class]", "Saw")
+    page.click("text=Apply")
+    page.wait_for_url("**/dashboard?method=rule&object_class=Saw")  # empty fields stay out of a shared URL
+    draw(page)
+    saw = dashboard.api("/v1/outcomes/summary", group_by="task_category", method="rule", object_class="Saw")
+    drawn = figure_data(page, "table4")
+    assert [t["name"] for t in drawn] == ["rule"]
+    assert dict(zip(drawn[0]["x"], drawn[0]["customdata"], strict=True)) == {
+        **{g["key"]["task_category"]: [g["success"], g["total"]] for g in saw["groups"]},
+        "Total": [saw["overall"]["success"], saw["overall"]["total"]]}
+    assert [t["name"] for t in figure_data(page, "timeline")] == ["rule"]
+    reasons = {r for t in figure_data(page, "failures") for r in t["y"]}
+    assert reasons == {"slip", XSS}  # shown as text: the injected script never ran (Watch sees no dialog)
+    assert page.locator("#jobs tbody tr").count() == 3 and page.locator("#jobs").inner_text().count("Grasp_Cross_Saw") == 3
+    shared = page.url
+    other = context.browser.new_context(viewport=VIEWPORTS["tablet"])  # someone the link was sent to
+    try:
+        theirs = other.new_page()
+        login(theirs, dashboard, path=shared[len(dashboard.url):])
+        assert theirs.url == shared
+        draw(theirs)
+        assert figure_data(theirs, "table4") == drawn
+    finally:
+        other.close()
+    page.goto(dashboard.url + "/dashboard?since=2999-01-01")
+    assert page.locator("#panel-table4 .empty").inner_text() == "No outcomes match the filters yet."
+    assert page.locator(".js-plotly-plot").count() == 0
+    assert watch.problems == []
+
+
+def test_the_injected_text_stays_text(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+    assert XSS in page.locator("#jobs").inner_text()
+    figures = page.locator("script[data-figure]").count()
+    assert page.locator("script").count() == figures + 2  # plotly.js and the dashboard's script, nothing injected
+    assert watch.problems == []
+
+
+def test_the_embeddings_are_drawn_in_polar_coordinates_for_the_chosen_object_class(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard, path="/dashboard/graph")
+    draw(page)
+    assert page.locator("#fig-fig3-object .polarlayer .trace").count() >= 2
+    saw = figure_data(page, "fig3-object")
+    assert saw[0]["name"].startswith("Saw ") and len(saw[1]["r"]) == 2  # Saw and its two instances
+    page.select_option("select[name=object_class]", "Plier")
+    page.click("text=Apply")
+    page.wait_for_url("**/dashboard/graph?object_class=Plier&view=entities")
+    draw(page)
+    assert figure_data(page, "fig3-object")[0]["name"].startswith("Plier ")
+    page.click("text=one point per embedding dimension")
+    page.wait_for_url("**/dashboard/graph?object_class=Plier&view=dimensions")
+    draw(page)
+    dims = figure_data(page, "fig3-object")
+    assert dims[0]["name"].startswith("Plier ") and len(dims[0]["r"]) == 16  # IRMKG_DIM of the test service
+    entities = {t["x"][i]: t["y"][i] for t in figure_data(page, "entities")[:1] for i in range(len(t["x"]))}
+    assert entities["Object_Class"] == page.evaluate("""() => +[...document.querySelectorAll('#entities tr')]
+        .find(r => r.cells[0].innerText === 'Object_Class').cells[2].innerText""")
+    assert watch.problems == []
