@@ -1,7 +1,9 @@
-# IRMKG service image (CPU only).
+# IRMKG service image (CPU only): one image for the three services of docker-compose.yml — the API
+# (`irmkg serve --no-trainer --no-worker`), the trainer (`irmkg trainer`) and the MuJoCo sim worker
+# (`irmkg-sim work`, headless).
 FROM python:3.11-slim AS base
 
-ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 \
+ENV PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
     IRMKG_DATA_DIR=/data
 
 # PyTorch first, from PyTorch's CPU wheel index: PyPI's default Linux wheel is a multi-GB CUDA build.
@@ -13,15 +15,18 @@ COPY pyproject.toml README.md ./
 COPY app ./app
 COPY sim_worker ./sim_worker
 COPY migrations ./migrations
-RUN pip install .
+# psycopg: for the optional PostgreSQL profile (IRMKG_DATABASE_URL=postgresql+psycopg://…).
+RUN pip install . "psycopg[binary]>=3.1"
 
 RUN useradd --system --uid 10001 --home-dir /data irmkg && mkdir -p /data && chown irmkg /data
 USER irmkg
 VOLUME ["/data"]
 EXPOSE 8000
+# The API's liveness; the trainer and worker services turn it off in docker-compose.yml (they serve no HTTP).
 HEALTHCHECK --interval=15s --timeout=3s --start-period=300s \
   CMD python -c "import urllib.request,sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz').status == 200 else 1)"
 
-# The API (migrates, seeds and trains the first model on first start). The trainer runs as its own
-# container in docker-compose.yml, so the API is started with --no-trainer there.
-CMD ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000"]
+# SIGTERM: uvicorn stops accepting, lets requests in flight finish (20 s), then the webhook dispatcher
+# finishes its attempt in flight; docker-compose.yml gives each service a longer stop_grace_period.
+STOPSIGNAL SIGTERM
+CMD ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000", "--no-trainer", "--no-worker"]

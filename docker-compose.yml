@@ -1,29 +1,85 @@
-# The API and the trainer share one SQLite file on a named volume (WAL mode; the trainer claims sessions
-# with an atomic UPDATE … RETURNING). `docker compose up` then open http://localhost:8000/docs.
+# The whole system in containers: the API, the trainer and MuJoCo sim workers, sharing one SQLite file on
+# a named volume (WAL mode; sessions, jobs and webhook deliveries are claimed with atomic updates).
+#
+#   docker compose up -d api                                  # first start: migrates, seeds, trains the first
+#   docker compose logs api | grep "admin API key"            #   model; its log shows the admin key once
+#   docker compose exec api irmkg keys create --role worker   # → IRMKG_SIM_API_KEY=… in ./.env
+#   docker compose up -d --scale sim-worker=3                 # trainer + three workers
+#   open http://localhost:8000/docs  ·  /dashboard  ·  /metrics
+#
+# PostgreSQL instead of SQLite (optional profile):
+#   IRMKG_DATABASE_URL=postgresql+psycopg://irmkg:irmkg@postgres:5432/irmkg docker compose --profile postgres up -d
+#
+# Stopping: each service gets SIGTERM and a grace period longer than its own drain — the API finishes
+# requests in flight (20 s) and the webhook attempt in flight; the trainer its session; a worker posts the
+# outcome of its current episode (an unfinished lease would simply expire and the job run again).
+
+x-irmkg: &irmkg
+  image: irmkg:latest
+  environment: &env
+    IRMKG_DATA_DIR: /data
+    IRMKG_DATABASE_URL: ${IRMKG_DATABASE_URL:-}            # empty: the SQLite file on the volume
+    IRMKG_WEBHOOK_ALLOW_HTTP: ${IRMKG_WEBHOOK_ALLOW_HTTP:-false}
+  volumes:
+    - irmkg-data:/data
+  restart: unless-stopped
+
 services:
   api:
+    <<: *irmkg
     build: .
-    image: irmkg:latest
-    command: ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000", "--no-trainer"]
-    environment:
-      IRMKG_DATA_DIR: /data
+    command: ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000", "--no-trainer", "--no-worker"]
     ports:
       - "8000:8000"
-    volumes:
-      - irmkg-data:/data
-    stop_grace_period: 30s
+    depends_on:
+      postgres:
+        condition: service_healthy
+        required: false   # only with --profile postgres
+    stop_grace_period: 40s
 
   trainer:
-    image: irmkg:latest
+    <<: *irmkg
     command: ["irmkg", "trainer"]
+    healthcheck:
+      disable: true
+    depends_on:
+      api:
+        condition: service_healthy   # the API migrates and seeds the database first
+    stop_grace_period: 120s
+
+  sim-worker:
+    <<: *irmkg
+    command: ["irmkg-sim", "work", "--server", "http://api:8000"]
     environment:
-      IRMKG_DATA_DIR: /data
-    volumes:
-      - irmkg-data:/data
+      <<: *env
+      # A worker-role key (`irmkg keys create --role worker`), from ./.env or the environment / a secret store.
+      # Unset, the worker stops at once saying so (and is retried a few times).
+      IRMKG_SIM_API_KEY: ${IRMKG_SIM_API_KEY:-}
+    volumes: []   # talks HTTP only; scale it: docker compose up --scale sim-worker=3
+    restart: on-failure:5
+    healthcheck:
+      disable: true
     depends_on:
       api:
         condition: service_healthy
-    stop_grace_period: 120s
+    stop_grace_period: 60s
+
+  postgres:
+    image: postgres:16
+    profiles: ["postgres"]
+    environment:
+      POSTGRES_USER: irmkg
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:-irmkg}
+      POSTGRES_DB: irmkg
+    volumes:
+      - irmkg-pg:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U irmkg -d irmkg"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
 
 volumes:
   irmkg-data:
+  irmkg-pg:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import sys
 from enum import Enum
 from pathlib import Path
@@ -276,6 +277,9 @@ def serve(
                                           f"http://{_client_host(host)}:{port}"], env=env))
     out.print(f"serving on http://{host}:{port}  (docs: http://{host}:{port}/docs)")
     try:
+        # uvicorn drains on SIGTERM, then raises it again under the handler it found: make that one exit
+        # through `finally`, so the trainer and the worker are stopped too, not orphaned.
+        signal.signal(signal.SIGTERM, _exit_on_sigterm)
         uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=20)
     finally:
         for proc in children:
@@ -285,6 +289,10 @@ def serve(
                 proc.wait(timeout=60)
             except subprocess.TimeoutExpired:
                 proc.kill()
+
+
+def _exit_on_sigterm(*_) -> None:
+    raise SystemExit(0)
 
 
 def _client_host(bind: str) -> str:

@@ -40,6 +40,7 @@ class Dispatcher:
         if self._thread is not None:
             self._thread.join(timeout if timeout is not None else self.settings.webhook_timeout_s + 5)
         self._http.close()
+        log.info("webhook dispatcher stopped")
 
     def _loop(self) -> None:
         while not self._stop.is_set():

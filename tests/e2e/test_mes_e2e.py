@@ -4,8 +4,12 @@ gets a signed job.completed; the example MES client runs a work order the same w
 
 from __future__ import annotations
 
+import json
+import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import httpx
@@ -72,3 +76,37 @@ def test_the_example_mes_client_runs_a_work_order(mes):
         assert jobs["total"] == 5  # the retried submission did not queue the work order twice
         hooks = http.get("/v1/webhooks", headers={"Authorization": f"Bearer {admin}"}).json()
         assert hooks["total"] == 0  # the client cleaned up
+
+
+def test_sigterm_lets_the_request_in_flight_finish_and_stops_the_dispatcher(mes):
+    """Last in this module: it stops the shared service."""
+    service, _, client = mes
+    body = json.dumps({**MOTOR_STRONG, "tag": "in-flight"}).encode()
+    half = threading.Event()
+
+    def slow_body():
+        yield body[:20]
+        half.set()
+        time.sleep(1.0)  # SIGTERM arrives while the request is being read
+        yield body[20:]
+
+    answer = {}
+
+    def send():
+        answer["r"] = httpx.post(service.url + "/v1/jobs", content=slow_body(), timeout=60, headers={
+            "Authorization": f"Bearer {client}", "content-type": "application/json", "content-length": str(len(body))})
+
+    sender = threading.Thread(target=send)
+    sender.start()
+    assert half.wait(30)
+    time.sleep(0.3)
+    server = service.procs[0]
+    server.send_signal(signal.SIGTERM)
+    sender.join(60)
+    assert server.wait(timeout=60) == 0
+    assert answer["r"].status_code == 201, answer["r"].text
+    assert answer["r"].json()["tag"] == "in-flight"
+    service.log.flush()
+    service.log.seek(0)
+    log = service.log.read()
+    assert "webhook dispatcher stopped" in log and "Application shutdown complete" in log

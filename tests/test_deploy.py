@@ -1,0 +1,47 @@
+"""The container files, checked where no Docker engine runs: docker-compose.yml parses and wires the
+services as documented; the Dockerfile builds a CPU-only, non-root image with a health check."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def compose() -> dict:
+    return yaml.safe_load((ROOT / "docker-compose.yml").read_text(encoding="utf-8"))
+
+
+def test_compose_runs_api_trainer_and_a_scalable_sim_worker_on_one_volume():
+    services = compose()["services"]
+    assert {"api", "trainer", "sim-worker", "postgres"} <= set(services)
+    api, trainer, worker = services["api"], services["trainer"], services["sim-worker"]
+    assert api["command"][:2] == ["irmkg", "serve"] and {"--no-trainer", "--no-worker", "0.0.0.0"} <= set(api["command"])
+    assert trainer["command"] == ["irmkg", "trainer"]
+    assert worker["command"] == ["irmkg-sim", "work", "--server", "http://api:8000"]
+    assert "IRMKG_SIM_API_KEY" in worker["environment"]
+    # --scale needs containers without fixed names or host ports.
+    assert "container_name" not in worker and "ports" not in worker
+    for name in ("api", "trainer"):
+        assert "irmkg-data:/data" in services[name]["volumes"] and services[name]["environment"]["IRMKG_DATA_DIR"] == "/data"
+        assert "IRMKG_DATABASE_URL" in services[name]["environment"]
+    assert "irmkg-data" in compose()["volumes"]
+    assert trainer["depends_on"]["api"]["condition"] == worker["depends_on"]["api"]["condition"] == "service_healthy"
+    assert trainer["healthcheck"] == worker["healthcheck"] == {"disable": True}
+
+
+def test_postgres_is_an_optional_profile():
+    services = compose()["services"]
+    pg = services["postgres"]
+    assert pg["image"] == "postgres:16" and pg["profiles"] == ["postgres"]
+    assert services["api"]["depends_on"]["postgres"]["required"] is False
+    assert "postgresql+psycopg://" in (ROOT / "docker-compose.yml").read_text(encoding="utf-8")
+
+
+def test_the_image_is_cpu_only_non_root_with_a_health_check():
+    text = (ROOT / "Dockerfile").read_text(encoding="utf-8")
+    assert "download.pytorch.org/whl/cpu" in text and "torch==" in text
+    assert "\nUSER irmkg" in text and "HEALTHCHECK" in text and "/healthz" in text
+    assert "psycopg" in text and '"--no-worker"' in text
