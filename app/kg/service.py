@@ -16,7 +16,7 @@ from app.db.models import Entity, LearningSession, Triple
 from app.errors import SchemaViolation
 from app.kg import repository as repo
 from app.kg.schema import GraphSchema
-from app.kg.triples_io import SourcedTriple, read_triples_file
+from app.kg.triples_io import SourcedTriple, check_name, read_triples_file
 
 
 @dataclass
@@ -37,7 +37,11 @@ def validate_triples(
     listing every offending triple; returns the entity types the batch introduces."""
     problems: list[str] = []
     inferred: dict[str, tuple[str, SourcedTriple]] = {}
-    for tr in triples:
+    for i, tr in enumerate(triples):
+        bad = [m for m in (check_name(n) for n in (tr.head, tr.relation, tr.tail)) if m]
+        if bad:  # every source is held to the same names (file parsers check them too, with the line)
+            problems.append(f"{tr.where() or f'triples[{i}]: '}" + "; ".join(bad))
+            continue
         rel = schema.relations.get(tr.relation)
         if rel is None:
             problems.append(f"{tr.where()}{tr}: unknown relation {tr.relation!r}")
