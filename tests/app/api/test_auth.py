@@ -1,4 +1,4 @@
-"""Every route but health needs a key, and the right role (a test that enumerates the routes)."""
+"""Every route but health and metrics needs a key, and the right role (a test that enumerates the routes)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import pytest
 
 from app.api.app import create_app
 
-OPEN = {"/healthz", "/readyz"}
+OPEN = {"/healthz", "/readyz", "/metrics"}  # /metrics: restricted by network, if at all (test_metrics)
 
 
 def routes():
@@ -19,7 +19,7 @@ def routes():
 def policy(method: str, path: str) -> set[str]:
     """Which roles may call a route: admin work (sessions, keys, activation), worker work (leasing jobs and
     reporting outcomes), client work (the rest)."""
-    if path.startswith(("/v1/sessions", "/v1/keys")) or path.endswith("/activate"):
+    if path.startswith(("/v1/sessions", "/v1/keys", "/v1/webhooks")) or path.endswith("/activate"):
         return {"admin"}
     if path.startswith("/v1/jobs") and path.endswith(("/claim", "/heartbeat", "/outcome")):
         return {"worker"}
@@ -30,7 +30,8 @@ def test_the_service_has_the_routes_we_expect():
     paths = {p for _, p in routes()}
     assert {"/v1/predictions", "/v1/predictions:batch", "/v1/links", "/v1/schema", "/v1/entities", "/v1/triples",
             "/v1/sessions", "/v1/models", "/v1/keys", "/v1/jobs", "/v1/jobs:batch", "/v1/jobs/claim",
-            "/v1/jobs/{job_id}/heartbeat", "/v1/jobs/{job_id}/outcome", "/v1/outcomes", "/v1/outcomes/summary"} <= paths
+            "/v1/jobs/{job_id}/heartbeat", "/v1/jobs/{job_id}/outcome", "/v1/outcomes", "/v1/outcomes/summary",
+            "/v1/outcomes/export", "/v1/webhooks", "/v1/webhooks/{webhook_id}/deliveries"} <= paths
 
 
 @pytest.mark.parametrize(("method", "path"), routes())
@@ -49,7 +50,8 @@ def test_no_key_is_401_and_only_the_allowed_roles_get_past_the_role_check(api, m
             assert r.status_code == 403 and r.json()["code"] == "forbidden", (role, r.status_code)
 
 
-def test_health_needs_no_key(api):
+def test_health_and_metrics_need_no_key(api):
     assert api.get("/healthz").json() == {"status": "ok"}
+    assert api.get("/metrics").status_code == 200
     ready = api.get("/readyz")
     assert ready.status_code == 200 and ready.json()["model_version"] == 1
