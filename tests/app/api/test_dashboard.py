@@ -256,3 +256,10 @@ def test_the_graph_page_shows_tables_1_and_2_and_the_embeddings_of_the_chosen_en
     assert len(dims[0]["r"]) == 16 and dims[0]["name"].startswith("Saw ")  # one point per dimension (d = 16 here)
     window = page(api, "/dashboard/graph", since="2000-01-01")
     assert "added in the time range" in json.dumps(figures(window)["entities"])
+
+
+def test_while_the_first_model_trains_the_pages_still_answer(api, monkeypatch):
+    monkeypatch.setattr(api.app.state.models, "current", lambda: None)
+    assert "No model version is active yet" in page(api, "/dashboard/graph")
+    page(api, "/dashboard/learning")
+    page(api, "/dashboard")
