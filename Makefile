@@ -1,5 +1,6 @@
 # `make run`  — set everything up and run the service on the embedded default (SQLite under ./data).
-# `make test` — set everything up for the tests and run the whole suite (what CI runs).
+# `make test` — set everything up for the tests and run the whole suite on SQLite, then the database-facing
+#               and end-to-end suites again on PostgreSQL (what CI runs).
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -17,6 +18,7 @@ run: $(VENV)/.installed
 
 test: $(VENV)/.installed-test chromium
 	$(BIN)/python -m pytest
+	tests/postgres.sh $(BIN)/python
 
 chromium:
 	@if [ -x $(CHROMIUM) ]; then :; \

@@ -11,6 +11,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import DataError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import IrmkgError
@@ -91,7 +92,24 @@ def install(app: FastAPI) -> None:
             detail = "the body is not valid JSON (or is nested too deeply to parse)"
         return problem_response(request, exc.status_code, code, detail)
 
+    @app.exception_handler(OverflowError)
+    async def _overflow(request: Request, exc: OverflowError):
+        return _out_of_range(request)
+
+    @app.exception_handler(StatementError)
+    async def _statement(request: Request, exc: StatementError):
+        # A number the database cannot hold (SQLite: 64-bit integers; PostgreSQL: "out of range").
+        if isinstance(exc.orig, OverflowError) or isinstance(exc, DataError):
+            return _out_of_range(request)
+        log.exception("database error")
+        return problem_response(request, 500, "internal_error", "the service failed to answer; the error is logged")
+
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception):
         log.exception("unhandled error")
         return problem_response(request, 500, "internal_error", "the service failed to answer; the error is logged")
+
+
+def _out_of_range(request: Request):
+    return problem_response(request, 422, "out_of_range", "a number in the request is out of the range the service stores")
+

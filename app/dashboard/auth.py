@@ -59,7 +59,7 @@ def session_key_id(secret: bytes, cookie: str, *, now: float | None = None) -> i
     if len(parts) != 3 or not (parts[0].isdigit() and parts[1].isdigit()):
         return None
     key_id, expires, signature = parts
-    if not hmac.compare_digest(signature, _sign(secret, f"{key_id}.{expires}")):
+    if not hmac.compare_digest(signature.encode("utf-8", "surrogatepass"), _sign(secret, f"{key_id}.{expires}").encode()):
         return None
     return int(key_id) if int(expires) > (now if now is not None else time.time()) else None
 

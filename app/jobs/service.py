@@ -75,6 +75,11 @@ def _now(now: datetime | None) -> datetime:
     return utcnow() if now is None else as_utc(now)
 
 
+def _same_token(stored: str, presented: str) -> bool:
+    """Constant-time comparison that also takes any presented text (a token is ASCII; garbage is not)."""
+    return secrets.compare_digest(stored.encode(), presented.encode("utf-8", "surrogatepass"))
+
+
 def as_utc(moment: datetime) -> datetime:
     """Aware UTC; a naive time is taken as UTC (SQLite hands stored times back naive)."""
     return moment.replace(tzinfo=UTC) if moment.tzinfo is None else moment.astimezone(UTC)
@@ -256,10 +261,10 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
     with db.write() as session:
         job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).first()
         if job is not None and job.outcome is not None:
-            if secrets.compare_digest(job.outcome.lease_token, token):
+            if _same_token(job.outcome.lease_token, token):
                 return job.outcome, False
             raise StaleLease(f"job {job_id} already has an outcome, recorded under another lease")
-        if job is None or job.state != "leased" or not secrets.compare_digest(job.lease_token or "", token):
+        if job is None or job.state != "leased" or not _same_token(job.lease_token or "", token):
             raise _refusal(job, job_id)
         outcome = Outcome(job_id=job.id, success=success, failure_reason=failure_reason, message=message,
                           evidence=evidence or {}, worker=worker or job.worker, attempt=job.attempts, lease_token=token,
@@ -370,6 +375,6 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     with db.read() as session:
         success, total = session.execute(select(successes, func.count()).select_from(Outcome).where(*where)).one()
         rows = session.execute(select(*cols, successes, func.count()).select_from(Outcome).where(*where)
-                               .group_by(*cols).order_by(*cols)).all() if cols else []
+                               .group_by(*cols).order_by(*(c.nulls_first() for c in cols))).all() if cols else []
     groups = [{"key": dict(zip(fields, row[:-2], strict=True)), **_tally(row[-2], row[-1])} for row in rows]
     return {"group_by": fields, "groups": groups, "overall": _tally(success, total)}

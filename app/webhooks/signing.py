@@ -64,6 +64,6 @@ def verify(secret: str, headers: Mapping[str, str], body: bytes, *, now: float |
     expected = sign(secret, msg_id, timestamp, body).split(",", 1)[1]
     for candidate in signatures.split():
         version, _, value = candidate.partition(",")
-        if version == "v1" and hmac.compare_digest(value, expected):
+        if version == "v1" and hmac.compare_digest(value.encode("utf-8", "surrogatepass"), expected.encode()):
             return
     raise InvalidSignature("no signature matches")

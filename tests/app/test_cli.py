@@ -58,7 +58,7 @@ def test_a_malformed_seed_file_is_refused_with_file_and_line(run, tmp_path):
 
 
 def test_db_upgrade_and_downgrade(run):
-    assert "revision 0003" in run("db", "upgrade").stdout
+    assert "revision 0004" in run("db", "upgrade").stdout
     assert "revision None" in run("db", "downgrade", "base").stdout
 
 

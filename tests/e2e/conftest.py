@@ -11,6 +11,8 @@ import time
 import httpx
 import pytest
 
+from tests import pg
+
 SMALL = {"IRMKG_DIM": "16", "IRMKG_INITIAL_STEPS": "300", "IRMKG_SESSION_STEPS": "200", "IRMKG_MODEL_POLL_S": "0.2",
          "IRMKG_TRAINER_POLL_S": "0.2"}
 
@@ -27,6 +29,9 @@ class Service:
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {**os.environ, **SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data")}
         self.env.pop("IRMKG_DATABASE_URL", None)
+        self.database_url = pg.create_database() if pg.SERVER else None  # PostgreSQL runs (IRMKG_TEST_POSTGRES)
+        if self.database_url:
+            self.env["IRMKG_DATABASE_URL"] = self.database_url
         self.log = open(tmp_path / "serve.log", "w+")
         self.procs: list[subprocess.Popen] = []
 
@@ -61,6 +66,8 @@ class Service:
             except subprocess.TimeoutExpired:
                 p.kill()
         self.log.close()
+        if self.database_url:
+            pg.drop_database(self.database_url)
 
 
 @pytest.fixture

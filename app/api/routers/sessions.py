@@ -79,7 +79,7 @@ def out(row: LearningSession) -> SessionOut:
 
 
 UPLOAD_BODY = {"requestBody": {"required": True, "content": {
-    "application/json": {"schema": {"$ref": "#/components/schemas/UploadJson"}},
+    "application/json": {"schema": UploadJson.model_json_schema()},  # self-contained ($defs inside)
     "text/tab-separated-values": {"schema": {"type": "string"}, "example": "head\trelation\ttail\nPlier\tInstantiate_Object\tPlier_9\n"},
     "text/csv": {"schema": {"type": "string"}, "example": "head,relation,tail\nPlier,Instantiate_Object,Plier_9\n"},
 }}}

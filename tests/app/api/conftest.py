@@ -9,6 +9,7 @@ from app.api.app import create_app, prepare
 from app.auth import keys
 from app.config import get_settings
 from app.trainer import ensure_initial_model
+from tests import pg
 
 SMALL = {"IRMKG_DIM": "16", "IRMKG_INITIAL_STEPS": "300", "IRMKG_SESSION_STEPS": "150", "IRMKG_MODEL_POLL_S": "0",
          "IRMKG_KEY_CACHE_S": "0"}
@@ -20,8 +21,13 @@ def service_dir(tmp_path_factory):
     import os
 
     base = tmp_path_factory.mktemp("service")
-    old = {k: os.environ.get(k) for k in [*SMALL, "IRMKG_DATA_DIR"]}
+    old = {k: os.environ.get(k) for k in [*SMALL, "IRMKG_DATA_DIR", "IRMKG_DATABASE_URL"]}
     os.environ.update(SMALL, IRMKG_DATA_DIR=str(base / "data"))
+    template = pg.create_database() if pg.SERVER else None  # PostgreSQL runs: each test copies this database
+    if template:
+        os.environ["IRMKG_DATABASE_URL"] = template
+    else:
+        os.environ.pop("IRMKG_DATABASE_URL", None)
     get_settings.cache_clear()
     settings = get_settings()
     db, schema = prepare(settings)
@@ -35,17 +41,24 @@ def service_dir(tmp_path_factory):
         else:
             os.environ[k] = v
     get_settings.cache_clear()
-    return base / "data", tokens
+    yield base / "data", tokens, template
+    if template:
+        pg.drop_database(template)
 
 
 @pytest.fixture
 def api(service_dir, tmp_path, monkeypatch):
     import shutil
 
-    src, tokens = service_dir
+    src, tokens, template = service_dir
     data = tmp_path / "data"
     shutil.copytree(src, data)
     monkeypatch.setenv("IRMKG_DATA_DIR", str(data))
+    copy = pg.create_database(template=pg.database_name(template)) if template else None
+    if copy:
+        monkeypatch.setenv("IRMKG_DATABASE_URL", copy)
+    else:
+        monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
     for k, v in SMALL.items():
         monkeypatch.setenv(k, v)
     get_settings.cache_clear()
@@ -54,3 +67,5 @@ def api(service_dir, tmp_path, monkeypatch):
         client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
         yield client
     get_settings.cache_clear()
+    if copy:
+        pg.drop_database(copy)

@@ -1,7 +1,9 @@
-"""Migrations up and down on a real SQLite file, and the connection settings every connection gets."""
+"""Migrations up and down on a real SQLite file (or PostgreSQL with IRMKG_TEST_POSTGRES), and the
+connection settings every connection gets."""
 
 from __future__ import annotations
 
+import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import inspect, text
@@ -9,13 +11,16 @@ from sqlalchemy import inspect, text
 from app.db import migrate
 from app.db.engine import Database
 from app.db.models import Base
+from tests import pg
+
+sqlite_only = pytest.mark.skipif(bool(pg.SERVER), reason="SQLite connection settings; this run is on PostgreSQL")
 
 TABLES = {"entity_types", "relations", "learning_sessions", "entities", "triples"}
 
 
 def test_upgrade_creates_every_table_and_downgrade_removes_them(settings):
     db = Database.from_settings(settings)
-    assert db.url.database.endswith("irmkg.sqlite3")
+    assert db.url.database.endswith("irmkg.sqlite3") or (pg.SERVER and db.url.get_backend_name() == "postgresql")
     migrate.upgrade(db)
     assert TABLES <= set(inspect(db.engine).get_table_names())
     assert migrate.current_revision(db) == migrate.head_revision(db)
@@ -40,6 +45,7 @@ def test_ensure_current_upgrades_a_fresh_file_once(settings):
     assert migrate.current_revision(db) == migrate.head_revision(db)
 
 
+@sqlite_only
 def test_every_connection_uses_wal_foreign_keys_and_busy_timeout(db):
     with db.engine.connect() as conn:
         assert conn.execute(text("PRAGMA journal_mode")).scalar() == "wal"
@@ -47,6 +53,7 @@ def test_every_connection_uses_wal_foreign_keys_and_busy_timeout(db):
         assert conn.execute(text("PRAGMA busy_timeout")).scalar() == 10_000
 
 
+@sqlite_only
 def test_write_sessions_take_the_write_lock_at_begin(db, tmp_path):
     """A second writer cannot start while the first holds an immediate transaction."""
     import sqlite3

@@ -123,7 +123,7 @@ def test_concurrent_claimers_on_one_file_each_get_distinct_jobs_and_each_job_one
     errors: list[BaseException] = []
 
     def work(name: str) -> None:
-        own = Database(str(db.url))  # its own engine and connections, as a separate worker process would have
+        own = Database(db.url.render_as_string(hide_password=False))  # its own engine and connections, as a separate worker process would have
         mine = taken.setdefault(name, [])
         try:
             start.wait()
