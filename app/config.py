@@ -28,6 +28,9 @@ class Settings(BaseSettings):
     batch_max_items: int = 500
     model_poll_s: float = Field(default=1.0, description="How often an API process checks for a newly activated model.")
     key_cache_s: float = Field(default=5.0, description="How long a verified API key is trusted without a lookup.")
+    rate_limit_per_s: float = Field(default=500.0, ge=0, description="Requests per second per API key and API process "
+                                    "(0: no limit); beyond it 429 with Retry-After.")
+    rate_limit_burst: float = Field(default=1000.0, ge=1, description="Requests a key may send at once before the rate applies.")
 
     # Training and the trainer process
     dim: int = 100

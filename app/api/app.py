@@ -16,6 +16,7 @@ from app.api.middleware import BodyLimit, RequestContext
 from app.api.routers import health, jobs, keys, kg, models, predictions, sessions, webhooks
 from app.api.routers import metrics as metrics_routes
 from app.api.routers import dashboard
+from app.auth.ratelimit import RateLimiter
 from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
@@ -56,6 +57,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.settings, app.state.db, app.state.schema = settings, db, schema
         app.state.secret = load_secret(settings.secret_key, settings.data_dir)
         app.state.key_cache = VerifiedKeys(app.state.secret, settings.key_cache_s)
+        app.state.rate_limiter = RateLimiter(settings.rate_limit_per_s, settings.rate_limit_burst)
         torch.set_num_threads(1)  # requests run in a thread pool: one thread each beats contention
         app.state.models = ActiveModel(db, schema, poll_s=settings.model_poll_s)
         app.state.models.refresh()

@@ -12,6 +12,7 @@ from fastapi import Depends, Header, Request
 
 from app.api.problems import ApiError
 from app.auth import keys
+from app.auth.ratelimit import retry_after_header
 from app.db.engine import Database
 from app.db.models import ApiKey
 from app.kg.schema import GraphSchema
@@ -69,6 +70,10 @@ async def _caller(request: Request, authorization: str | None = Header(default=N
     if row is None:
         raise ApiError(401, "unauthorized", "the API key is not valid", headers={"WWW-Authenticate": "Bearer"})
     request.state.key_id = row.id
+    wait = request.app.state.rate_limiter.take(row.id)
+    if wait > 0:
+        raise ApiError(429, "rate_limited", f"this key exceeded {request.app.state.rate_limiter.rate:g} requests/s; "
+                       f"retry in {wait:.1f} s", headers={"Retry-After": retry_after_header(wait)})
     return row
 
 

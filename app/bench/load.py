@@ -82,7 +82,8 @@ async def _phase(url: str, headers: dict, tasks: list[str], *, clients: int, sec
 
 def run_load(*, clients: int = 200, seconds: float = 60.0, env: dict | None = None, progress=print) -> dict:
     """Idle phase, then the busy phase (a learning session training, two sim workers running jobs)."""
-    env = {"IRMKG_SESSION_STEPS": "20000", **(env or {})}  # the session must outlast the busy phase
+    # The session must outlast the busy phase; the clients share one key, so its rate limit is off here.
+    env = {"IRMKG_SESSION_STEPS": "20000", "IRMKG_RATE_LIMIT_PER_S": "0", **(env or {})}
     with Server("--no-worker", env=env) as server:
         client_key, admin_key = server.key("client", "bench load"), server.key("admin", "bench load")
         headers = {"Authorization": f"Bearer {client_key}"}
