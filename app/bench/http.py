@@ -70,7 +70,7 @@ class Server:
     def __enter__(self) -> Server:
         self.log = tempfile.TemporaryFile(mode="w+")  # a file, not a pipe: an undrained pipe would block logging
         proc = self.spawn("app.cli", "serve", *self.args, "--port", str(self.port))
-        deadline = time.monotonic() + 600
+        deadline = time.monotonic() + 1800  # the first start trains the first model
         while time.monotonic() < deadline:
             try:
                 if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
@@ -79,9 +79,12 @@ class Server:
                 pass
             if proc.poll() is not None:
                 self.log.seek(0)
-                raise RuntimeError("the server exited:\n" + self.log.read()[-3000:])
+                tail = self.log.read()[-3000:]
+                self.__exit__(None, None, None)
+                raise RuntimeError("the server exited:\n" + tail)
             time.sleep(0.3)
-        raise RuntimeError("the server did not become ready in 600 s")
+        self.__exit__(None, None, None)  # never leave a half-started server behind
+        raise RuntimeError("the server did not become ready in 1800 s")
 
     def spawn(self, module: str, *args: str, env: dict | None = None) -> subprocess.Popen:
         proc = subprocess.Popen([sys.executable, "-m", module, *args], env={**self.env, **(env or {})},
