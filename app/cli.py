@@ -241,6 +241,7 @@ def serve(
     port: Annotated[int | None, typer.Option(help="Port (default 8000).")] = None,
     with_trainer: Annotated[bool, typer.Option("--trainer/--no-trainer", help="Start a trainer process.")] = True,
     with_worker: Annotated[bool, typer.Option("--worker/--no-worker", help="Start a local MuJoCo sim worker.")] = True,
+    workers: Annotated[int | None, typer.Option(min=1, help="API worker processes (default IRMKG_WEB_WORKERS, 1).")] = None,
 ) -> None:
     """Migrate, seed on first start, train the first model if there is none, start the trainer and a local
     sim worker, serve."""
@@ -280,7 +281,12 @@ def serve(
         # uvicorn drains on SIGTERM, then raises it again under the handler it found: make that one exit
         # through `finally`, so the trainer and the worker are stopped too, not orphaned.
         signal.signal(signal.SIGTERM, _exit_on_sigterm)
-        uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=20)
+        workers = workers or settings.web_workers
+        # One process: the app object. Several: uvicorn imports the factory in each (same environment, so
+        # the same settings); each loads the active model and follows activations on its own.
+        target = create_app(settings) if workers == 1 else "app.api.app:create_app"
+        uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
+                    timeout_keep_alive=int(settings.keep_alive_s), timeout_graceful_shutdown=20)
     finally:
         for proc in children:
             proc.terminate()

@@ -24,6 +24,13 @@ class Settings(BaseSettings):
     # HTTP service
     host: str = "127.0.0.1"
     port: int = 8000
+    web_workers: int = Field(default=1, ge=1, description="API worker processes `irmkg serve` runs (uvicorn workers); "
+                             "each loads the active model and swaps it on its own.")
+    keep_alive_s: float = Field(default=75.0, gt=0, description="How long an idle keep-alive connection stays open (s). "
+                                "Longer than clients' pool expiry (httpx: 5 s), so a client never reuses a "
+                                "connection the server is closing at that moment.")
+    prediction_memo: bool = Field(default=True, description="Keep each known task instance's rendered answer for the "
+                                  "life of the model version (answers are a pure function of the version).")
     max_body_bytes: int = 5 * 1024 * 1024
     batch_max_items: int = 500
     model_poll_s: float = Field(default=1.0, description="How often an API process checks for a newly activated model.")

@@ -50,6 +50,8 @@ def _measures(title: str, result: dict) -> None:
     table.add_column("measure")
     table.add_column("value", justify="right")
     for k, v in result.items():
+        if isinstance(v, dict):
+            continue
         table.add_row(k, f"{v:.2f}" if isinstance(v, float) else str(v))
     out.print(table)
 
@@ -156,24 +158,32 @@ def speed(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsO
 
 
 @bench_cli.command("http")
-def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0) -> None:
+def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0,
+         rate: Annotated[float, typer.Option(help="Paced phase: known-task predictions per second in all.")] = 160.0,
+         foldin_rate: Annotated[float, typer.Option(help="Paced phase: fold-in predictions per second in all.")] = 8.0,
+         workers: Annotated[int, typer.Option(min=1, help="API worker processes of the server.")] = 1) -> None:
     """Against a real uvicorn server on loopback: known-task predictions vs a trivial JSON endpoint
-    (same server, same client, same run), p50/p99 at CONCURRENCY clients, and fold-in predictions."""
+    (same server, same client, same run), p50/p99 at CONCURRENCY clients back to back (saturation) and at a
+    set pace (RATE, FOLDIN_RATE requests/s in all), for known tasks and for fold-ins of unseen objects."""
     from app.bench.http import run_http
 
-    err.print(f"starting a server and measuring 3 phases of {seconds:.0f} s at {concurrency} concurrent clients …")
-    result = run_http(concurrency=concurrency, seconds=seconds)
-    _measures(f"HTTP on loopback, {concurrency} concurrent clients", result)
+    err.print(f"starting a server ({workers} worker(s)) and measuring 5 phases of {seconds:.0f} s at {concurrency} clients …")
+    result = run_http(concurrency=concurrency, seconds=seconds, rate=rate, foldin_rate=foldin_rate, workers=workers)
+    _measures(f"HTTP on loopback, {concurrency} concurrent clients back to back", result)
+    for kind, p in result["paced"].items():
+        typer.echo(f"paced {kind:<15} offered {p['offered_rps']:g} req/s: {p['rps']:.1f} req/s, {p['errors']} errors, "
+                   f"p50 {p['p50_ms']:.1f} ms, p99 {p['p99_ms']:.1f} ms")
     _write(result, json_path)
 
 
 @bench_cli.command("load")
-def load(json_path: JsonOpt = None, clients: int = 200, seconds: float = 60.0) -> None:
+def load(json_path: JsonOpt = None, clients: int = 200, seconds: float = 60.0,
+         workers: Annotated[int, typer.Option(min=1, help="API worker processes of the server.")] = 1) -> None:
     """CLIENTS concurrent clients on loopback mixing predictions, job submissions and reads for SECONDS,
     idle and then while a learning session trains and two sim workers run; throughput, errors, p50/p99."""
     from app.bench.load import run_load
 
-    result = run_load(clients=clients, seconds=seconds, progress=lambda m: err.print(m))
+    result = run_load(clients=clients, seconds=seconds, workers=workers, progress=lambda m: err.print(m))
     for phase in ("idle", "busy"):
         p = result[phase]
         typer.echo(f"{phase}: {p['rps']} req/s, {p['errors']} errors, p50 {p['p50_ms']} ms, p99 {p['p99_ms']} ms")

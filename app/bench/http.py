@@ -1,13 +1,16 @@
 """`irmkg bench http`: throughput and latency of a real uvicorn server on loopback.
 
 Known-task predictions against a trivial JSON endpoint of the same server (`/healthz`), with the same
-client and concurrency in the same run; then fold-in predictions for objects the graph has never seen."""
+client and concurrency in the same run; then fold-in predictions for objects the graph has never seen. Each
+closed loop (callers back to back: saturation) and paced (callers at a set rate: the latency a client sees
+at that load)."""
 
 from __future__ import annotations
 
 import asyncio
 import os
 import random
+import signal
 import socket
 import statistics
 import subprocess
@@ -15,6 +18,7 @@ import sys
 import tempfile
 import time
 
+import aiohttp
 import httpx
 
 from app.bench.speed import percentile
@@ -34,34 +38,89 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-async def _load(url: str, headers: dict, make_request, *, concurrency: int, seconds: float) -> dict:
-    latencies: list[float] = []
-    errors = [0]
-    deadline = time.perf_counter() + seconds
-    limits = httpx.Limits(max_connections=concurrency, max_keepalive_connections=concurrency)
-    async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30, limits=limits) as client:
-        async def worker(seed: int):
-            rng = random.Random(seed)
-            while time.perf_counter() < deadline:
-                method, path, body = make_request(rng)
-                t = time.perf_counter()
-                r = await client.request(method, path, json=body)
-                latencies.append((time.perf_counter() - t) * 1000)
-                if r.status_code != 200:
-                    errors[0] += 1
+Request = tuple[str, str, dict | None]  # method, path, JSON body
 
-        start = time.perf_counter()
-        await asyncio.gather(*(worker(i) for i in range(concurrency)))
-        elapsed = time.perf_counter() - start
-    return {"requests": len(latencies), "errors": errors[0], "rps": len(latencies) / elapsed,
+
+def _session(url: str, headers: dict, connections: int) -> aiohttp.ClientSession:
+    # aiohttp, not httpx, drives the load: on these 2 shared cores httpx's client tops out near 400 req/s and
+    # would be measured instead of the server (aiohttp reaches ~1,500 req/s against /healthz here).
+    return aiohttp.ClientSession(url, headers=headers, timeout=aiohttp.ClientTimeout(total=120),
+                                 connector=aiohttp.TCPConnector(limit=connections, force_close=False))
+
+
+async def send(session: aiohttp.ClientSession, req: Request) -> tuple[bool, str]:
+    """One request; (ok, why) — ok for a 2xx answer whose body was read completely."""
+    try:
+        async with session.request(req[0], req[1], json=req[2]) as r:
+            await r.read()
+            return r.status < 300, f"HTTP {r.status}"
+    except (aiohttp.ClientError, asyncio.TimeoutError) as exc:
+        return False, type(exc).__name__
+
+
+def _summary(latencies: list[float], errors: int, elapsed: float) -> dict:
+    return {"requests": len(latencies), "errors": errors, "rps": len(latencies) / elapsed,
             "p50_ms": statistics.median(latencies), "p99_ms": percentile(latencies, 99)}
 
 
+async def closed_loop(url: str, headers: dict, make_request, *, clients: int, seconds: float) -> dict:
+    """`clients` callers, each sending its next request as soon as the last is answered: the saturation
+    throughput; latency then is queueing (Little's law: clients / throughput)."""
+    latencies: list[float] = []
+    errors = [0]
+    deadline = time.perf_counter() + seconds
+    async with _session(url, headers, clients) as session:
+        async def caller(seed: int):
+            rng = random.Random(seed)
+            while time.perf_counter() < deadline:
+                req = make_request(rng)
+                t = time.perf_counter()
+                ok, _ = await send(session, req)
+                latencies.append((time.perf_counter() - t) * 1000)
+                errors[0] += not ok
+
+        start = time.perf_counter()
+        await asyncio.gather(*(caller(i) for i in range(clients)))
+        return _summary(latencies, errors[0], time.perf_counter() - start)
+
+
+async def paced(url: str, headers: dict, make_request, *, clients: int, rate: float, seconds: float) -> dict:
+    """`clients` callers sending `rate` requests/s in all, each on its own fixed schedule (an MES cell asking
+    at its own pace). A request's latency counts from when it was due, so a late answer also delays — and is
+    charged to — the requests queued behind it (no coordinated omission)."""
+    latencies: list[float] = []
+    errors = [0]
+    interval = clients / rate
+    async with _session(url, headers, clients) as session:
+        start = time.perf_counter()
+
+        async def caller(seed: int):
+            rng = random.Random(seed)
+            due = start + rng.uniform(0, interval)
+            while due < start + seconds:
+                if (wait := due - time.perf_counter()) > 0:
+                    await asyncio.sleep(wait)
+                ok, _ = await send(session, make_request(rng))
+                latencies.append((time.perf_counter() - due) * 1000)
+                errors[0] += not ok
+                due += interval
+
+        await asyncio.gather(*(caller(i) for i in range(clients)))
+        out = _summary(latencies, errors[0], time.perf_counter() - start)
+    return {**out, "offered_rps": rate}
+
+
 class Server:
-    """`irmkg serve` on a free loopback port for the duration of a `with` block."""
+    """`irmkg serve` on a free loopback port for the duration of a `with` block, on a fresh data directory
+    (seeded, first model trained) unless `env` names one: the figures must not depend on what an earlier run
+    left in a database."""
 
     def __init__(self, *args: str, env: dict | None = None) -> None:
-        self.env = {**os.environ, **(env or {})}
+        env = dict(env or {})
+        self.scratch = None if "IRMKG_DATA_DIR" in env else tempfile.TemporaryDirectory(prefix="irmkg-bench-")
+        if self.scratch:
+            env["IRMKG_DATA_DIR"] = self.scratch.name
+        self.env = {**os.environ, **env}
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.args = args
@@ -87,8 +146,9 @@ class Server:
         raise RuntimeError("the server did not become ready in 1800 s")
 
     def spawn(self, module: str, *args: str, env: dict | None = None) -> subprocess.Popen:
+        # Its own process group: stopping it can then reach the trainer and workers it started, too.
         proc = subprocess.Popen([sys.executable, "-m", module, *args], env={**self.env, **(env or {})},
-                                stdout=self.log, stderr=subprocess.STDOUT, text=True)
+                                stdout=self.log, stderr=subprocess.STDOUT, text=True, start_new_session=True)
         self.procs.append(proc)
         return proc
 
@@ -101,28 +161,44 @@ class Server:
             p.terminate()
         for p in self.procs:
             try:
-                p.wait(timeout=30)
+                p.wait(timeout=90)  # serve gives its trainer up to 60 s to leave a session cleanly
             except subprocess.TimeoutExpired:
-                p.kill()
+                pass
+            try:
+                os.killpg(p.pid, signal.SIGKILL)  # whatever of its group is still there
+            except ProcessLookupError:
+                pass
+            p.wait()
         self.log.close()
+        if self.scratch:
+            self.scratch.cleanup()
 
 
-def run_http(*, concurrency: int = 32, seconds: float = 15.0, env: dict | None = None) -> dict:
-    """Start `irmkg serve --no-trainer --no-worker` on a free loopback port, measure, stop it."""
-    with Server("--no-trainer", "--no-worker", env=env) as server:
+def run_http(*, concurrency: int = 32, seconds: float = 15.0, rate: float = 160.0, foldin_rate: float = 8.0,
+             workers: int = 1, env: dict | None = None) -> dict:
+    """Start `irmkg serve --no-trainer --no-worker` on a free loopback port, measure, stop it.
+
+    Closed loop (saturation): /healthz, then known-task predictions, then fold-ins, `concurrency` callers each.
+    Paced: the same `concurrency` callers at `rate` (known tasks) and `foldin_rate` (unseen objects) in all."""
+    with Server("--no-trainer", "--no-worker", "--workers", str(workers), env=env) as server:
         url = server.url
         headers = {"Authorization": f"Bearer {server.key('client', 'bench http')}"}
         tasks = [t["head"] for t in httpx.get(url + "/v1/triples", params={"relation": "Which_Gripper", "limit": 1000},
                                                headers=headers).json()["items"]]
-        baseline = asyncio.run(_load(url, headers, lambda rng: ("GET", "/healthz", None), concurrency=concurrency, seconds=seconds))
-        known = asyncio.run(_load(url, headers, lambda rng: ("POST", "/v1/predictions", {"task_instance": rng.choice(tasks)}),
-                                  concurrency=concurrency, seconds=seconds))
-        foldin = asyncio.run(_load(url, headers, unseen_request, concurrency=concurrency, seconds=seconds))
+        known_request = lambda rng: ("POST", "/v1/predictions", {"task_instance": rng.choice(tasks)})  # noqa: E731
+        run = lambda make, **kw: asyncio.run(closed_loop(url, headers, make, clients=concurrency, seconds=seconds, **kw))  # noqa: E731
+        baseline = run(lambda rng: ("GET", "/healthz", None))
+        known = run(known_request)
+        foldin = run(unseen_request)
+        pace = lambda make, r: asyncio.run(paced(url, headers, make, clients=concurrency, rate=r, seconds=seconds))  # noqa: E731
+        known_paced, foldin_paced = pace(known_request, rate), pace(unseen_request, foldin_rate)
     return {"predict_rps": known["rps"], "baseline_rps": baseline["rps"], "ratio": known["rps"] / baseline["rps"],
             "p50_ms": known["p50_ms"], "p99_ms": known["p99_ms"], "foldin_rps": foldin["rps"],
             "foldin_p50_ms": foldin["p50_ms"], "foldin_p99_ms": foldin["p99_ms"], "baseline_p50_ms": baseline["p50_ms"],
-            "baseline_p99_ms": baseline["p99_ms"], "errors": baseline["errors"] + known["errors"] + foldin["errors"],
-            "concurrency": concurrency, "seconds_per_phase": seconds}
+            "baseline_p99_ms": baseline["p99_ms"],
+            "paced": {"predict_known": known_paced, "predict_foldin": foldin_paced},
+            "errors": sum(p["errors"] for p in (baseline, known, foldin, known_paced, foldin_paced)),
+            "concurrency": concurrency, "workers": workers, "seconds_per_phase": seconds}
 
 
 def unseen_request(rng: random.Random) -> tuple[str, str, dict]:

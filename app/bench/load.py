@@ -12,7 +12,7 @@ from collections import defaultdict
 
 import httpx
 
-from app.bench.http import Server, unseen_request
+from app.bench.http import Server, _session, send, unseen_request
 from app.bench.speed import percentile
 
 # (weight, kind): the request mix of a factory's MES clients and dashboards.
@@ -42,8 +42,7 @@ async def _phase(url: str, headers: dict, tasks: list[str], *, clients: int, sec
     errors: dict[str, list[str]] = defaultdict(list)
     kinds = [k for w, k in MIX for _ in range(w)]
     deadline = time.perf_counter() + seconds
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    async with httpx.AsyncClient(base_url=url, headers=headers, timeout=120, limits=limits) as http:
+    async with _session(url, headers, clients) as http:
         async def client(i: int) -> None:
             rng = random.Random(seed * 100_003 + i)
             while time.perf_counter() < deadline:
@@ -58,11 +57,7 @@ async def _phase(url: str, headers: dict, tasks: list[str], *, clients: int, sec
                 else:
                     req = ("GET", rng.choice(READS), None)
                 t = time.perf_counter()
-                try:
-                    r = await http.request(req[0], req[1], json=req[2])
-                    ok, why = r.status_code < 300, f"HTTP {r.status_code}"
-                except httpx.HTTPError as exc:
-                    ok, why = False, type(exc).__name__
+                ok, why = await send(http, req)
                 lat[kind].append((time.perf_counter() - t) * 1000)
                 if not ok:
                     errors[kind].append(why)
@@ -80,11 +75,12 @@ async def _phase(url: str, headers: dict, tasks: list[str], *, clients: int, sec
     return out
 
 
-def run_load(*, clients: int = 200, seconds: float = 60.0, env: dict | None = None, progress=print) -> dict:
+def run_load(*, clients: int = 200, seconds: float = 60.0, workers: int = 1, env: dict | None = None,
+             progress=print) -> dict:
     """Idle phase, then the busy phase (a learning session training, two sim workers running jobs)."""
     # The session must outlast the busy phase; the clients share one key, so its rate limit is off here.
     env = {"IRMKG_SESSION_STEPS": "20000", "IRMKG_RATE_LIMIT_PER_S": "0", **(env or {})}
-    with Server("--no-worker", env=env) as server:
+    with Server("--no-worker", "--workers", str(workers), env=env) as server:
         client_key, admin_key = server.key("client", "bench load"), server.key("admin", "bench load")
         headers = {"Authorization": f"Bearer {client_key}"}
         tasks = [t["head"] for t in httpx.get(server.url + "/v1/triples", headers=headers, params={
@@ -107,6 +103,6 @@ def run_load(*, clients: int = 200, seconds: float = 60.0, env: dict | None = No
         busy = asyncio.run(_phase(server.url, headers, tasks, clients=clients, seconds=seconds, seed=2))
         session = httpx.get(f"{server.url}/v1/sessions/{sid}", headers=admin).json()
         done = httpx.get(server.url + "/v1/outcomes", headers=headers, params={"tag": "bench-load", "limit": 1}).json()
-    return {"clients": clients, "seconds_per_phase": seconds, "idle": idle, "busy": busy,
+    return {"clients": clients, "workers": workers, "seconds_per_phase": seconds, "idle": idle, "busy": busy,
             "session_status_after": session["status"], "session_progress_after": session["progress"],
             "jobs_executed_during_busy_phase": done["total"]}

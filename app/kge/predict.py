@@ -3,6 +3,7 @@ objects and tasks the model has never seen."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections import defaultdict
 from collections.abc import Iterable
@@ -58,12 +59,6 @@ class Ranked:
     probabilities: list[float]
 
 
-@torch.no_grad()
-def rank_embeddings(model: HakeModel, head: Tensor, relation_id: int, tails: Tensor) -> Tensor:
-    """Scores of one head embedding `(2d,)` against tail embeddings `(n, 2d)`."""
-    return model.score_embeddings(head[None, None], model.relation[relation_id][None, None], tails[None]).squeeze(0)
-
-
 class Predictor:
     """Answers parameter queries from a trained model; never changes it."""
 
@@ -71,19 +66,30 @@ class Predictor:
         self.graph, self.model = graph, model
         self.index = CandidateIndex(graph, graph.index(triples))
 
-    def ranked(self, head: int, relation: str, candidates: list[int], entity: Tensor, names: list[str]) -> Ranked:
-        if not candidates:
-            return Ranked([], [], [])
-        cand = torch.tensor(candidates, dtype=torch.long)
-        scores = rank_embeddings(self.model, entity[head], self.graph.relation_id[relation], entity[cand])
-        order = torch.argsort(scores, descending=True)
-        probs = torch.softmax(scores, dim=0)
-        return Ranked([names[candidates[i]] for i in order.tolist()], scores[order].tolist(), probs[order].tolist())
+    @torch.no_grad()
+    def rank(self, head: int, queries: list[tuple[str, list[int]]], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
+        """Each (relation, candidate ids) query ranked for `head`, all scored in one batched call: a known
+        task's three parameters cost one pass over ~20 candidates, not three."""
+        ids = [c for _, cands in queries for c in cands]
+        if ids:
+            rel = torch.tensor([self.graph.relation_id[r] for r, cands in queries for _ in cands], dtype=torch.long)
+            flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
+                                               entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
+        out, at = {}, 0
+        for relation, cands in queries:
+            scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
+            order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
+            top = max(scores, default=0.0)
+            weights = [math.exp(s - top) for s in scores]
+            total = sum(weights)
+            out[relation] = Ranked([names[cands[i]] for i in order], [scores[i] for i in order],
+                                   [weights[i] / total for i in order])
+        return out
 
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
         head = self.graph.entity_id[task_instance]
-        entity = self.model.entity.detach()
-        return {r: self.ranked(head, r, self.index.candidates(head, r), entity, self.graph.entities) for r in relations}
+        return self.rank(head, [(r, self.index.candidates(head, r)) for r in relations], self.model.entity.detach(),
+                         self.graph.entities)
 
     def fold_in(self, triples: list[Triple], *, steps: int = 20, lr: float = 0.02, negatives: int = 32, seed: int = 0) -> FoldedIn:
         """Fit embeddings for the entities in `triples` the model does not know, against the frozen model.
@@ -115,8 +121,8 @@ class FoldedIn:
         head = self.entity_id(task_instance)
         entity = torch.cat([self.base.model.entity.detach(), self.rows])
         names = self.base.graph.entities + self.new_names
-        return {r: self.base.ranked(head, r, self.base.index.candidates(head, r, extra=self.extra), entity, names)
-                for r in relations}
+        return self.base.rank(head, [(r, self.base.index.candidates(head, r, extra=self.extra)) for r in relations],
+                              entity, names)
 
     @classmethod
     def fit(cls, base: Predictor, triples: list[Triple], *, steps: int, lr: float, negatives: int, seed: int) -> FoldedIn:

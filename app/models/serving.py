@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
 
 from app.db.engine import Database
 from app.errors import IrmkgError
@@ -56,12 +60,36 @@ class Facts:
         return cls({k: v for k, v in found.items() if len(v) == 3}, cat, components)
 
 
+class SimilarTasks:
+    """Cosine similarity of a task embedding to every labelled task instance of a version, for the evidence
+    an answer cites: the labelled rows are normalised once per loaded version, so a query is one product."""
+
+    def __init__(self, state: ModelState, facts: Facts) -> None:
+        ids = state.graph.entity_id
+        self.names = list(facts.labelled)
+        self.rows = {ids[n]: i for i, n in enumerate(self.names)}
+        entity = state.model.entity.detach()
+        self.unit = F.normalize(entity[torch.tensor([ids[n] for n in self.names], dtype=torch.long)], dim=1)
+
+    def top(self, query: Tensor, k: int, *, exclude: int | None = None) -> list[tuple[str, float]]:
+        """The `k` most similar labelled task instances, leaving out the entity id `exclude` (the query's own)."""
+        sims = self.unit @ F.normalize(query, dim=0)
+        if exclude in self.rows:
+            sims[self.rows[exclude]] = float("-inf")
+        top = torch.topk(sims, min(k, len(self.names) - (exclude in self.rows)))
+        return [(self.names[i], float(s)) for s, i in zip(top.values.tolist(), top.indices.tolist())]
+
+
 @dataclass(frozen=True)
 class Loaded:
     version: int
     state: ModelState
     predictor: Predictor
     facts: Facts
+    similar: SimilarTasks
+    # Rendered answers (JSON bytes) for known task instances, filled on first request. Bounded by the task
+    # instances this version knows; it goes when the version is swapped out.
+    answers: dict[str, bytes] = field(default_factory=dict, compare=False, repr=False)
 
 
 class ActiveModel:
@@ -84,5 +112,7 @@ class ActiveModel:
             if version is None or (self._loaded is not None and self._loaded.version == version):
                 return self._loaded
             state = registry.load(self.db, version, self.schema)
-            self._loaded = Loaded(version, state, Predictor(state.graph, state.model, state.triples), Facts.of(state.triples))
+            facts = Facts.of(state.triples)
+            self._loaded = Loaded(version, state, Predictor(state.graph, state.model, state.triples), facts,
+                                  SimilarTasks(state, facts))
             return self._loaded

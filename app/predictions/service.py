@@ -101,19 +101,15 @@ class PredictionService:
 
     def _evidence(self, loaded: Loaded, task: str, folded: FoldedIn | None, k: int = 3) -> list[dict]:
         """The most similar known task instances (cosine similarity of embeddings) and their parameters."""
-        state = loaded.state
-        graph = state.graph
-        entity = state.model.entity.detach()
-        query = folded.rows[folded.name_id[task] - folded.n_known] if folded and task in folded.name_id else entity[graph.entity_id[task]]
+        graph = loaded.state.graph
+        if folded and task in folded.name_id:
+            query, own = folded.rows[folded.name_id[task] - folded.n_known], None
+        else:
+            own = graph.entity_id[task]
+            query = loaded.state.model.entity.detach()[own]
         labelled = loaded.facts.labelled
-        names = [n for n in labelled if n != task]
-        if not names:
-            return []
-        ids = torch.tensor([graph.entity_id[n] for n in names])
-        sims = torch.nn.functional.cosine_similarity(entity[ids], query[None], dim=1)
-        top = torch.topk(sims, min(k, len(names)))
-        return [{"task_instance": names[i], "similarity": round(float(s), 4), **labelled[names[i]]}
-                for s, i in zip(top.values.tolist(), top.indices.tolist())]
+        return [{"task_instance": name, "similarity": round(sim, 4), **labelled[name]}
+                for name, sim in loaded.similar.top(query, k, exclude=own)]
 
 
 class UnknownEntity(IrmkgError):

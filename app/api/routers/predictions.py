@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request
+from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from starlette.concurrency import run_in_threadpool
 
@@ -166,7 +166,14 @@ async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: 
     and material). Objects and classes the model has never seen are folded in at query time (`unseen`);
     `evidence` lists the most similar known task instances and their parameters."""
     if body.task_instance is not None and body.task_instance in loaded.state.graph.entity_id:
-        answer = predict_one(request, db, schema, loaded, body)  # ~1 ms of tensor work: cheaper than a thread hop
+        # A known task's answer is a pure function of the model version: computed on its first request
+        # (~0.2 ms of tensor work, on the loop: cheaper than a thread hop), then served from the version's memo.
+        memo = loaded.answers if request.app.state.settings.prediction_memo else {}
+        if (content := memo.get(body.task_instance)) is None:
+            content = predict_one(request, db, schema, loaded, body).model_dump_json(by_alias=True).encode()
+            memo[body.task_instance] = content
+        count_prediction(request, "known")
+        return Response(content, media_type="application/json")
     else:
         answer = await run_in_threadpool(predict_one, request, db, schema, loaded, body)  # fold-in: tens of ms
     count_prediction(request, "folded_in" if answer.unseen.folded_in else "known")

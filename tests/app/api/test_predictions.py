@@ -23,6 +23,20 @@ def test_a_known_task_instance_gets_all_three_parameters_with_setpoint_and_alter
     assert len(body["evidence"]) == 3 and body["evidence"][0]["task_instance"] != "Grasp_Cross_Saw"
 
 
+def test_a_known_task_answer_is_memoised_per_version_and_equals_the_computed_one(api):
+    ask = lambda: api.post("/v1/predictions", json={"task_instance": "Lift_Cross_Saw"}, headers=api.key("client"))  # noqa: E731
+    first, second = ask(), ask()
+    assert first.status_code == second.status_code == 200 and first.content == second.content
+    loaded = api.app.state.models.current()
+    assert loaded.answers["Lift_Cross_Saw"] == first.content
+    api.app.state.settings.prediction_memo = False  # the same answer computed afresh
+    try:
+        assert ask().json() == first.json()
+    finally:
+        api.app.state.settings.prediction_memo = True
+    assert first.json()["model_version"] == loaded.version
+
+
 def test_an_object_the_graph_never_saw_is_folded_in(api):
     r = api.post("/v1/predictions", json=LIFT_MOTOR, headers=api.key("client"))
     assert r.status_code == 200, r.text

@@ -1,8 +1,9 @@
-"""`irmkg bench load` in a shortened form: a real server on loopback, idle then busy (a learning session
-training, two sim workers); no request may fail."""
+"""`irmkg bench load` and `irmkg bench http` in a shortened form, against a real server on loopback: load idle
+and busy (a learning session training, two sim workers), http closed loop and paced; no request may fail."""
 
 from __future__ import annotations
 
+from app.bench.http import run_http
 from app.bench.load import run_load
 from tests.e2e.conftest import SMALL
 
@@ -15,3 +16,15 @@ def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(tmp_pat
         assert p["requests"] > 20 and set(p["kinds"]) >= {"predict_known", "read", "submit_job"}
         assert p["p99_ms"] >= p["p50_ms"] > 0
     assert result["session_status_after"] in ("running", "succeeded")
+
+
+def test_http_bench_measures_saturation_and_paced_latency_without_errors(tmp_path):
+    result = run_http(concurrency=4, seconds=1.5, rate=20, foldin_rate=2, env={**SMALL, "IRMKG_DATA_DIR": str(tmp_path)})
+    assert result["errors"] == 0
+    assert result["predict_rps"] > 0 and result["baseline_rps"] > 0
+    assert result["ratio"] == result["predict_rps"] / result["baseline_rps"]
+    for kind in ("predict_known", "predict_foldin"):
+        paced = result["paced"][kind]
+        assert paced["requests"] > 0 and paced["p99_ms"] >= paced["p50_ms"] > 0
+    # paced callers keep to their schedule: about rate × seconds requests, not as many as they can
+    assert result["paced"]["predict_known"]["requests"] <= 20 * 1.5 + 4
