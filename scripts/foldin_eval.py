@@ -4,7 +4,11 @@ Trains the default model on the seed graph once (cached under /tmp), then answer
 the same path as `PredictionService.for_description` (describe → fold_in → predict) and reports agreement
 per row, split by known / unknown object, plus fold-in latency.
 
-    OMP_NUM_THREADS=1 PYTHONPATH=. python scripts/foldin_eval.py [--steps N] [--json out.json]
+    OMP_NUM_THREADS=1 PYTHONPATH=. python scripts/foldin_eval.py [--set suite|dev] [--train-seed N]
+        [--fold '{"steps": 10}' | --fold '[{...}, {...}]'] [--repeat 3] [--show-wrong] [--json out.json]
+
+`--set dev`: the held-out task instances (irmkg_heldout.tsv, objects in the seed) that are not in the suite,
+a second check that does not tune on the suite. `--fold`: keyword arguments for `Predictor.fold_in`.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from app.errors import IrmkgError
+from app.kge.functional import hake_distance_parts
 from app.kge.predict import Predictor
 from app.kge.state import ModelState, continue_session, train_initial
 from app.kge.train import DivergedError, TrainConfig
@@ -75,3 +76,29 @@ def test_a_diverging_run_fails_cleanly(schema, toy, tiny_config):
     hake, _ = tiny_config
     with pytest.raises(DivergedError):
         train_initial(schema, toy, hake, TrainConfig(steps=50, lr=1e30, batch_size=64, negatives=8))
+
+
+def test_default_fold_in_is_closed_form_and_predicts_an_unseen_object(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    before = state.model.entity.detach().clone()
+    predictor = Predictor(state.graph, state.model, toy)
+    new = [("Mug", "Instantiate_Object", "Mug_9"), ("Mug_Body", "Is_Component_Of", "Mug_9"),
+           ("Mug_Handle", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
+           ("Lift_Mug_9", "Include", "Mug_9")]
+    folded = predictor.fold_in(new)
+    answer = folded.predict("Lift_Mug_9", PARAMS)
+    assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
+    assert sorted(answer["Which_Component"].names) == ["Mug_Body", "Mug_Handle"]
+    assert torch.equal(state.model.entity, before)
+    assert torch.equal(folded.rows, predictor.fold_in(new).rows)  # deterministic
+
+
+def test_a_single_description_triple_is_solved_exactly(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    model, graph = state.model, state.graph
+    folded = Predictor(graph, model, toy).fold_in([("Mug", "Instantiate_Object", "Mug_9")])
+    head = model.entity.detach()[graph.entity_id["Mug"]]
+    rel = model.relation.detach()[graph.relation_id["Instantiate_Object"]]
+    phase, modulus = hake_distance_parts(head[None, None], rel[None, None], folded.rows[0][None, None],
+                                         embedding_range=model.config.embedding_range, use_bias=model.config.use_bias)
+    assert float(phase) < 1e-4 and float(modulus) < 1e-4
