@@ -91,13 +91,27 @@ class Predictor:
         return self.rank(head, [(r, self.index.candidates(head, r)) for r in relations], self.model.entity.detach(),
                          self.graph.entities)
 
-    def fold_in(self, triples: list[Triple], *, steps: int = 20, lr: float = 0.02, negatives: int = 32, seed: int = 0) -> FoldedIn:
-        """Fit embeddings for the entities in `triples` the model does not know, against the frozen model.
+    def fold_in(self, triples: list[Triple], *, steps: int = 0, lr: float = 0.005, negatives: int = 32, seed: int = 0) -> FoldedIn:
+        """Place the entities in `triples` the model does not know, against the frozen model.
 
-        New rows start at the mean of their nearest known relatives (entities sharing a neighbour through
-        the same relation, else entities of the same type) and are refined by the same self-adversarial
-        loss; no existing parameter changes."""
+        Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
+        task instance then takes on the mean residual of its trained siblings (the task class's other
+        instances, the object's other tasks). `steps` > 0 refines the rows by the training loss; measured
+        on the §4.3 suite this does not help (scripts/foldin_eval.py), so it is off by default. No existing
+        parameter changes."""
         return FoldedIn.fit(self, triples, steps=steps, lr=lr, negatives=negatives, seed=seed)
+
+    def relation_heads(self) -> list[Tensor]:
+        """Per relation id: the known entities heading at least one of its triples (the training's
+        head-corruption pool: the local closed world)."""
+        cached = self.__dict__.get("_relation_heads")
+        if cached is None:
+            by_rel: dict[int, set[int]] = defaultdict(set)
+            for h, r in self.index.out:
+                by_rel[r].add(h)
+            cached = [torch.tensor(sorted(by_rel.get(r, ())), dtype=torch.long) for r in range(len(self.graph.relations))]
+            self.__dict__["_relation_heads"] = cached
+        return cached
 
 
 class FoldedIn:
@@ -124,6 +138,11 @@ class FoldedIn:
         return self.base.rank(head, [(r, self.base.index.candidates(head, r, extra=self.extra)) for r in relations],
                               entity, names)
 
+    # New entities of these types also take on their trained siblings' residuals (what training put into a
+    # task instance beyond its description: its parameters). For objects and components it measured no
+    # better and costs ~30 ms.
+    RESIDUAL_TYPES = ("Task_Instance",)
+
     @classmethod
     def fit(cls, base: Predictor, triples: list[Triple], *, steps: int, lr: float, negatives: int, seed: int) -> FoldedIn:
         t0 = time.perf_counter()
@@ -142,59 +161,144 @@ class FoldedIn:
         eid = lambda n: local.get(n, graph.entity_id.get(n, -1))  # noqa: E731
         rows = torch.tensor([(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples], dtype=torch.long).reshape(-1, 3)
         frozen = model.entity.detach()
-        new = torch.nn.Parameter(cls._initial_rows(base, names, types, triples, local))
-        if names:
+        new = torch.nn.Parameter(cls._initial_rows(base, names, types, rows))
+        if names and steps > 0:
             cls._refine(model, frozen, new, rows, base, steps, lr, negatives, seed)
         return cls(base, names, types, new.detach(), rows, time.perf_counter() - t0)
 
     @staticmethod
-    def _initial_rows(base: Predictor, names, types, triples, local) -> Tensor:
-        graph, frozen = base.graph, base.model.entity.detach()
-        idx = base.index
-        relatives: dict[str, list[int]] = defaultdict(list)
-        for h, r, t in triples:
-            rid = graph.relation_id[r]
-            if h in local and t in graph.entity_id:  # siblings: known heads with the same tail
-                relatives[h] += idx.inc.get((graph.entity_id[t], rid), [])
-            if t in local and h in graph.entity_id:  # known tails of the same head
-                relatives[t] += idx.out.get((graph.entity_id[h], rid), [])
+    def _estimate(model: HakeModel, items: list[tuple[int, bool, Tensor]], fallback_modulus: Tensor) -> Tensor | None:
+        """The closed-form row of an entity from triples whose other side is placed. `items`: (relation id,
+        the entity is the head, the other side's row). Each triple gives a phase estimate (h_p + r_p = t_p,
+        Eq. 4 at distance 0) and a linear modulus constraint h_m (r_m + r_b) = t_m (1 − r_b) (the mixture-bias
+        form of `functional.hake_distance_parts`; r_b = 0 without bias). Phases are averaged on the circle,
+        moduli solved by least squares per dimension."""
+        if not items:
+            return None
+        c = model.config
+        d = c.dim
+        scale = math.pi / c.embedding_range
+        rel = model.relation.detach()
+        rid = torch.tensor([r for r, _, _ in items])
+        head = torch.tensor([is_head for _, is_head, _ in items])[:, None]
+        other = torch.stack([e for _, _, e in items])
+        r_p, r_m, r_b = rel[rid, :d], rel[rid, d:2 * d].abs(), rel[rid, 2 * d:]
+        r_b = torch.maximum(r_b.clamp(max=1.0), -r_m) if c.use_bias else torch.zeros_like(r_b)
+        o_p, o_m = other[:, :d], other[:, d:]
+        phase = torch.where(head, o_p - r_p, o_p + r_p) * scale
+        a = torch.where(head, r_m + r_b, 1 - r_b)
+        b = torch.where(head, o_m * (1 - r_b), o_m * (r_m + r_b))
+        phase = torch.atan2(torch.sin(phase).sum(0), torch.cos(phase).sum(0)) / scale
+        num, den = (a * b).sum(0), (a * a).sum(0)
+        modulus = torch.where(den > 1e-6, num / den.clamp(min=1e-6), fallback_modulus)
+        return torch.cat([phase, modulus])
+
+    @classmethod
+    def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], rows: Tensor) -> Tensor:
+        """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
+        then again with every neighbour placed (a task on a new object sees the object's row). New task
+        instances then add the mean residual of their known siblings — trained row minus the sibling's own
+        closed form from the same kinds of triples — taken relative to the new row, so phases need no
+        unwrapping. An entity no triple connects to a placed one keeps the mean of its type."""
+        model, graph = base.model, base.graph
+        frozen = model.entity.detach()
+        n_known, d = frozen.shape[0], model.config.dim
+        period = 2 * model.config.embedding_range  # of a phase in stored units
+        wrap = lambda x: torch.remainder(x + period / 2, period) - period / 2  # noqa: E731
         out = torch.empty(len(names), frozen.shape[1])
-        for i, (n, ty) in enumerate(zip(names, types)):
-            pool = relatives.get(n) or graph.ids_of_type(ty).tolist() or list(range(len(graph.entities)))
-            out[i] = frozen[torch.tensor(pool)].mean(dim=0)
+        for i, ty in enumerate(types):
+            pool = graph.ids_of_type(ty)
+            out[i] = frozen[pool].mean(dim=0) if len(pool) else frozen.mean(dim=0)
+        fallback = out.clone()
+        row_list = rows.tolist()
+        placed: set[int] = set()
+
+        def items_of(gid: int) -> list[tuple[int, bool, Tensor]]:
+            items = []
+            for h, r, t in row_list:
+                if gid not in (h, t) or h == t:
+                    continue
+                other = t if h == gid else h
+                if other >= n_known and other - n_known not in placed:
+                    continue
+                items.append((r, h == gid, frozen[other] if other < n_known else out[other - n_known]))
+            return items
+
+        for _ in range(len(names)):
+            grew = False
+            for j in range(len(names)):
+                if j not in placed and (e := cls._estimate(model, items_of(n_known + j), fallback[j, d:])) is not None:
+                    out[j] = e
+                    placed.add(j)
+                    grew = True
+            if not grew:
+                break
+        for j in sorted(placed):
+            out[j] = cls._estimate(model, items_of(n_known + j), fallback[j, d:])
+
+        idx = base.index
+        for j, ty in enumerate(types):
+            if ty not in cls.RESIDUAL_TYPES or j not in placed:
+                continue
+            gid = n_known + j
+            roles = [(r, h == gid, t if h == gid else h) for h, r, t in row_list if gid in (h, t) and h != t]
+            kinds = {(r, is_head) for r, is_head, _ in roles}
+            siblings: dict[int, None] = {}
+            for r, is_head, other in roles:
+                if other < n_known:
+                    siblings.update(dict.fromkeys(idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), [])))
+            deltas = []
+            for s in siblings:
+                items = [(r, is_head, frozen[x]) for r, is_head in kinds
+                         for x in (idx.out.get((s, r), []) if is_head else idx.inc.get((s, r), []))]
+                e = cls._estimate(model, items, frozen[s, d:])
+                if e is not None:
+                    delta = frozen[s] - e
+                    delta[:d] = wrap(delta[:d])
+                    deltas.append(delta)
+            if deltas:
+                out[j] = out[j] + torch.stack(deltas).mean(dim=0)
         return out
 
     @staticmethod
     def _refine(model, frozen, new, rows, base, steps, lr, negatives, seed) -> None:
-        """A few Adam steps on the new rows only, over a small local table of the rows involved."""
+        """Adam steps on the new rows only, under the training loss (Eq. 7, self-adversarial, temperature 1):
+        each triple is corrupted on the side the model knows — the only corruption whose gradient reaches the
+        new entity — and on both sides when both are new; tails from the relation's range type, heads from
+        the entities heading the relation, filtered against the true triples."""
         gen = torch.Generator().manual_seed(seed)
         n_known = frozen.shape[0]
-        heads, tails = base.graph.type_pools()
-        rel = rows[:, 1]
-        # Corrupt only the new side of each triple: the known side is already placed by the model.
-        corrupt_tail = rows[:, 2] >= n_known
-        pools = [tails[r] if ct else heads[r] for r, ct in zip(rel.tolist(), corrupt_tail.tolist())]
-        neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] if len(p) else
-                           torch.zeros(steps, negatives, dtype=torch.long) for p in pools], dim=1)  # (steps, n, k)
-        valid = torch.tensor([len(p) > 1 for p in pools])[None, :, None] & (
-            neg != torch.where(corrupt_tail, rows[:, 2], rows[:, 0])[None, :, None])
-        # Local ids: the known rows that occur (positives' known sides, all negatives), then the new rows.
-        known_ids = torch.unique(torch.cat([rows[:, 0][rows[:, 0] < n_known], rows[:, 2][rows[:, 2] < n_known], neg.flatten()]))
-        local = torch.full((n_known,), -1, dtype=torch.long)
-        local[known_ids] = torch.arange(len(known_ids))
-        to_local = lambda ids: torch.where(ids < n_known, local[ids.clamp(max=n_known - 1)], ids - n_known + len(known_ids))  # noqa: E731
-        h_loc, t_loc, neg_loc = to_local(rows[:, 0:1]), to_local(rows[:, 2:3]), to_local(neg)
-        frozen_sub = frozen[known_ids]
-        r_emb = model.relation.detach()[rel][:, None]
+        _, tails = base.graph.type_pools()
+        heads = base.relation_heads()
+        idx = base.index
+        true = {tuple(x) for x in rows.tolist()}
+        groups = []  # (triple index, corrupt the tail, candidate ids)
+        for i, (h, r, t) in enumerate(rows.tolist()):
+            h_new, t_new = h >= n_known, t >= n_known
+            if h_new:
+                bad = set(idx.out.get((h, r), [])) | {x[2] for x in true if x[0] == h and x[1] == r}
+                keep = [x for x in tails[r].tolist() if x not in bad]
+                if keep:
+                    groups.append((i, True, keep))
+            if t_new:
+                bad = set(idx.inc.get((t, r), [])) | {x[0] for x in true if x[2] == t and x[1] == r}
+                keep = [x for x in heads[r].tolist() if x not in bad]
+                if keep:
+                    groups.append((i, False, keep))
+        if not groups:
+            return
+        pools = [torch.tensor(g[2], dtype=torch.long) for g in groups]
+        neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] for p in pools], dim=1)  # (steps, m, k)
+        g_rows = rows[torch.tensor([g[0] for g in groups])]
+        is_tail = torch.tensor([g[1] for g in groups])[:, None]
+        r_emb = model.relation.detach()[g_rows[:, 1]][:, None]
         opt = torch.optim.Adam([new], lr=lr)
         for step in range(steps):
-            table = torch.cat([frozen_sub, new])
-            h, t, negs = table[h_loc], table[t_loc], table[neg_loc[step]]
+            table = torch.cat([frozen, new])
+            h, t, negs = F.embedding(g_rows[:, 0:1], table), F.embedding(g_rows[:, 2:3], table), F.embedding(neg[step], table)
             pos = model.score_embeddings(h, r_emb, t).squeeze(1)
-            neg_score = torch.where(corrupt_tail[:, None], model.score_embeddings(h, r_emb, negs),
-                                    model.score_embeddings(negs, r_emb, t))
-            ok = valid[step]
-            p = torch.nan_to_num(torch.softmax(neg_score.masked_fill(~ok, float("-inf")), dim=1), nan=0.0).detach()
+            neg_score = torch.where(is_tail, model.score_embeddings(h, r_emb, negs), model.score_embeddings(negs, r_emb, t))
+            p = torch.softmax(neg_score, dim=1).detach()
             loss = -(F.logsigmoid(pos).mean() + (p * F.logsigmoid(-neg_score)).sum(dim=1).mean()) / 2
             opt.zero_grad()
             loss.backward()
