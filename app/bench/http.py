@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 
 import aiohttp
 import httpx
@@ -58,16 +59,16 @@ async def send(session: aiohttp.ClientSession, req: Request) -> tuple[bool, str]
         return False, type(exc).__name__
 
 
-def _summary(latencies: list[float], errors: int, elapsed: float) -> dict:
-    return {"requests": len(latencies), "errors": errors, "rps": len(latencies) / elapsed,
-            "p50_ms": statistics.median(latencies), "p99_ms": percentile(latencies, 99)}
+def _summary(latencies: list[float], errors: Counter, elapsed: float) -> dict:
+    return {"requests": len(latencies), "errors": sum(errors.values()), "error_kinds": dict(errors),
+            "rps": len(latencies) / elapsed, "p50_ms": statistics.median(latencies), "p99_ms": percentile(latencies, 99)}
 
 
 async def closed_loop(url: str, headers: dict, make_request, *, clients: int, seconds: float) -> dict:
     """`clients` callers, each sending its next request as soon as the last is answered: the saturation
     throughput; latency then is queueing (Little's law: clients / throughput)."""
     latencies: list[float] = []
-    errors = [0]
+    errors: Counter = Counter()
     deadline = time.perf_counter() + seconds
     async with _session(url, headers, clients) as session:
         async def caller(seed: int):
@@ -75,13 +76,14 @@ async def closed_loop(url: str, headers: dict, make_request, *, clients: int, se
             while time.perf_counter() < deadline:
                 req = make_request(rng)
                 t = time.perf_counter()
-                ok, _ = await send(session, req)
+                ok, why = await send(session, req)
                 latencies.append((time.perf_counter() - t) * 1000)
-                errors[0] += not ok
+                if not ok:
+                    errors[why] += 1
 
         start = time.perf_counter()
         await asyncio.gather(*(caller(i) for i in range(clients)))
-        return _summary(latencies, errors[0], time.perf_counter() - start)
+        return _summary(latencies, errors, time.perf_counter() - start)
 
 
 async def paced(url: str, headers: dict, make_request, *, clients: int, rate: float, seconds: float) -> dict:
@@ -89,7 +91,7 @@ async def paced(url: str, headers: dict, make_request, *, clients: int, rate: fl
     at its own pace). A request's latency counts from when it was due, so a late answer also delays — and is
     charged to — the requests queued behind it (no coordinated omission)."""
     latencies: list[float] = []
-    errors = [0]
+    errors: Counter = Counter()
     interval = clients / rate
     async with _session(url, headers, clients) as session:
         start = time.perf_counter()
@@ -100,13 +102,14 @@ async def paced(url: str, headers: dict, make_request, *, clients: int, rate: fl
             while due < start + seconds:
                 if (wait := due - time.perf_counter()) > 0:
                     await asyncio.sleep(wait)
-                ok, _ = await send(session, make_request(rng))
+                ok, why = await send(session, make_request(rng))
                 latencies.append((time.perf_counter() - due) * 1000)
-                errors[0] += not ok
+                if not ok:
+                    errors[why] += 1
                 due += interval
 
         await asyncio.gather(*(caller(i) for i in range(clients)))
-        out = _summary(latencies, errors[0], time.perf_counter() - start)
+        out = _summary(latencies, errors, time.perf_counter() - start)
     return {**out, "offered_rps": rate}
 
 
@@ -179,7 +182,9 @@ def run_http(*, concurrency: int = 32, seconds: float = 15.0, rate: float = 160.
     """Start `irmkg serve --no-trainer --no-worker` on a free loopback port, measure, stop it.
 
     Closed loop (saturation): /healthz, then known-task predictions, then fold-ins, `concurrency` callers each.
-    Paced: the same `concurrency` callers at `rate` (known tasks) and `foldin_rate` (unseen objects) in all."""
+    Paced: the same `concurrency` callers at `rate` (known tasks) and `foldin_rate` (unseen objects) in all.
+    All callers share one key, so the per-key rate limit is off: it would measure the limit, not the server."""
+    env = {"IRMKG_RATE_LIMIT_PER_S": "0", **(env or {})}
     with Server("--no-trainer", "--no-worker", "--workers", str(workers), env=env) as server:
         url = server.url
         headers = {"Authorization": f"Bearer {server.key('client', 'bench http')}"}
@@ -196,6 +201,7 @@ def run_http(*, concurrency: int = 32, seconds: float = 15.0, rate: float = 160.
             "p50_ms": known["p50_ms"], "p99_ms": known["p99_ms"], "foldin_rps": foldin["rps"],
             "foldin_p50_ms": foldin["p50_ms"], "foldin_p99_ms": foldin["p99_ms"], "baseline_p50_ms": baseline["p50_ms"],
             "baseline_p99_ms": baseline["p99_ms"],
+            "closed_loop": {"baseline": baseline, "predict_known": known, "predict_foldin": foldin},
             "paced": {"predict_known": known_paced, "predict_foldin": foldin_paced},
             "errors": sum(p["errors"] for p in (baseline, known, foldin, known_paced, foldin_paced)),
             "concurrency": concurrency, "workers": workers, "seconds_per_phase": seconds}
