@@ -157,6 +157,39 @@ def speed(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsO
     _write(result, json_path)
 
 
+@bench_cli.command("foldin")
+def foldin(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: StepsOpt = TrainConfig.steps, seed: int = 0,
+           task_set: Annotated[str, typer.Option("--set", help="suite: the §4.3 robot-test suite; dev: held-out "
+                                                 "task instances not in the suite.")] = "suite") -> None:
+    """Fold-in quality: train on the seed, answer every task of the set through fold-in, compare with the
+    expert (per row, known vs unknown objects) and time the fold-ins."""
+    from app.bench.foldin import ROWS, evaluate, heldout_items
+    from app.kge.state import train_initial
+    from sim_worker.evaluate import SUITES
+
+    if task_set not in ("suite", "dev"):
+        raise typer.BadParameter("--set is suite or dev")
+    schema, triples, heldout = _data()
+    suite = json.loads(SUITES["paper-table4"].read_text(encoding="utf-8"))["tasks"]
+    items = suite if task_set == "suite" else heldout_items(heldout, {t["task_instance"] for t in suite})
+    with _bar() as bar:
+        train = bar.add_task("training on the seed", total=steps, loss="—")
+        state = train_initial(schema, triples, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed),
+                              progress=lambda p: bar.update(train, completed=p.step, loss=f"{p.loss:.4f}"))
+        folding = bar.add_task(f"fold-in over the {task_set} set", total=len(items), loss="")
+        result = evaluate(state, items, progress=lambda i, n: bar.update(folding, completed=i))
+    table = Table(title=f"fold-in agreement with the expert ({task_set} set)")
+    for col in ("tasks", "n", *ROWS, "fold-in ms p50"):
+        table.add_column(col, justify="right" if col != "tasks" else "left")
+    for kind in ("known_object", "unknown_object", "total"):
+        if kind in result:
+            r = result[kind]
+            ms = result["foldin_ms_p50"].get(kind)
+            table.add_row(kind, str(r["n"]), *(f"{r[row]:.3f}" for row in ROWS), f"{ms:.1f}" if ms is not None else "")
+    out.print(table)
+    _write({"set": task_set, "seed": seed, **result}, json_path)
+
+
 @bench_cli.command("http")
 def http(json_path: JsonOpt = None, concurrency: int = 32, seconds: float = 15.0,
          rate: Annotated[float, typer.Option(help="Paced phase: known-task predictions per second in all.")] = 160.0,

@@ -30,7 +30,9 @@ class TrainConfig:
     batch_size: int = 128
     negatives: int = 16
     lr: float = 2e-3
-    adversarial_temperature: float = 1.0
+    # α in the self-adversarial softmax: 2 beat 1 and 3 on 10-fold Table 3, all three +0.014 and +0.021 for
+    # two training seeds (bench/sweep_table3.jsonl)
+    adversarial_temperature: float = 2.0
     seed: int = 0
     si_strength: float = 0.9  # λ in Eq. 8 (0: plain HAKE)
     si_xi: float = 1e-3  # ξ damping of the importance

@@ -38,3 +38,19 @@ def test_speed_reports_the_design_keys(tmp_path):
     result, _ = bench(tmp_path, "speed", "--dim", "8", "--steps", "30")
     assert {"train_seconds", "session_seconds", "predict_known_ms_p50", "predict_foldin_ms_p50"} <= set(result)
     assert result["foldin_queries"] > 0
+
+
+def test_foldin_scores_the_suite_split_by_known_and_unknown_objects(tmp_path):
+    result, table = bench(tmp_path, "foldin", "--dim", "8", "--steps", "30")
+    assert result["known_object"]["n"] + result["unknown_object"]["n"] == result["total"]["n"] == 158
+    assert result["unknown_object"]["n"] == 23  # the suite's tasks on the 6 objects the graph does not know
+    for row in ("gripper", "force", "component", "all"):
+        assert 0.0 <= result["total"][row] <= 1.0
+    assert result["total"]["all"] <= min(result["total"][r] for r in ("gripper", "force", "component"))
+    assert len(result["wrong"]) == round((1 - result["total"]["all"]) * 158)
+    assert "unknown_object" in table
+
+
+def test_foldin_dev_set_leaves_out_the_suite(tmp_path):
+    result, _ = bench(tmp_path, "foldin", "--dim", "8", "--steps", "30", "--set", "dev")
+    assert result["set"] == "dev" and result["total"]["n"] == result["known_object"]["n"] > 100
