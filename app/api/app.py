@@ -72,17 +72,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
     problems.install(app)
     app.state.metrics = Metrics(app)
-    app.include_router(health.router)
-    app.include_router(dashboard.router)  # HTML pages, not in the OpenAPI document
-    if settings.metrics_enabled:
-        app.include_router(metrics_routes.router)
     errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}
               for code, text in ((401, "No or bad API key"), (403, "The key's role may not do this"),
                                  (404, "Unknown name"), (409, "Conflicts with the graph or the service state, or a stale lease"),
                                  (413, "Body or batch over the limit"), (422, "Malformed or schema-violating input"))}
-    for router in (predictions.router, kg.router, sessions.router, models.router, keys.router, jobs.router,
-                   jobs.outcomes_router, webhooks.router):
+    # Routes are matched in order: the hot ones (health probes, predictions) first.
+    app.include_router(health.router)
+    app.include_router(predictions.router, responses=errors)
+    for router in (jobs.router, jobs.outcomes_router, kg.router, sessions.router, models.router, keys.router,
+                   webhooks.router):
         app.include_router(router, responses=errors)
+    app.include_router(dashboard.router)  # HTML pages, not in the OpenAPI document
+    if settings.metrics_enabled:
+        app.include_router(metrics_routes.router)
     app.add_middleware(Idempotency)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestMetrics)

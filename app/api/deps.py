@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import Depends, Header, Request
+from fastapi import Depends, Request
 
 from app.api.problems import ApiError
 from app.auth import keys
@@ -31,7 +31,8 @@ async def get_loaded_or_none(request: Request) -> Loaded | None:
     return request.app.state.models.current()
 
 
-async def get_loaded(loaded: Annotated[Loaded | None, Depends(get_loaded_or_none)]) -> Loaded:
+async def get_loaded(request: Request) -> Loaded:
+    loaded = request.app.state.models.current()
     if loaded is None:
         raise NoActiveModel()
     return loaded
@@ -60,9 +61,11 @@ def known_key(state, presented: str) -> ApiKey | None:
     return row
 
 
-async def _caller(request: Request, authorization: str | None = Header(default=None, include_in_schema=False),
-            x_api_key: str | None = Header(default=None, include_in_schema=False)) -> ApiKey:
-    presented = presented_key(authorization, x_api_key)
+async def _caller(request: Request) -> ApiKey:
+    # Headers read directly, not as FastAPI header parameters: this runs on every request, and each declared
+    # parameter costs a validation step (they are not in the OpenAPI document either way).
+    headers = request.headers
+    presented = presented_key(headers.get("authorization"), headers.get("x-api-key"))
     if not presented:
         raise ApiError(401, "unauthorized", "an API key is required (Authorization: Bearer <key>)",
                        headers={"WWW-Authenticate": "Bearer"})
@@ -80,7 +83,8 @@ async def _caller(request: Request, authorization: str | None = Header(default=N
 def require(role: str):
     """A dependency that admits keys whose role grants `role` (admin also grants client)."""
 
-    async def check(key: Annotated[ApiKey, Depends(_caller)]) -> ApiKey:
+    async def check(request: Request) -> ApiKey:
+        key = await _caller(request)
         if role not in keys.GRANTS[key.role]:
             raise ApiError(403, "forbidden", f"this route needs a {role} key; yours is a {key.role} key")
         return key
