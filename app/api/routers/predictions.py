@@ -174,8 +174,12 @@ async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: 
             memo[body.task_instance] = content
         count_prediction(request, "known")
         return Response(content, media_type="application/json")
-    else:
-        answer = await run_in_threadpool(predict_one, request, db, schema, loaded, body)  # fold-in: tens of ms
+    if body.task_instance is None:
+        # A described task: the fold-in is solved in closed form (~2 ms) and reads no database — on the loop,
+        # like a known task; a thread hop would cost more, and CPU-bound threads queue for the GIL.
+        answer = predict_one(request, db, schema, loaded, body)
+    else:  # a task instance the model predates: its description comes from the database
+        answer = await run_in_threadpool(predict_one, request, db, schema, loaded, body)
     count_prediction(request, "folded_in" if answer.unseen.folded_in else "known")
     return answer
 

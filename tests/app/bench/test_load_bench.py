@@ -3,13 +3,25 @@ and busy (a learning session training, two sim workers), http closed loop and pa
 
 from __future__ import annotations
 
+import pytest
+
 from app.bench.http import run_http
 from app.bench.load import run_load
+from tests import pg
 from tests.e2e.conftest import SMALL
 
 
-def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(tmp_path):
-    result = run_load(clients=12, seconds=4.0, env={**SMALL, "IRMKG_DATA_DIR": str(tmp_path)}, progress=lambda m: None)
+@pytest.fixture
+def env(tmp_path):
+    """A fresh data directory, and a fresh PostgreSQL database in the PostgreSQL run (tests/postgres.sh)."""
+    url = pg.create_database() if pg.SERVER else None
+    yield {**SMALL, "IRMKG_DATA_DIR": str(tmp_path), **({"IRMKG_DATABASE_URL": url} if url else {})}
+    if url:
+        pg.drop_database(url)
+
+
+def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(env):
+    result = run_load(clients=12, seconds=4.0, env=env, progress=lambda m: None)
     for phase in ("idle", "busy"):
         p = result[phase]
         assert p["errors"] == 0, p["error_samples"]
@@ -18,8 +30,8 @@ def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(tmp_pat
     assert result["session_status_after"] in ("running", "succeeded")
 
 
-def test_http_bench_measures_saturation_and_paced_latency_without_errors(tmp_path):
-    result = run_http(concurrency=4, seconds=1.5, rate=20, foldin_rate=2, env={**SMALL, "IRMKG_DATA_DIR": str(tmp_path)})
+def test_http_bench_measures_saturation_and_paced_latency_without_errors(env):
+    result = run_http(concurrency=4, seconds=1.5, rate=20, foldin_rate=2, env=env)
     assert result["errors"] == 0
     assert result["predict_rps"] > 0 and result["baseline_rps"] > 0
     assert result["ratio"] == result["predict_rps"] / result["baseline_rps"]
