@@ -50,8 +50,10 @@ $(VENV)/.installed-bench: pyproject.toml $(VENV)/.installed
 bench: $(VENV)/.installed-bench
 	$(BIN)/irmkg bench table3 --json bench/table3.json
 	$(BIN)/irmkg bench continual --json bench/continual.json
+	$(BIN)/irmkg bench foldin --json bench/foldin.json
 	$(BIN)/irmkg bench speed --json bench/speed.json
 	$(BIN)/irmkg bench http --json bench/http.json
+	$(BIN)/irmkg bench load --json bench/load.json
 
 install: $(VENV)/.installed
 install-test: $(VENV)/.installed-test
