@@ -53,9 +53,9 @@ def test_upload_train_activate_rollback_through_real_processes(service):
         # Predictions keep answering while the trainer trains.
         stop, answers, failures = threading.Event(), [], []
 
-        def hammer():
+        def hammer():  # a client asking about 100 times a second: well inside its key's rate limit (500/s)
             with httpx.Client(base_url=service.url, timeout=30) as h:
-                while not stop.is_set():
+                while not stop.wait(0.01):
                     res = h.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=client)
                     (answers if res.status_code == 200 else failures).append(res.status_code)
 
