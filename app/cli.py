@@ -286,7 +286,7 @@ def serve(
         # the same settings); each loads the active model and follows activations on its own.
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    timeout_keep_alive=int(settings.keep_alive_s), timeout_graceful_shutdown=20)
+                    timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
         for proc in children:
             proc.terminate()

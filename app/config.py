@@ -26,7 +26,7 @@ class Settings(BaseSettings):
     port: int = 8000
     web_workers: int = Field(default=1, ge=1, description="API worker processes `irmkg serve` runs (uvicorn workers); "
                              "each loads the active model and swaps it on its own.")
-    keep_alive_s: float = Field(default=75.0, gt=0, description="How long an idle keep-alive connection stays open (s). "
+    keep_alive_s: int = Field(default=75, gt=0, description="How long an idle keep-alive connection stays open (s). "
                                 "Longer than clients' pool expiry (httpx: 5 s), so a client never reuses a "
                                 "connection the server is closing at that moment.")
     prediction_memo: bool = Field(default=True, description="Keep each known task instance's rendered answer for the "

@@ -18,7 +18,7 @@ from collections.abc import Callable
 from prometheus_client import CONTENT_TYPE_LATEST, CollectorRegistry, Counter, Histogram, generate_latest
 from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, HistogramMetricFamily
 from prometheus_client.process_collector import ProcessCollector
-from sqlalchemy import Integer, case, func, select
+from sqlalchemy import func, select
 
 from app.db.engine import Database
 from app.db.models import Job, LearningSession, Outcome, ServiceState

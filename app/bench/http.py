@@ -42,7 +42,7 @@ def _free_port() -> int:
 Request = tuple[str, str, dict | None]  # method, path, JSON body
 
 
-def _session(url: str, headers: dict, connections: int) -> aiohttp.ClientSession:
+def client_session(url: str, headers: dict, connections: int) -> aiohttp.ClientSession:
     # aiohttp, not httpx, drives the load: on these 2 shared cores httpx's client tops out near 400 req/s and
     # would be measured instead of the server (aiohttp reaches ~1,500 req/s against /healthz here).
     return aiohttp.ClientSession(url, headers=headers, timeout=aiohttp.ClientTimeout(total=120),
@@ -70,7 +70,7 @@ async def closed_loop(url: str, headers: dict, make_request, *, clients: int, se
     latencies: list[float] = []
     errors: Counter = Counter()
     deadline = time.perf_counter() + seconds
-    async with _session(url, headers, clients) as session:
+    async with client_session(url, headers, clients) as session:
         async def caller(seed: int):
             rng = random.Random(seed)
             while time.perf_counter() < deadline:
@@ -93,7 +93,7 @@ async def paced(url: str, headers: dict, make_request, *, clients: int, rate: fl
     latencies: list[float] = []
     errors: Counter = Counter()
     interval = clients / rate
-    async with _session(url, headers, clients) as session:
+    async with client_session(url, headers, clients) as session:
         start = time.perf_counter()
 
         async def caller(seed: int):

@@ -12,7 +12,7 @@ from collections import defaultdict
 
 import httpx
 
-from app.bench.http import Server, _session, send, unseen_request
+from app.bench.http import Server, client_session, send, unseen_request
 from app.bench.speed import percentile
 
 # (weight, kind): the request mix of a factory's MES clients and dashboards.
@@ -42,7 +42,7 @@ async def _phase(url: str, headers: dict, tasks: list[str], *, clients: int, sec
     errors: dict[str, list[str]] = defaultdict(list)
     kinds = [k for w, k in MIX for _ in range(w)]
     deadline = time.perf_counter() + seconds
-    async with _session(url, headers, clients) as http:
+    async with client_session(url, headers, clients) as http:
         async def client(i: int) -> None:
             rng = random.Random(seed * 100_003 + i)
             while time.perf_counter() < deadline:

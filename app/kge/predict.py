@@ -10,7 +10,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from app.kge.graph import IndexedGraph, Triple
@@ -91,27 +90,15 @@ class Predictor:
         return self.rank(head, [(r, self.index.candidates(head, r)) for r in relations], self.model.entity.detach(),
                          self.graph.entities)
 
-    def fold_in(self, triples: list[Triple], *, steps: int = 0, lr: float = 0.005, negatives: int = 32, seed: int = 0) -> FoldedIn:
+    def fold_in(self, triples: list[Triple]) -> FoldedIn:
         """Place the entities in `triples` the model does not know, against the frozen model.
 
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
         task instance then takes on the mean residual of its trained siblings (the task class's other
-        instances, the object's other tasks). `steps` > 0 refines the rows by the training loss; measured
-        on the §4.3 suite this does not help (scripts/foldin_eval.py), so it is off by default. No existing
+        instances, the object's other tasks). No gradient steps: refining by the training loss from there
+        measured worse on the §4.3 suite and on the held-out dev set (`irmkg bench foldin`). No existing
         parameter changes."""
-        return FoldedIn.fit(self, triples, steps=steps, lr=lr, negatives=negatives, seed=seed)
-
-    def relation_heads(self) -> list[Tensor]:
-        """Per relation id: the known entities heading at least one of its triples (the training's
-        head-corruption pool: the local closed world)."""
-        cached = self.__dict__.get("_relation_heads")
-        if cached is None:
-            by_rel: dict[int, set[int]] = defaultdict(set)
-            for h, r in self.index.out:
-                by_rel[r].add(h)
-            cached = [torch.tensor(sorted(by_rel.get(r, ())), dtype=torch.long) for r in range(len(self.graph.relations))]
-            self.__dict__["_relation_heads"] = cached
-        return cached
+        return FoldedIn.fit(self, triples)
 
 
 class FoldedIn:
@@ -144,9 +131,9 @@ class FoldedIn:
     RESIDUAL_TYPES = ("Task_Instance",)
 
     @classmethod
-    def fit(cls, base: Predictor, triples: list[Triple], *, steps: int, lr: float, negatives: int, seed: int) -> FoldedIn:
+    def fit(cls, base: Predictor, triples: list[Triple]) -> FoldedIn:
         t0 = time.perf_counter()
-        graph, model = base.graph, base.model
+        graph = base.graph
         schema = graph.schema
         names: list[str] = []
         types: list[str] = []
@@ -160,11 +147,8 @@ class FoldedIn:
         local = {n: n_known + i for i, n in enumerate(names)}
         eid = lambda n: local.get(n, graph.entity_id.get(n, -1))  # noqa: E731
         rows = torch.tensor([(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples], dtype=torch.long).reshape(-1, 3)
-        frozen = model.entity.detach()
-        new = torch.nn.Parameter(cls._initial_rows(base, names, types, rows))
-        if names and steps > 0:
-            cls._refine(model, frozen, new, rows, base, steps, lr, negatives, seed)
-        return cls(base, names, types, new.detach(), rows, time.perf_counter() - t0)
+        new = cls._initial_rows(base, names, types, rows)
+        return cls(base, names, types, new, rows, time.perf_counter() - t0)
 
     @staticmethod
     def _estimate(model: HakeModel, items: list[tuple[int, bool, Tensor]], fallback_modulus: Tensor) -> Tensor | None:
@@ -259,47 +243,3 @@ class FoldedIn:
             if deltas:
                 out[j] = out[j] + torch.stack(deltas).mean(dim=0)
         return out
-
-    @staticmethod
-    def _refine(model, frozen, new, rows, base, steps, lr, negatives, seed) -> None:
-        """Adam steps on the new rows only, under the training loss (Eq. 7, self-adversarial, temperature 1):
-        each triple is corrupted on the side the model knows — the only corruption whose gradient reaches the
-        new entity — and on both sides when both are new; tails from the relation's range type, heads from
-        the entities heading the relation, filtered against the true triples."""
-        gen = torch.Generator().manual_seed(seed)
-        n_known = frozen.shape[0]
-        _, tails = base.graph.type_pools()
-        heads = base.relation_heads()
-        idx = base.index
-        true = {tuple(x) for x in rows.tolist()}
-        groups = []  # (triple index, corrupt the tail, candidate ids)
-        for i, (h, r, t) in enumerate(rows.tolist()):
-            h_new, t_new = h >= n_known, t >= n_known
-            if h_new:
-                bad = set(idx.out.get((h, r), [])) | {x[2] for x in true if x[0] == h and x[1] == r}
-                keep = [x for x in tails[r].tolist() if x not in bad]
-                if keep:
-                    groups.append((i, True, keep))
-            if t_new:
-                bad = set(idx.inc.get((t, r), [])) | {x[0] for x in true if x[2] == t and x[1] == r}
-                keep = [x for x in heads[r].tolist() if x not in bad]
-                if keep:
-                    groups.append((i, False, keep))
-        if not groups:
-            return
-        pools = [torch.tensor(g[2], dtype=torch.long) for g in groups]
-        neg = torch.stack([p[torch.randint(len(p), (steps, negatives), generator=gen)] for p in pools], dim=1)  # (steps, m, k)
-        g_rows = rows[torch.tensor([g[0] for g in groups])]
-        is_tail = torch.tensor([g[1] for g in groups])[:, None]
-        r_emb = model.relation.detach()[g_rows[:, 1]][:, None]
-        opt = torch.optim.Adam([new], lr=lr)
-        for step in range(steps):
-            table = torch.cat([frozen, new])
-            h, t, negs = F.embedding(g_rows[:, 0:1], table), F.embedding(g_rows[:, 2:3], table), F.embedding(neg[step], table)
-            pos = model.score_embeddings(h, r_emb, t).squeeze(1)
-            neg_score = torch.where(is_tail, model.score_embeddings(h, r_emb, negs), model.score_embeddings(negs, r_emb, t))
-            p = torch.softmax(neg_score, dim=1).detach()
-            loss = -(F.logsigmoid(pos).mean() + (p * F.logsigmoid(-neg_score)).sum(dim=1).mean()) / 2
-            opt.zero_grad()
-            loss.backward()
-            opt.step()

@@ -43,22 +43,6 @@ def test_artifact_round_trip_is_exact(schema, toy, tiny_config, tmp_path):
         ModelState.from_bytes(b"not a model", schema)
 
 
-def test_fold_in_predicts_an_unseen_object_and_changes_no_existing_embedding(schema, toy, tiny_config):
-    state = train_initial(schema, toy, *tiny_config)
-    before = {n: p.detach().clone() for n, p in state.model.named_parameters()}
-    predictor = Predictor(state.graph, state.model, toy)
-    new = [("Mug", "Instantiate_Object", "Mug_9"), ("Mug_Body", "Is_Component_Of", "Mug_9"),
-           ("Mug_Handle", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
-           ("Lift_Mug_9", "Include", "Mug_9")]
-    folded = predictor.fold_in(new, steps=50)
-    answer = folded.predict("Lift_Mug_9", PARAMS)
-    assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
-    assert sorted(answer["Which_Component"].names) == ["Mug_Body", "Mug_Handle"]
-    for n, p in state.model.named_parameters():
-        assert torch.equal(p, before[n]), n
-    assert folded.new_names == ["Mug_9", "Lift_Mug_9"]
-
-
 def test_a_continual_session_grows_the_model_and_leaves_the_previous_version_alone(schema, toy, tiny_config):
     first_part = [t for t in toy if "Box" not in t[0] + t[2]]
     second_part = [t for t in toy if t not in first_part]
@@ -78,9 +62,9 @@ def test_a_diverging_run_fails_cleanly(schema, toy, tiny_config):
         train_initial(schema, toy, hake, TrainConfig(steps=50, lr=1e30, batch_size=64, negatives=8))
 
 
-def test_default_fold_in_is_closed_form_and_predicts_an_unseen_object(schema, toy, tiny_config):
+def test_fold_in_predicts_an_unseen_object_and_changes_no_existing_embedding(schema, toy, tiny_config):
     state = train_initial(schema, toy, *tiny_config)
-    before = state.model.entity.detach().clone()
+    before = {n: p.detach().clone() for n, p in state.model.named_parameters()}
     predictor = Predictor(state.graph, state.model, toy)
     new = [("Mug", "Instantiate_Object", "Mug_9"), ("Mug_Body", "Is_Component_Of", "Mug_9"),
            ("Mug_Handle", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
@@ -89,7 +73,9 @@ def test_default_fold_in_is_closed_form_and_predicts_an_unseen_object(schema, to
     answer = folded.predict("Lift_Mug_9", PARAMS)
     assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
     assert sorted(answer["Which_Component"].names) == ["Mug_Body", "Mug_Handle"]
-    assert torch.equal(state.model.entity, before)
+    for n, p in state.model.named_parameters():
+        assert torch.equal(p, before[n]), n
+    assert folded.new_names == ["Mug_9", "Lift_Mug_9"]
     assert torch.equal(folded.rows, predictor.fold_in(new).rows)  # deterministic
 
 
