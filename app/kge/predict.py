@@ -9,6 +9,7 @@ from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -20,12 +21,15 @@ class CandidateIndex:
     """Candidates per (head, parameter relation): the relation's range type, narrowed by `candidates_via`
     (e.g. Which_Component: only the components of the task's object instance)."""
 
-    def __init__(self, graph: IndexedGraph, triples: Tensor) -> None:
+    def __init__(self, graph: IndexedGraph, triples: Tensor | list[tuple[int, int, int]],
+                 range_pool: list[list[int]] | None = None) -> None:
+        """`triples`: (n, 3) ids; `range_pool`: per relation id, the entity ids of its range type (default:
+        the graph's)."""
         self.graph = graph
         self.out: dict[tuple[int, int], list[int]] = defaultdict(list)
         self.inc: dict[tuple[int, int], list[int]] = defaultdict(list)
-        self.add(triples.tolist())
-        _, self.range_pool = graph.type_pools()
+        self.add(triples.tolist() if isinstance(triples, Tensor) else triples)
+        self.range_pool = range_pool if range_pool is not None else [p.tolist() for p in graph.type_pools()[1]]
 
     def add(self, rows: Iterable[tuple[int, int, int]]) -> None:
         for h, r, t in rows:
@@ -35,7 +39,7 @@ class CandidateIndex:
     def candidates(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> list[int]:
         rel = self.graph.schema.relations[relation]
         rid = self.graph.relation_id[relation]
-        pool = self.range_pool[rid].tolist()
+        pool = self.range_pool[rid]
         if not rel.candidates_via:
             return pool
         frontier = {head}
@@ -45,7 +49,7 @@ class CandidateIndex:
             if extra is not None:
                 tables.append(extra.inc if step.inverse else extra.out)
             frontier = {n for f in frontier for tab in tables for n in tab.get((f, sid), [])}
-        allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid].tolist())
+        allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid])
         return sorted(frontier & allowed)
 
 
@@ -64,8 +68,45 @@ class Predictor:
     def __init__(self, graph: IndexedGraph, model: HakeModel, triples: Iterable[Triple]) -> None:
         self.graph, self.model = graph, model
         self.index = CandidateIndex(graph, graph.index(triples))
+        self.parameter_ids = [graph.relation_id[r.name] for r in graph.schema.parameter_relations]
+        # Fold-in works on a handful of d-wide rows at a time, where numpy's per-operation cost is a third of
+        # torch's (~20 µs against ~55 µs per closed-form row here); these are views of the frozen tensors.
+        self.rows_np = model.entity.detach().numpy()
+        self._type_means: dict[str, np.ndarray] = {}
+        self._closed_form: np.ndarray | None = None
+        self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
 
-    @torch.no_grad()
+    def labelled(self, entity: int) -> bool:
+        """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
+        return any(self.index.out.get((entity, r)) for r in self.parameter_ids)
+
+    def type_mean(self, type_name: str) -> np.ndarray:
+        """The mean trained row of an entity type (of all entities if it has none): where a new entity
+        starts before its description places it. Cached: the model never changes here."""
+        if type_name not in self._type_means:
+            pool = self.graph.ids_of_type(type_name).numpy()
+            self._type_means[type_name] = (self.rows_np[pool] if len(pool) else self.rows_np).mean(axis=0)
+        return self._type_means[type_name]
+
+    def closed_form_terms(self) -> np.ndarray:
+        """Per (role, relation) — row `role · R + relation`, role 1 when the solved entity is the head — the
+        terms of `FoldedIn._estimate`: [phase offset | modulus coefficient a | a·b-factor | a²], each d wide.
+        Computed once per predictor from r_p, |r_m| and the clamped mixture bias r_b (0 without bias)."""
+        if self._closed_form is None:
+            c = self.model.config
+            d = c.dim
+            rel = self.model.relation.detach()
+            r_p, r_m, r_b = rel[:, :d], rel[:, d:2 * d].abs(), rel[:, 2 * d:]
+            r_b = torch.maximum(r_b.clamp(max=1.0), -r_m) if c.use_bias else torch.zeros_like(r_b)
+            # tail solved from a known head: t_p = h_p + r_p, h_m (r_m + r_b) = t_m (1 − r_b) → a = 1 − r_b, b = h_m (r_m + r_b)
+            # head solved from a known tail: h_p = t_p − r_p, a = r_m + r_b, b = t_m (1 − r_b)
+            as_tail = (r_p, 1 - r_b, r_m + r_b)
+            as_head = (-r_p, r_m + r_b, 1 - r_b)
+            self._closed_form = torch.cat([torch.cat([off, a, a * bf, a * a], dim=1)
+                                           for off, a, bf in (as_tail, as_head)]).numpy()
+        return self._closed_form
+
+    @torch.inference_mode()
     def rank(self, head: int, queries: list[tuple[str, list[int]]], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
         """Each (relation, candidate ids) query ranked for `head`, all scored in one batched call: a known
         task's three parameters cost one pass over ~20 candidates, not three."""
@@ -86,9 +127,29 @@ class Predictor:
         return out
 
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
+        """Ranked candidates of each relation for a task instance the model knows.
+
+        A task instance the graph holds without any parameter triple (e.g. a fold's held-out tasks in Table 3)
+        was trained only on its description, which places it near its object's other tasks whatever their
+        parameters. It is answered like a new one instead: folded in from that description, taking on its
+        labelled siblings' residuals. On 10-fold Table 3 this lifts all three 0.827 → 0.843 and the force
+        0.894 → 0.918 (gripper 0.930 → 0.925, component 0.939 → 0.937); README, "How good it is"."""
         head = self.graph.entity_id[task_instance]
+        if not self.labelled(head):
+            return self._placed(task_instance).predict(self.PLACED, relations)
         return self.rank(head, [(r, self.index.candidates(head, r)) for r in relations], self.model.entity.detach(),
                          self.graph.entities)
+
+    PLACED = "\x00placed"  # the stand-in name of a known task instance answered through the fold-in
+
+    def _placed(self, task_instance: str) -> FoldedIn:
+        head = self.graph.entity_id[task_instance]
+        names, rels = self.graph.entities, self.graph.relations
+        rename = lambda e: self.PLACED if e == head else names[e]
+        description = [(rename(h), rels[r], rename(t)) for table, at_head in ((self.index.out, True), (self.index.inc, False))
+                       for r in range(len(rels)) for other in table.get((head, r), [])
+                       for h, t in [(head, other) if at_head else (other, head)]]
+        return FoldedIn.fit(self, description)
 
     def fold_in(self, triples: list[Triple]) -> FoldedIn:
         """Place the entities in `triples` the model does not know, against the frozen model.
@@ -104,26 +165,30 @@ class Predictor:
 class FoldedIn:
     """A frozen model plus embeddings for a handful of new entities; answers like a `Predictor`."""
 
-    def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor, triples: Tensor, seconds: float) -> None:
+    def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor,
+                 triples: list[tuple[int, int, int]], seconds: float) -> None:
         self.base, self.new_names, self.new_types, self.rows, self.seconds = base, names, types, rows, seconds
         self.n_known = base.graph.num_entities
         self.name_id = {n: self.n_known + i for i, n in enumerate(names)}
-        self.extra = CandidateIndex(base.graph, triples)
         by_type: dict[str, list[int]] = defaultdict(list)
         for i, t in enumerate(types):
             by_type[t].append(self.n_known + i)
-        self.extra.range_pool = [torch.tensor(by_type.get(base.graph.schema.relations[r].range, []), dtype=torch.long)
-                                 for r in base.graph.relations]
+        schema = base.graph.schema
+        self.extra = CandidateIndex(base.graph, triples, [by_type.get(schema.relations[r].range, []) for r in base.graph.relations])
 
     def entity_id(self, name: str) -> int:
         return self.name_id[name] if name in self.name_id else self.base.graph.entity_id[name]
 
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
         head = self.entity_id(task_instance)
-        entity = torch.cat([self.base.model.entity.detach(), self.rows])
-        names = self.base.graph.entities + self.new_names
-        return self.base.rank(head, [(r, self.base.index.candidates(head, r, extra=self.extra)) for r in relations],
-                              entity, names)
+        queries = [(r, self.base.index.candidates(head, r, extra=self.extra)) for r in relations]
+        # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
+        ids = list(dict.fromkeys([head, *(c for _, cands in queries for c in cands)]))
+        local = {g: i for i, g in enumerate(ids)}
+        frozen, n = self.base.model.entity.detach(), self.n_known
+        table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
+        names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
+        return self.base.rank(0, [(r, [local[c] for c in cands]) for r, cands in queries], table, names)
 
     # New entities of these types also take on their trained siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no
@@ -146,12 +211,12 @@ class FoldedIn:
         n_known = graph.num_entities
         local = {n: n_known + i for i, n in enumerate(names)}
         eid = lambda n: local.get(n, graph.entity_id.get(n, -1))  # noqa: E731
-        rows = torch.tensor([(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples], dtype=torch.long).reshape(-1, 3)
+        rows = [(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples]
         new = cls._initial_rows(base, names, types, rows)
         return cls(base, names, types, new, rows, time.perf_counter() - t0)
 
     @staticmethod
-    def _estimate(model: HakeModel, items: list[tuple[int, bool, Tensor]], fallback_modulus: Tensor) -> Tensor | None:
+    def _estimate(base: Predictor, items: list[tuple[int, bool, np.ndarray]], fallback_modulus: np.ndarray) -> np.ndarray | None:
         """The closed-form row of an entity from triples whose other side is placed. `items`: (relation id,
         the entity is the head, the other side's row). Each triple gives a phase estimate (h_p + r_p = t_p,
         Eq. 4 at distance 0) and a linear modulus constraint h_m (r_m + r_b) = t_m (1 − r_b) (the mixture-bias
@@ -159,45 +224,73 @@ class FoldedIn:
         moduli solved by least squares per dimension."""
         if not items:
             return None
-        c = model.config
-        d = c.dim
-        scale = math.pi / c.embedding_range
-        rel = model.relation.detach()
-        rid = torch.tensor([r for r, _, _ in items])
-        head = torch.tensor([is_head for _, is_head, _ in items])[:, None]
-        other = torch.stack([e for _, _, e in items])
-        r_p, r_m, r_b = rel[rid, :d], rel[rid, d:2 * d].abs(), rel[rid, 2 * d:]
-        r_b = torch.maximum(r_b.clamp(max=1.0), -r_m) if c.use_bias else torch.zeros_like(r_b)
-        o_p, o_m = other[:, :d], other[:, d:]
-        phase = torch.where(head, o_p - r_p, o_p + r_p) * scale
-        a = torch.where(head, r_m + r_b, 1 - r_b)
-        b = torch.where(head, o_m * (1 - r_b), o_m * (r_m + r_b))
-        phase = torch.atan2(torch.sin(phase).sum(0), torch.cos(phase).sum(0)) / scale
-        num, den = (a * b).sum(0), (a * a).sum(0)
-        modulus = torch.where(den > 1e-6, num / den.clamp(min=1e-6), fallback_modulus)
-        return torch.cat([phase, modulus])
+        d = base.model.config.dim
+        scale = math.pi / base.model.config.embedding_range
+        n_rel = base.model.relation.shape[0]
+        terms = base.closed_form_terms()[[r + n_rel * is_head for r, is_head, _ in items]]
+        other = np.stack([e for _, _, e in items])
+        phase = (other[:, :d] + terms[:, :d]) * scale
+        phase = np.arctan2(np.sin(phase).sum(axis=0), np.cos(phase).sum(axis=0)) / scale
+        num, den = (other[:, d:] * terms[:, 2 * d:3 * d]).sum(axis=0), terms[:, 3 * d:].sum(axis=0)
+        modulus = np.where(den > 1e-6, num / np.maximum(den, 1e-6), fallback_modulus)
+        return np.concatenate([phase, modulus])
 
     @classmethod
-    def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], rows: Tensor) -> Tensor:
+    def _sibling_residual(cls, base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> np.ndarray | None:
+        """The mean of what training put into the labelled siblings of new entity `gid` beyond its
+        description: each sibling's trained row minus its own closed form from the same kinds of triples.
+        Unlabelled siblings (no parameter triple) carry no parameters and are left out."""
+        model, idx = base.model, base.index
+        frozen = base.rows_np
+        n_known, d = frozen.shape[0], model.config.dim
+        period = 2 * model.config.embedding_range  # of a phase in stored units
+        roles = [(r, h == gid, t if h == gid else h) for h, r, t in row_list if gid in (h, t) and h != t]
+        kinds = {(r, is_head) for r, is_head, _ in roles}
+        siblings: dict[int, None] = {}
+        for r, is_head, other in roles:
+            if other < n_known:
+                siblings.update(dict.fromkeys(s for s in (idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), []))
+                                              if base.labelled(s)))
+        deltas = []
+        key_kinds = frozenset(kinds)
+        for s in siblings:
+            # A sibling's residual depends on the frozen model only: computed once per predictor.
+            if (s, key_kinds) not in base.residuals:
+                items = [(r, is_head, frozen[x]) for r, is_head in kinds
+                         for x in (idx.out.get((s, r), []) if is_head else idx.inc.get((s, r), []))]
+                e = cls._estimate(base, items, frozen[s, d:])
+                delta = None
+                if e is not None:
+                    delta = frozen[s] - e
+                    delta[:d] = np.remainder(delta[:d] + period / 2, period) - period / 2
+                base.residuals[(s, key_kinds)] = delta
+            if (delta := base.residuals[(s, key_kinds)]) is not None:
+                deltas.append(delta)
+        return np.mean(deltas, axis=0) if deltas else None
+
+    @classmethod
+    def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], row_list: list[tuple[int, int, int]]) -> Tensor:
         """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
         then again with every neighbour placed (a task on a new object sees the object's row). New task
         instances then add the mean residual of their known siblings — trained row minus the sibling's own
         closed form from the same kinds of triples — taken relative to the new row, so phases need no
         unwrapping. An entity no triple connects to a placed one keeps the mean of its type."""
-        model, graph = base.model, base.graph
-        frozen = model.entity.detach()
-        n_known, d = frozen.shape[0], model.config.dim
-        period = 2 * model.config.embedding_range  # of a phase in stored units
-        wrap = lambda x: torch.remainder(x + period / 2, period) - period / 2  # noqa: E731
-        out = torch.empty(len(names), frozen.shape[1])
-        for i, ty in enumerate(types):
-            pool = graph.ids_of_type(ty)
-            out[i] = frozen[pool].mean(dim=0) if len(pool) else frozen.mean(dim=0)
-        fallback = out.clone()
-        row_list = rows.tolist()
+        frozen = base.rows_np
+        n_known, d = frozen.shape[0], base.model.config.dim
+        out = np.stack([base.type_mean(ty) for ty in types]) if types else np.empty((0, frozen.shape[1]), frozen.dtype)
+        fallback = out.copy()
         placed: set[int] = set()
+        # A row is solved again only when what it was solved from changed: which of its new neighbours are
+        # placed, and how often each was (re)solved since. Its known neighbours never change.
+        new_neighbours = [[o - n_known for h, r, t in row_list if (n_known + j) in (h, t) and h != t
+                           for o in ((t if h == n_known + j else h),) if o >= n_known] for j in range(len(names))]
+        solved = [0] * len(names)
+        solved_from: dict[int, tuple] = {}
 
-        def items_of(gid: int) -> list[tuple[int, bool, Tensor]]:
+        def inputs(j: int) -> tuple:
+            return tuple((o, solved[o]) for o in new_neighbours[j] if o in placed)
+
+        def items_of(gid: int) -> list[tuple[int, bool, np.ndarray]]:
             items = []
             for h, r, t in row_list:
                 if gid not in (h, t) or h == t:
@@ -211,35 +304,22 @@ class FoldedIn:
         for _ in range(len(names)):
             grew = False
             for j in range(len(names)):
-                if j not in placed and (e := cls._estimate(model, items_of(n_known + j), fallback[j, d:])) is not None:
+                if j not in placed and (e := cls._estimate(base, items_of(n_known + j), fallback[j, d:])) is not None:
+                    solved_from[j] = inputs(j)
                     out[j] = e
                     placed.add(j)
+                    solved[j] += 1
                     grew = True
             if not grew:
                 break
         for j in sorted(placed):
-            out[j] = cls._estimate(model, items_of(n_known + j), fallback[j, d:])
+            if inputs(j) != solved_from[j]:
+                out[j] = cls._estimate(base, items_of(n_known + j), fallback[j, d:])
+                solved[j] += 1
 
-        idx = base.index
         for j, ty in enumerate(types):
-            if ty not in cls.RESIDUAL_TYPES or j not in placed:
-                continue
-            gid = n_known + j
-            roles = [(r, h == gid, t if h == gid else h) for h, r, t in row_list if gid in (h, t) and h != t]
-            kinds = {(r, is_head) for r, is_head, _ in roles}
-            siblings: dict[int, None] = {}
-            for r, is_head, other in roles:
-                if other < n_known:
-                    siblings.update(dict.fromkeys(idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), [])))
-            deltas = []
-            for s in siblings:
-                items = [(r, is_head, frozen[x]) for r, is_head in kinds
-                         for x in (idx.out.get((s, r), []) if is_head else idx.inc.get((s, r), []))]
-                e = cls._estimate(model, items, frozen[s, d:])
-                if e is not None:
-                    delta = frozen[s] - e
-                    delta[:d] = wrap(delta[:d])
-                    deltas.append(delta)
-            if deltas:
-                out[j] = out[j] + torch.stack(deltas).mean(dim=0)
-        return out
+            if ty in cls.RESIDUAL_TYPES and j in placed:
+                delta = cls._sibling_residual(base, n_known + j, row_list)
+                if delta is not None:
+                    out[j] = out[j] + delta
+        return torch.from_numpy(out)

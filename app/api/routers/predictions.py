@@ -175,13 +175,14 @@ async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: 
         count_prediction(request, "known")
         return Response(content, media_type="application/json")
     if body.task_instance is None:
-        # A described task: the fold-in is solved in closed form (~2 ms) and reads no database — on the loop,
+        # A described task: the fold-in is solved in closed form (~0.5 ms) and reads no database — on the loop,
         # like a known task; a thread hop would cost more, and CPU-bound threads queue for the GIL.
         answer = predict_one(request, db, schema, loaded, body)
     else:  # a task instance the model predates: its description comes from the database
         answer = await run_in_threadpool(predict_one, request, db, schema, loaded, body)
     count_prediction(request, "folded_in" if answer.unseen.folded_in else "known")
-    return answer
+    # Serialised here, like the memo's answers: FastAPI would validate the finished model once more.
+    return Response(answer.model_dump_json(by_alias=True).encode(), media_type="application/json")
 
 
 class BatchRequest(BaseModel):

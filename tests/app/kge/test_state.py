@@ -88,3 +88,23 @@ def test_a_single_description_triple_is_solved_exactly(schema, toy, tiny_config)
     phase, modulus = hake_distance_parts(head[None, None], rel[None, None], folded.rows[0][None, None],
                                          embedding_range=model.config.embedding_range, use_bias=model.config.use_bias)
     assert float(phase) < 1e-4 and float(modulus) < 1e-4
+
+
+def test_a_task_the_graph_holds_without_parameters_is_answered_like_a_new_one(schema, toy, tiny_config):
+    # Lift_Mug_2 stays in the graph by its description only (class, object): its parameters are held out.
+    held_out = [x for x in toy if not (x[0] == "Lift_Mug_2" and x[1].startswith("Which_"))]
+    state = train_initial(schema, held_out, *tiny_config)
+    predictor = Predictor(state.graph, state.model, held_out)
+    assert not predictor.labelled(state.graph.entity_id["Lift_Mug_2"])
+    assert predictor.labelled(state.graph.entity_id["Lift_Mug_1"])
+    answer = predictor.predict("Lift_Mug_2", PARAMS)
+    as_new = predictor.fold_in([("Lift_Mug", "Instantiate_Task", "Lift_Mug_X"), ("Lift_Mug_X", "Include", "Mug_2")])
+    expected = as_new.predict("Lift_Mug_X", PARAMS)
+    for r in PARAMS:
+        assert answer[r].names == expected[r].names
+        assert answer[r].scores == pytest.approx(expected[r].scores)
+    assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
+    # a labelled task is still ranked from its trained row
+    trained = predictor.rank(state.graph.entity_id["Lift_Mug_1"], [("Which_Gripper", predictor.index.candidates(
+        state.graph.entity_id["Lift_Mug_1"], "Which_Gripper"))], state.model.entity.detach(), state.graph.entities)
+    assert predictor.predict("Lift_Mug_1", ["Which_Gripper"])["Which_Gripper"].scores == trained["Which_Gripper"].scores
