@@ -285,8 +285,9 @@ def serve(
         # One process: the app object. Several: uvicorn imports the factory in each (same environment, so
         # the same settings); each loads the active model and follows activations on its own.
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
+        # access_log off: the service writes its own JSON line per request (request id, status, ms).
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
+                    access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
         for proc in children:
             proc.terminate()

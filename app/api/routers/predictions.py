@@ -157,7 +157,7 @@ def predict_one(request: Request, db, schema, loaded, body: PredictionRequest) -
 
 
 @router.post("/predictions", response_model=PredictionResponse, summary="Predict gripper, force and component")
-async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
+async def predict(body: PredictionRequest, request: Request, loaded: ModelDep, _: ClientKey):
     """For a task on an object: which end effector to mount, how hard to grip (level and the physical
     setpoint for that gripper: 15/25/35 N jaw force, 1.0/1.5/2.0 MPa pressure, 3/5/8 Nm torque) and which
     component of the object to grasp, each with its probability and the ranked alternatives.
@@ -165,6 +165,9 @@ async def predict(body: PredictionRequest, request: Request, db: DbDep, schema: 
     Send a known `task_instance`, or a `task` and an `object` described by class and components (category
     and material). Objects and classes the model has never seen are folded in at query time (`unseen`);
     `evidence` lists the most similar known task instances and their parameters."""
+    # The database and the schema straight from the app, not as dependencies: a memoised answer needs
+    # neither, and each dependency costs the hottest route a resolution step.
+    db, schema = request.app.state.db, request.app.state.schema
     if body.task_instance is not None and body.task_instance in loaded.state.graph.entity_id:
         # A known task's answer is a pure function of the model version: computed on its first request
         # (~0.2 ms of tensor work, on the loop: cheaper than a thread hop), then served from the version's memo.
