@@ -190,7 +190,7 @@ class FoldedIn:
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
         return self.base.rank(0, [(r, [local[c] for c in cands]) for r, cands in queries], table, names)
 
-    # New entities of these types also take on their trained siblings' residuals (what training put into a
+    # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no
     # better and costs ~30 ms.
     RESIDUAL_TYPES = ("Task_Instance",)
@@ -272,7 +272,7 @@ class FoldedIn:
     def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], row_list: list[tuple[int, int, int]]) -> Tensor:
         """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
         then again with every neighbour placed (a task on a new object sees the object's row). New task
-        instances then add the mean residual of their known siblings — trained row minus the sibling's own
+        instances then add the mean residual of their labelled siblings — trained row minus the sibling's own
         closed form from the same kinds of triples — taken relative to the new row, so phases need no
         unwrapping. An entity no triple connects to a placed one keeps the mean of its type."""
         frozen = base.rows_np
