@@ -143,19 +143,18 @@ class Predictor:
     PLACED = "\x00placed"  # the stand-in name of a known task instance answered through the fold-in
 
     def _placed(self, task_instance: str) -> FoldedIn:
+        """The task's triples in the graph, with the task renamed to `PLACED`, folded in."""
         head = self.graph.entity_id[task_instance]
         names, rels = self.graph.entities, self.graph.relations
-        rename = lambda e: self.PLACED if e == head else names[e]
-        description = [(rename(h), rels[r], rename(t)) for table, at_head in ((self.index.out, True), (self.index.inc, False))
-                       for r in range(len(rels)) for other in table.get((head, r), [])
-                       for h, t in [(head, other) if at_head else (other, head)]]
+        description = [(self.PLACED, rels[r], names[t]) for r in range(len(rels)) for t in self.index.out.get((head, r), [])]
+        description += [(names[h], rels[r], self.PLACED) for r in range(len(rels)) for h in self.index.inc.get((head, r), [])]
         return FoldedIn.fit(self, description)
 
     def fold_in(self, triples: list[Triple]) -> FoldedIn:
         """Place the entities in `triples` the model does not know, against the frozen model.
 
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
-        task instance then takes on the mean residual of its trained siblings (the task class's other
+        task instance then takes on the mean residual of its labelled siblings (the task class's other
         instances, the object's other tasks). No gradient steps: refining by the training loss from there
         measured worse on the §4.3 suite and on the held-out dev set (`irmkg bench foldin`). No existing
         parameter changes."""
@@ -282,8 +281,11 @@ class FoldedIn:
         placed: set[int] = set()
         # A row is solved again only when what it was solved from changed: which of its new neighbours are
         # placed, and how often each was (re)solved since. Its known neighbours never change.
-        new_neighbours = [[o - n_known for h, r, t in row_list if (n_known + j) in (h, t) and h != t
-                           for o in ((t if h == n_known + j else h),) if o >= n_known] for j in range(len(names))]
+        new_neighbours: list[list[int]] = [[] for _ in names]
+        for h, _, t in row_list:
+            if h != t and h >= n_known and t >= n_known:
+                new_neighbours[h - n_known].append(t - n_known)
+                new_neighbours[t - n_known].append(h - n_known)
         solved = [0] * len(names)
         solved_from: dict[int, tuple] = {}
 
