@@ -113,13 +113,18 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
 
 class Watch:
     """Everything a page did wrong: console errors, uncaught exceptions, failed or 4xx/5xx requests,
-    requests that left the service, dialogs (an injected alert would open one)."""
+    requests that left the service, dialogs (an injected alert would open one).
+
+    A request Chromium cancels itself (net::ERR_ABORTED) is not a failure: it aborts a page's in-flight
+    requests, the favicon above all, when the page navigates away. A failing service shows as a status
+    (the response hook) or as another net:: error (refused, reset, empty response)."""
 
     def __init__(self, page, origin: str) -> None:
         self.problems: list[str] = []
         page.on("console", lambda m: m.type == "error" and self.problems.append(f"console: {m.text}"))
         page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
-        page.on("requestfailed", lambda r: self.problems.append(f"failed: {r.url} {r.failure}"))
+        page.on("requestfailed", lambda r: r.failure == "net::ERR_ABORTED"
+                or self.problems.append(f"failed: {r.url} {r.failure}"))
         page.on("response", lambda r: r.status >= 400 and self.problems.append(f"HTTP {r.status}: {r.url}"))
         page.on("request", lambda r: r.url.startswith(origin) or r.url.startswith("data:")
                 or self.problems.append(f"left the service: {r.url}"))
