@@ -4,7 +4,8 @@ Reliability: a lease is extended by a heartbeat thread while the episode runs; i
 expires and the service hands the job to another worker. Posting an outcome is retried (the service treats a
 replay under the same lease token as harmless) until it lands or the lease is known to be stale. When the
 service is down the worker backs off (1 s doubling to 30 s) and carries on when it returns. SIGTERM or
-SIGINT stop the worker after the current episode's outcome is posted.
+SIGINT stop the worker after the current episode's outcome is posted, or after STOP_GRACE_S of trying to
+post it to a service that is down too (the job's lease then expires and it runs again).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from sim_worker.world.catalog import WORLD_PATH, ObjectWorld, load_world
 
 log = logging.getLogger("irmkg.sim.worker")
 MAX_BACKOFF_S = 30.0
+STOP_GRACE_S = 10.0  # how long a stopping worker still tries to post an outcome the service does not take
 
 
 @dataclass
@@ -66,10 +68,12 @@ class Worker:
         self.done = 0
 
     # ------------------------------------------------------------------ HTTP with backoff
-    def _call(self, method: str, path: str, *, stop_aware: bool, deadline: float | None = None, **kw) -> httpx.Response | None:
+    def _call(self, method: str, path: str, *, stop_grace_s: float = 0.0, deadline: float | None = None,
+              **kw) -> httpx.Response | None:
         """One request, retried with backoff while the service is unreachable or answers 5xx/429. None when
-        `stop_aware` and the worker is stopping, or when the deadline (monotonic seconds) has passed."""
-        delay = 1.0
+        the deadline (monotonic seconds) has passed, or once the worker is stopping and `stop_grace_s` more
+        seconds went by without an answer."""
+        delay, give_up_at = 1.0, None
         while True:
             try:
                 r = self.client.request(method, path, **kw)
@@ -78,17 +82,20 @@ class Worker:
                 reason = f"HTTP {r.status_code}"
             except httpx.TransportError as exc:
                 reason = type(exc).__name__
-            if (stop_aware and self.stopping.is_set()) or (deadline is not None and time.monotonic() > deadline):
+            now = time.monotonic()
+            if self.stopping.is_set() and give_up_at is None:
+                give_up_at = now + stop_grace_s
+            if (give_up_at is not None and now >= give_up_at) or (deadline is not None and now > deadline):
                 return None
             log.warning("service unavailable (%s) for %s %s; retrying in %.0f s", reason, method, path, delay)
-            if stop_aware:
-                self.stopping.wait(delay)
+            if give_up_at is None:
+                self.stopping.wait(delay)  # a stop cuts the wait short
             else:
-                time.sleep(delay)
+                time.sleep(min(delay, give_up_at - now))
             delay = min(delay * 2, MAX_BACKOFF_S)
 
     def claim(self) -> tuple[dict, str] | None:
-        r = self._call("POST", "/v1/jobs/claim", stop_aware=True,
+        r = self._call("POST", "/v1/jobs/claim",
                        json={"worker": self.name, "lease_seconds": self.config.lease_s})
         if r is None or r.status_code == 204:
             return None
@@ -110,8 +117,9 @@ class Worker:
 
     def post_outcome(self, job_id: int, token: str, result: Result) -> bool:
         body = {"lease_token": token, **result.as_dict()}
-        # Keep trying for as long as the lease could still be valid; after that the job runs again elsewhere.
-        r = self._call("POST", f"/v1/jobs/{job_id}/outcome", stop_aware=False,
+        # Keep trying for as long as the lease could still be valid, or for STOP_GRACE_S once the worker is told
+        # to stop; after that the lease expires and the job runs again elsewhere: nothing is lost.
+        r = self._call("POST", f"/v1/jobs/{job_id}/outcome", stop_grace_s=STOP_GRACE_S,
                        deadline=time.monotonic() + 3 * self.config.lease_s, json=body)
         if r is not None and r.status_code in (200, 201):
             return True

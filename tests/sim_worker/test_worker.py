@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
-from sim_worker.worker import execute
+import socket
+import threading
+
+from sim_worker import worker as worker_module
+from sim_worker.sim.episode import Result
+from sim_worker.worker import Worker, WorkerConfig, execute
 from sim_worker.world.catalog import load_world
 
 WORLD = load_world()
@@ -33,3 +38,23 @@ def test_a_component_named_only_by_a_class_the_cell_does_not_know_falls_back_to_
               "component_category": "Body"}
     r = execute(job(parameters=params), WORLD)
     assert r.success and r.evidence["component"] == "Stepper_Motor_Body"
+
+
+def _dead_port() -> int:
+    with socket.socket() as s:  # bound, then closed: nothing listens there
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_worker_told_to_stop_gives_up_an_outcome_the_downed_service_cannot_take(monkeypatch):
+    """Not the lease's 3 × 1 h: the stop's grace. The job's lease then expires and the job runs again."""
+    monkeypatch.setattr(worker_module, "STOP_GRACE_S", 0.5)
+    w = Worker(WorkerConfig(server=f"http://127.0.0.1:{_dead_port()}", api_key="irmkg_w_x", lease_s=3600))
+    posted: list[bool] = []
+    poster = threading.Thread(target=lambda: posted.append(w.post_outcome(7, "token", Result(True, None, "held"))))
+    poster.start()
+    poster.join(1.5)
+    assert poster.is_alive() and posted == []  # not stopping: it keeps trying while the lease may be valid
+    w.stopping.set()
+    poster.join(60)
+    assert posted == [False]
