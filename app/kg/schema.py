@@ -34,6 +34,9 @@ class Relation:
     parameter: bool = False
     description: str = ""
     candidates_via: tuple[PathStep, ...] = ()  # restricts a parameter relation's candidates
+    # From a category to this relation's range (Specify_Component: Component_Category → Component_Class): a
+    # candidate is ranked on its own score plus the best of its category's other members (app/kge/predict.py).
+    category_via: str | None = None
 
 
 @dataclass(frozen=True)
@@ -139,13 +142,24 @@ def load_schema(path: Path) -> GraphSchema:
             PathStep(s.lstrip("^"), s.startswith("^"))
             for s in (_str(path, f"{key}.candidates_via[{j}]", s) for j, s in enumerate(item.get("candidates_via", [])))
         )
-        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")), steps)
+        category_via = item.get("category_via")
+        if category_via is not None:
+            category_via = _str(path, f"{key}.category_via", category_via)
+        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")), steps,
+                                    category_via)
     if not relations:
         raise _fail(path, "relations", "at least one relation is required")
     for rel in relations.values():
         for j, step in enumerate(rel.candidates_via):
             if step.relation not in relations:
                 raise _fail(path, f"relations[{rel.name}].candidates_via[{j}]", f"unknown relation {step.relation!r}")
+        if rel.category_via is not None:
+            via = relations.get(rel.category_via)
+            if via is None:
+                raise _fail(path, f"relations[{rel.name}].category_via", f"unknown relation {rel.category_via!r}")
+            if via.range != rel.range:
+                raise _fail(path, f"relations[{rel.name}].category_via",
+                            f"{via.name} ends in {via.range}, not in {rel.name}'s range {rel.range}")
 
     members_anywhere = {m for t in types.values() for m in (t.members or ())}
     setpoints: dict[str, Setpoint] = {}

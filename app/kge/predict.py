@@ -53,6 +53,21 @@ class CandidateIndex:
         return sorted(frontier & allowed)
 
 
+    def peers(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> list[int]:
+        """The other members of `candidate`'s categories under the relation's `category_via`, among the
+        entities this index holds (a fold-in's new candidate finds its categories in `extra`)."""
+        via = self.graph.schema.relations[relation].category_via
+        if via is None:
+            return []
+        sid = self.graph.relation_id[via]
+        tables = [self] if extra is None else [self, extra]
+        categories = {k for tab in tables for k in tab.inc.get((candidate, sid), [])}
+        return sorted({p for k in categories for p in self.out.get((k, sid), []) if p != candidate})
+
+
+Query = tuple[str, list[int], list[list[int]]]  # relation, candidate ids, per candidate its category peers
+
+
 @dataclass
 class Ranked:
     """One parameter relation's answer: candidates best first, with scores and softmax probabilities."""
@@ -75,6 +90,7 @@ class Predictor:
         self._type_means: dict[str, np.ndarray] = {}
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
+        self._peers: dict[tuple[int, str], list[int]] = {}  # see query
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -106,18 +122,44 @@ class Predictor:
                                            for off, a, bf in (as_tail, as_head)]).numpy()
         return self._closed_form
 
+    def query(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> Query:
+        """The candidates of (head, relation, ?) and, for a relation with a `category_via`, their peers."""
+        cands = self.index.candidates(head, relation, extra=extra)
+        if self.graph.schema.relations[relation].category_via is None:
+            return relation, cands, []
+        peers = []
+        for c in cands:
+            if extra is not None and c >= self.graph.num_entities:
+                peers.append(self.index.peers(c, relation, extra=extra))
+            else:  # a known candidate's peers depend on the graph only
+                if (c, relation) not in self._peers:
+                    self._peers[(c, relation)] = self.index.peers(c, relation)
+                peers.append(self._peers[(c, relation)])
+        return relation, cands, peers
+
     @torch.inference_mode()
-    def rank(self, head: int, queries: list[tuple[str, list[int]]], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
-        """Each (relation, candidate ids) query ranked for `head`, all scored in one batched call: a known
-        task's three parameters cost one pass over ~20 candidates, not three."""
-        ids = [c for _, cands in queries for c in cands]
+    def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
+        """Each (relation, candidate ids, peers) query ranked for `head`, all scored in one batched call: a
+        known task's three parameters cost one pass over the candidates, not three.
+
+        Where a query has peers (a `category_via` relation: the component), a candidate's score is its own
+        plus the best of its category's other members' (its own again when it is alone in its category): the
+        model's evidence that the task takes a component of that category at all — an Open task's lid, say,
+        where the object's other tasks pull its row toward the body. On 10-fold Table 3 the component
+        0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks are
+        unchanged (README, "How good it is")."""
+        ids = [c for _, cands, peers in queries for c in (cands + [p for ps in peers for p in ps])]
         if ids:
-            rel = torch.tensor([self.graph.relation_id[r] for r, cands in queries for _ in cands], dtype=torch.long)
+            rel = torch.tensor([self.graph.relation_id[r] for r, cands, peers in queries
+                                for _ in range(len(cands) + sum(map(len, peers)))], dtype=torch.long)
             flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
                                                entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
         out, at = {}, 0
-        for relation, cands in queries:
+        for relation, cands, peers in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
+            for i, group in enumerate(peers):
+                scores[i] += max(flat[at:at + len(group)], default=scores[i])
+                at += len(group)
             order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
             top = max(scores, default=0.0)
             weights = [math.exp(s - top) for s in scores]
@@ -137,8 +179,7 @@ class Predictor:
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
-        return self.rank(head, [(r, self.index.candidates(head, r)) for r in relations], self.model.entity.detach(),
-                         self.graph.entities)
+        return self.rank(head, [self.query(head, r) for r in relations], self.model.entity.detach(), self.graph.entities)
 
     PLACED = "\x00placed"  # the stand-in name of a known task instance answered through the fold-in
 
@@ -180,14 +221,15 @@ class FoldedIn:
 
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
         head = self.entity_id(task_instance)
-        queries = [(r, self.base.index.candidates(head, r, extra=self.extra)) for r in relations]
+        queries = [self.base.query(head, r, extra=self.extra) for r in relations]
         # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
-        ids = list(dict.fromkeys([head, *(c for _, cands in queries for c in cands)]))
+        ids = list(dict.fromkeys([head, *(c for _, cands, peers in queries for c in cands + [p for ps in peers for p in ps])]))
         local = {g: i for i, g in enumerate(ids)}
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
-        return self.base.rank(0, [(r, [local[c] for c in cands]) for r, cands in queries], table, names)
+        renumbered = [(r, [local[c] for c in cands], [[local[p] for p in ps] for ps in peers]) for r, cands, peers in queries]
+        return self.base.rank(0, renumbered, table, names)
 
     # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no

@@ -106,5 +106,27 @@ def test_a_task_the_graph_holds_without_parameters_is_answered_like_a_new_one(sc
     assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
     # a labelled task is still ranked from its trained row
     trained = predictor.rank(state.graph.entity_id["Lift_Mug_1"], [("Which_Gripper", predictor.index.candidates(
-        state.graph.entity_id["Lift_Mug_1"], "Which_Gripper"))], state.model.entity.detach(), state.graph.entities)
+        state.graph.entity_id["Lift_Mug_1"], "Which_Gripper"), [])], state.model.entity.detach(), state.graph.entities)
     assert predictor.predict("Lift_Mug_1", ["Which_Gripper"])["Which_Gripper"].scores == trained["Which_Gripper"].scores
+
+
+def test_a_component_is_ranked_on_its_own_score_plus_the_best_of_its_categorys_other_classes(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, toy), state.graph
+    eid = graph.entity_id
+    _, cands, peers = predictor.query(eid["Lift_Mug_1"], "Which_Component")
+    assert {graph.entities[c]: sorted(graph.entities[p] for p in ps) for c, ps in zip(cands, peers)} == {
+        "Mug_Body": ["Box_Body", "Wrench_Body"], "Mug_Handle": []}  # the only Handle class stands for its category
+    with torch.no_grad():
+        raw = {n: float(state.model.score(torch.tensor([eid["Lift_Mug_1"]]), torch.tensor([graph.relation_id["Which_Component"]]),
+                                          torch.tensor([eid[n]]))) for n in ("Mug_Body", "Mug_Handle", "Box_Body", "Wrench_Body")}
+    answer = predictor.predict("Lift_Mug_1", ["Which_Component"])["Which_Component"]
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx({
+        "Mug_Body": raw["Mug_Body"] + max(raw["Box_Body"], raw["Wrench_Body"]), "Mug_Handle": 2 * raw["Mug_Handle"]}, abs=1e-4)
+    assert answer.names[0] == "Mug_Handle"  # what the graph says of Lift_Mug_1
+    # a new object's new component class finds its category in the description, its peers among the known
+    folded = predictor.fold_in([("Mug", "Instantiate_Object", "Mug_9"), ("Body", "Specify_Component", "Mug_9_Body"),
+                                ("Mug_9_Body", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
+                                ("Lift_Mug_9", "Include", "Mug_9")])
+    _, cands, peers = predictor.query(folded.entity_id("Lift_Mug_9"), "Which_Component", extra=folded.extra)
+    assert [sorted(graph.entities[p] for p in ps) for ps in peers] == [["Box_Body", "Mug_Body", "Wrench_Body"]]
