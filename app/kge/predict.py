@@ -53,19 +53,19 @@ class CandidateIndex:
         return sorted(frontier & allowed)
 
 
-    def peers(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> list[int]:
-        """The other members of `candidate`'s categories under the relation's `category_via`, among the
-        entities this index holds (a fold-in's new candidate finds its categories in `extra`)."""
+    def categories(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> tuple[int, ...]:
+        """The categories of `candidate` under the relation's `category_via` (none without one); a fold-in's
+        new candidate finds them in `extra`."""
         via = self.graph.schema.relations[relation].category_via
         if via is None:
-            return []
+            return ()
         sid = self.graph.relation_id[via]
         tables = [self] if extra is None else [self, extra]
-        categories = {k for tab in tables for k in tab.inc.get((candidate, sid), [])}
-        return sorted({p for k in categories for p in self.out.get((k, sid), []) if p != candidate})
+        return tuple(sorted({k for tab in tables for k in tab.inc.get((candidate, sid), [])}))
 
 
-Query = tuple[str, list[int], list[list[int]]]  # relation, candidate ids, per candidate its category peers
+# relation, candidate ids, and per candidate (its categories, its id in the graph or -1) for the back-off
+Query = tuple[str, list[int], list[tuple[tuple[int, ...], int]]]
 
 
 @dataclass
@@ -90,7 +90,7 @@ class Predictor:
         self._type_means: dict[str, np.ndarray] = {}
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
-        self._peers: dict[tuple[int, str], list[int]] = {}  # see query
+        self._category_members: dict[str, tuple[list[int], dict[int, slice], Tensor]] = {}  # see _members
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -123,43 +123,69 @@ class Predictor:
         return self._closed_form
 
     def query(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> Query:
-        """The candidates of (head, relation, ?) and, for a relation with a `category_via`, their peers."""
+        """The candidates of (head, relation, ?) and, for a relation with a `category_via`, their categories."""
         cands = self.index.candidates(head, relation, extra=extra)
         if self.graph.schema.relations[relation].category_via is None:
             return relation, cands, []
-        peers = []
-        for c in cands:
-            if extra is not None and c >= self.graph.num_entities:
-                peers.append(self.index.peers(c, relation, extra=extra))
-            else:  # a known candidate's peers depend on the graph only
-                if (c, relation) not in self._peers:
-                    self._peers[(c, relation)] = self.index.peers(c, relation)
-                peers.append(self._peers[(c, relation)])
-        return relation, cands, peers
+        n = self.graph.num_entities
+        return relation, cands, [(self.index.categories(c, relation, extra=extra), c if c < n else -1) for c in cands]
+
+    def _members(self, relation: str) -> tuple[list[int], dict[int, slice], Tensor]:
+        """The known members of every category of the relation's `category_via`, grouped by category: their
+        ids, each category's slice of them, and their rows. Cached: the model never changes here."""
+        if relation not in self._category_members:
+            sid = self.graph.relation_id[self.graph.schema.relations[relation].category_via]
+            ids: list[int] = []
+            where: dict[int, slice] = {}
+            for (k, r), members in sorted(self.index.out.items()):
+                if r == sid:
+                    where[k] = slice(len(ids), len(ids) + len(members))
+                    ids += members
+            rows = self.model.entity.detach()[torch.tensor(ids, dtype=torch.long)]
+            self._category_members[relation] = ids, where, rows
+        return self._category_members[relation]
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
-        """Each (relation, candidate ids, peers) query ranked for `head`, all scored in one batched call: a
-        known task's three parameters cost one pass over the candidates, not three.
+        """Each (relation, candidate ids, back-off) query ranked for `head`, all candidates scored in one
+        batched call: a known task's three parameters cost one pass over the candidates, not three.
 
-        Where a query has peers (a `category_via` relation: the component), a candidate's score is its own
-        plus the best of its category's other members' (its own again when it is alone in its category): the
-        model's evidence that the task takes a component of that category at all — an Open task's lid, say,
-        where the object's other tasks pull its row toward the body. On 10-fold Table 3 the component
-        0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks are
-        unchanged (README, "How good it is")."""
-        ids = [c for _, cands, peers in queries for c in (cands + [p for ps in peers for p in ps])]
-        if ids:
-            rel = torch.tensor([self.graph.relation_id[r] for r, cands, peers in queries
-                                for _ in range(len(cands) + sum(map(len, peers)))], dtype=torch.long)
-            flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
-                                               entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
+        Where a query has a back-off (a `category_via` relation: the component), a candidate's score is its
+        own plus the best of its category's other members' (its own again when it is alone in its category):
+        the model's evidence that the task takes a component of that category at all — an Open task's lid,
+        say, where the object's other tasks pull its row toward the body. On 10-fold Table 3 the component
+        0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks keep
+        their answers (README, "How good it is")."""
+        ids = [c for _, cands, _ in queries for c in cands]
+        rel_ids = [self.graph.relation_id[r] for r, cands, _ in queries for _ in cands]
+        tails = entity[torch.tensor(ids, dtype=torch.long)] if ids else entity[:0]
+        backoff_relations = list(dict.fromkeys(r for r, _, backoff in queries if backoff))
+        member_at: dict[str, int] = {}
+        for relation in backoff_relations:  # the categories' members are scored in the same call
+            members, _, rows = self._members(relation)
+            member_at[relation] = len(rel_ids)
+            rel_ids += [self.graph.relation_id[relation]] * len(members)
+            tails = torch.cat([tails, rows])
+        if rel_ids:
+            flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[torch.tensor(rel_ids)][None],
+                                               tails[None]).squeeze(0).tolist()
         out, at = {}, 0
-        for relation, cands, peers in queries:
+        for relation, cands, backoff in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
-            for i, group in enumerate(peers):
-                scores[i] += max(flat[at:at + len(group)], default=scores[i])
-                at += len(group)
+            if backoff:
+                members, where, _ = self._members(relation)
+                base = member_at[relation]
+                for i, (categories, me) in enumerate(backoff):
+                    best = []
+                    for k in categories:
+                        if k in where:
+                            sl = where[k]
+                            vals = flat[base + sl.start:base + sl.stop]
+                            if me in members[sl]:  # its category's *other* members
+                                j = members.index(me, sl.start, sl.stop) - sl.start
+                                vals = vals[:j] + vals[j + 1:]
+                            best += vals
+                    scores[i] += max(best, default=scores[i])
             order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
             top = max(scores, default=0.0)
             weights = [math.exp(s - top) for s in scores]
@@ -223,13 +249,12 @@ class FoldedIn:
         head = self.entity_id(task_instance)
         queries = [self.base.query(head, r, extra=self.extra) for r in relations]
         # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
-        ids = list(dict.fromkeys([head, *(c for _, cands, peers in queries for c in cands + [p for ps in peers for p in ps])]))
+        ids = list(dict.fromkeys([head, *(c for _, cands, _ in queries for c in cands)]))
         local = {g: i for i, g in enumerate(ids)}
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
-        renumbered = [(r, [local[c] for c in cands], [[local[p] for p in ps] for ps in peers]) for r, cands, peers in queries]
-        return self.base.rank(0, renumbered, table, names)
+        return self.base.rank(0, [(r, [local[c] for c in cands], backoff) for r, cands, backoff in queries], table, names)
 
     # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no

@@ -69,7 +69,8 @@ class Setpoint(BaseModel):
 class Alternative(BaseModel):
     name: str
     probability: float
-    score: float
+    score: float = Field(description="The model's score, higher is better; for a component its own plus the best "
+                                     "of its category's other classes'.")
     setpoint: Setpoint | None = None
 
 
