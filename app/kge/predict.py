@@ -69,6 +69,19 @@ Query = tuple[str, list[int], list[tuple[tuple[int, ...], int]]]
 
 
 @dataclass
+class _Members:
+    """A `category_via` relation's category members and their tail-side HAKE terms (see Predictor._members)."""
+
+    ids: list[int]
+    position: dict[int, int]
+    where: dict[int, slice]  # category id → its members' slice of `ids`
+    phase: np.ndarray  # t_p · π / range, (M, d)
+    modulus: np.ndarray  # t_m (1 − r_b), (M, d)
+    r_phase: np.ndarray  # r_p · π / range, (d,)
+    r_modulus: np.ndarray  # r_m + r_b, (d,)
+
+
+@dataclass
 class Ranked:
     """One parameter relation's answer: candidates best first, with scores and softmax probabilities."""
 
@@ -90,7 +103,7 @@ class Predictor:
         self._type_means: dict[str, np.ndarray] = {}
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
-        self._category_members: dict[str, tuple[list[int], dict[int, slice], Tensor]] = {}  # see _members
+        self._category_members: dict[str, _Members] = {}  # see _members
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -130,10 +143,12 @@ class Predictor:
         n = self.graph.num_entities
         return relation, cands, [(self.index.categories(c, relation, extra=extra), c if c < n else -1) for c in cands]
 
-    def _members(self, relation: str) -> tuple[list[int], dict[int, slice], Tensor]:
-        """The known members of every category of the relation's `category_via`, grouped by category: their
-        ids, each category's slice of them, and their rows. Cached: the model never changes here."""
+    def _members(self, relation: str) -> _Members:
+        """The known members of every category of the relation's `category_via`, grouped by category, with
+        their tail-side HAKE terms. Cached: the model never changes here."""
         if relation not in self._category_members:
+            c = self.model.config
+            d, scale = c.dim, math.pi / c.embedding_range
             sid = self.graph.relation_id[self.graph.schema.relations[relation].category_via]
             ids: list[int] = []
             where: dict[int, slice] = {}
@@ -141,9 +156,22 @@ class Predictor:
                 if r == sid:
                     where[k] = slice(len(ids), len(ids) + len(members))
                     ids += members
-            rows = self.model.entity.detach()[torch.tensor(ids, dtype=torch.long)]
-            self._category_members[relation] = ids, where, rows
+            rel = self.model.relation.detach()[self.graph.relation_id[relation]].numpy()
+            r_p, r_m, r_b = rel[:d], np.abs(rel[d:2 * d]), rel[2 * d:]
+            r_b = np.maximum(np.minimum(r_b, 1.0), -r_m) if c.use_bias else np.zeros_like(r_b)
+            rows = self.rows_np[ids]
+            self._category_members[relation] = _Members(ids, {m: i for i, m in enumerate(ids)}, where,
+                                                        rows[:, :d] * scale, rows[:, d:] * (1 - r_b), r_p * scale, r_m + r_b)
         return self._category_members[relation]
+
+    def _member_scores(self, relation: str, head_row: np.ndarray) -> np.ndarray:
+        """`head_row`'s HAKE score against every member of `_members(relation)`: `functional.hake_score` in
+        numpy on the cached tail terms — a third of torch's cost at this size (~150 rows)."""
+        m, c = self._members(relation), self.model.config
+        d, scale = c.dim, math.pi / c.embedding_range
+        phase = np.abs(np.sin((head_row[:d] * scale + m.r_phase - m.phase) / 2)).sum(axis=1)
+        modulus = np.sqrt(((head_row[d:] * m.r_modulus - m.modulus) ** 2).sum(axis=1))
+        return c.gamma - (phase * float(self.model.phase_weight) + modulus * float(self.model.modulus_weight))
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
@@ -157,35 +185,26 @@ class Predictor:
         0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks keep
         their answers (README, "How good it is")."""
         ids = [c for _, cands, _ in queries for c in cands]
-        rel_ids = [self.graph.relation_id[r] for r, cands, _ in queries for _ in cands]
-        tails = entity[torch.tensor(ids, dtype=torch.long)] if ids else entity[:0]
-        backoff_relations = list(dict.fromkeys(r for r, _, backoff in queries if backoff))
-        member_at: dict[str, int] = {}
-        for relation in backoff_relations:  # the categories' members are scored in the same call
-            members, _, rows = self._members(relation)
-            member_at[relation] = len(rel_ids)
-            rel_ids += [self.graph.relation_id[relation]] * len(members)
-            tails = torch.cat([tails, rows])
-        if rel_ids:
-            flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[torch.tensor(rel_ids)][None],
-                                               tails[None]).squeeze(0).tolist()
+        if ids:
+            rel = torch.tensor([self.graph.relation_id[r] for r, cands, _ in queries for _ in cands], dtype=torch.long)
+            flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
+                                               entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
         out, at = {}, 0
         for relation, cands, backoff in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
             if backoff:
-                members, where, _ = self._members(relation)
-                base = member_at[relation]
+                members = self._members(relation)
+                member_scores = self._member_scores(relation, entity[head].numpy())
                 for i, (categories, me) in enumerate(backoff):
-                    best = []
+                    best = None
                     for k in categories:
-                        if k in where:
-                            sl = where[k]
-                            vals = flat[base + sl.start:base + sl.stop]
-                            if me in members[sl]:  # its category's *other* members
-                                j = members.index(me, sl.start, sl.stop) - sl.start
-                                vals = vals[:j] + vals[j + 1:]
-                            best += vals
-                    scores[i] += max(best, default=scores[i])
+                        if (sl := members.where.get(k)) is not None:
+                            vals = member_scores[sl]
+                            if sl.start <= members.position.get(me, -1) < sl.stop:  # its category's *other* members
+                                vals = np.delete(vals, members.position[me] - sl.start)
+                            if len(vals):
+                                best = float(vals.max()) if best is None else max(best, float(vals.max()))
+                    scores[i] += scores[i] if best is None else best  # alone in its category, it stands for it
             order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
             top = max(scores, default=0.0)
             weights = [math.exp(s - top) for s in scores]
