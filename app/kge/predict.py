@@ -52,7 +52,6 @@ class CandidateIndex:
         allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid])
         return sorted(frontier & allowed)
 
-
     def categories(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> tuple[int, ...]:
         """The categories of `candidate` under the relation's `category_via` (none without one); a fold-in's
         new candidate finds them in `extra`."""
@@ -72,9 +71,8 @@ Query = tuple[str, list[int], list[tuple[tuple[int, ...], int]]]
 class _Members:
     """A `category_via` relation's category members and their tail-side HAKE terms (see Predictor._members)."""
 
-    ids: list[int]
-    position: dict[int, int]
-    where: dict[int, slice]  # category id → its members' slice of `ids`
+    position: dict[int, int]  # member id → its row below
+    where: dict[int, slice]  # category id → its members' rows
     phase: np.ndarray  # t_p · π / range, (M, d)
     modulus: np.ndarray  # t_m (1 − r_b), (M, d)
     r_phase: np.ndarray  # r_p · π / range, (d,)
@@ -160,13 +158,13 @@ class Predictor:
             r_p, r_m, r_b = rel[:d], np.abs(rel[d:2 * d]), rel[2 * d:]
             r_b = np.maximum(np.minimum(r_b, 1.0), -r_m) if c.use_bias else np.zeros_like(r_b)
             rows = self.rows_np[ids]
-            self._category_members[relation] = _Members(ids, {m: i for i, m in enumerate(ids)}, where,
+            self._category_members[relation] = _Members({m: i for i, m in enumerate(ids)}, where,
                                                         rows[:, :d] * scale, rows[:, d:] * (1 - r_b), r_p * scale, r_m + r_b)
         return self._category_members[relation]
 
     def _member_scores(self, relation: str, head_row: np.ndarray) -> np.ndarray:
         """`head_row`'s HAKE score against every member of `_members(relation)`: `functional.hake_score` in
-        numpy on the cached tail terms — a third of torch's cost at this size (~150 rows)."""
+        numpy on the cached tail terms, cheaper than torch's per-operation cost at this size (~150 rows)."""
         m, c = self._members(relation), self.model.config
         d, scale = c.dim, math.pi / c.embedding_range
         phase = np.abs(np.sin((head_row[:d] * scale + m.r_phase - m.phase) / 2)).sum(axis=1)
