@@ -130,7 +130,7 @@ def test_a_component_is_ranked_on_its_own_score_plus_the_best_of_its_categorys_o
                                 ("Mug_9_Body", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
                                 ("Lift_Mug_9", "Include", "Mug_9")])
     answer = folded.predict("Lift_Mug_9", ["Which_Component"])["Which_Component"]
-    row = folded.rows[0 if folded.new_names[0] == "Lift_Mug_9" else folded.new_names.index("Lift_Mug_9")]
+    row = folded.rows[folded.new_names.index("Lift_Mug_9")]
     with torch.no_grad():
         r = state.model.relation[graph.relation_id["Which_Component"]]
         body = [float(state.model.score_embeddings(row[None], r[None], state.model.entity[eid[n]][None]))
