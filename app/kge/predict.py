@@ -15,6 +15,7 @@ from torch import Tensor
 
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
+from app.kge.siblings import SiblingOdds
 
 
 class CandidateIndex:
@@ -102,6 +103,15 @@ class Predictor:
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
         self._category_members: dict[str, _Members] = {}  # see _members
+        self._sibling_odds: SiblingOdds | None = None
+
+    @property
+    def sibling_odds(self) -> SiblingOdds:
+        """How much each labelled sibling speaks for a new task instance (`app.kge.siblings`). Built on first
+        use from the graph's labelled task instances: the model never changes here."""
+        if self._sibling_odds is None:
+            self._sibling_odds = SiblingOdds(self.graph, self.index.out, self.index.inc)
+        return self._sibling_odds
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -217,8 +227,9 @@ class Predictor:
         A task instance the graph holds without any parameter triple (e.g. a fold's held-out tasks in Table 3)
         was trained only on its description, which places it near its object's other tasks whatever their
         parameters. It is answered like a new one instead: folded in from that description, taking on its
-        labelled siblings' residuals. On 10-fold Table 3 this lifts all three 0.827 → 0.843 and the force
-        0.894 → 0.918 (gripper 0.930 → 0.925, component 0.939 → 0.937); README, "How good it is"."""
+        labelled siblings' residuals. On 10-fold Table 3 this lifted all three 0.827 → 0.843 and the force
+        0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, 0.901 and 0.950
+        (README, "How good it is")."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
@@ -238,10 +249,10 @@ class Predictor:
         """Place the entities in `triples` the model does not know, against the frozen model.
 
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
-        task instance then takes on the mean residual of its labelled siblings (the task class's other
-        instances, the object's other tasks). No gradient steps: refining by the training loss from there
-        measured worse on the §4.3 suite and on the held-out dev set (`irmkg bench foldin`). No existing
-        parameter changes."""
+        task instance then takes on the residuals of its labelled siblings (the task class's other instances,
+        the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`).
+        No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
+        the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
 
 
@@ -320,23 +331,26 @@ class FoldedIn:
 
     @classmethod
     def _sibling_residual(cls, base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> np.ndarray | None:
-        """The mean of what training put into the labelled siblings of new entity `gid` beyond its
-        description: each sibling's trained row minus its own closed form from the same kinds of triples.
+        """What training put into the labelled siblings of new entity `gid` beyond their descriptions — each
+        sibling's trained row minus its own closed form from the same kinds of triples — averaged with the
+        weight `Predictor.sibling_odds` gives that sibling (the odds that it shares the new task's parameters).
         Unlabelled siblings (no parameter triple) carry no parameters and are left out."""
-        model, idx = base.model, base.index
+        model, idx, odds = base.model, base.index, base.sibling_odds
         frozen = base.rows_np
         n_known, d = frozen.shape[0], model.config.dim
         period = 2 * model.config.embedding_range  # of a phase in stored units
         roles = [(r, h == gid, t if h == gid else h) for h, r, t in row_list if gid in (h, t) and h != t]
         kinds = {(r, is_head) for r, is_head, _ in roles}
-        siblings: dict[int, None] = {}
+        category = odds.category(gid, row_list)
+        weights: dict[int, float] = {}
         for r, is_head, other in roles:
             if other < n_known:
-                siblings.update(dict.fromkeys(s for s in (idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), []))
-                                              if base.labelled(s)))
-        deltas = []
+                for s in idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), []):
+                    if base.labelled(s):
+                        weights[s] = max(weights.get(s, 0.0), odds.odds(r, is_head, category, odds.category(s)))
+        total, weighted = 0.0, None
         key_kinds = frozenset(kinds)
-        for s in siblings:
+        for s, w in weights.items():
             # A sibling's residual depends on the frozen model only: computed once per predictor.
             if (s, key_kinds) not in base.residuals:
                 items = [(r, is_head, frozen[x]) for r, is_head in kinds
@@ -348,16 +362,17 @@ class FoldedIn:
                     delta[:d] = np.remainder(delta[:d] + period / 2, period) - period / 2
                 base.residuals[(s, key_kinds)] = delta
             if (delta := base.residuals[(s, key_kinds)]) is not None:
-                deltas.append(delta)
-        return np.mean(deltas, axis=0) if deltas else None
+                weighted = delta * w if weighted is None else weighted + delta * w
+                total += w
+        return None if weighted is None else weighted / total
 
     @classmethod
     def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], row_list: list[tuple[int, int, int]]) -> Tensor:
         """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
         then again with every neighbour placed (a task on a new object sees the object's row). New task
-        instances then add the mean residual of their labelled siblings — trained row minus the sibling's own
-        closed form from the same kinds of triples — taken relative to the new row, so phases need no
-        unwrapping. An entity no triple connects to a placed one keeps the mean of its type."""
+        instances then add the weighted mean residual of their labelled siblings (`_sibling_residual`), taken
+        relative to the new row, so phases need no unwrapping. An entity no triple connects to a placed one
+        keeps the mean of its type."""
         frozen = base.rows_np
         n_known, d = frozen.shape[0], base.model.config.dim
         out = np.stack([base.type_mean(ty) for ty in types]) if types else np.empty((0, frozen.shape[1]), frozen.dtype)

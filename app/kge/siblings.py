@@ -1,0 +1,75 @@
+"""How much a labelled sibling's parameters say about a new task instance's, learned from the graph.
+
+A new task instance takes on what training put into its labelled siblings beyond their descriptions
+(`FoldedIn._sibling_residual`). Siblings are not equally telling: on the seed graph an object's Lift takes
+exactly its Grasp's gripper, force and component, its Pull exactly its Push's, while its Open or Squeeze
+shares all three with none of its other tasks; two instances of one task class on different objects agree
+on all three about half the time. So each sibling is weighted by the odds that its three parameters equal
+the new task's, estimated from the pairs of labelled task instances in the graph that are siblings in the
+same way (the relation through which they meet, and the two task categories): Laplace's rule of succession,
+p = (agreeing pairs + 1) / (pairs + 2), weight p / (1 − p). Odds let a sibling that has never disagreed in
+many pairs speak for the new task almost alone, and one that always disagreed almost not at all.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from itertools import permutations
+
+from app.kge.graph import IndexedGraph
+
+# A task instance's category: the head of its task class's Specify_Task; its class: the head of its
+# Instantiate_Task. The key of a pair's agreement is (relation id, the tasks are its heads, category, category).
+CLASS_OF, CATEGORY_OF = "Instantiate_Task", "Specify_Task"
+Key = tuple[int, bool, int | None, int | None]
+
+
+class SiblingOdds:
+    """Agreement counts of sibling pairs of labelled task instances in one graph, and the odds they give."""
+
+    def __init__(self, graph: IndexedGraph, out: dict[tuple[int, int], list[int]], inc: dict[tuple[int, int], list[int]]) -> None:
+        """`out`/`inc`: the graph's adjacency, (head, relation) → tails and (tail, relation) → heads."""
+        self.graph, self.out, self.inc = graph, out, inc
+        self.class_of, self.category_of = graph.relation_id[CLASS_OF], graph.relation_id[CATEGORY_OF]
+        task_type = graph.schema.relations[CLASS_OF].range
+        parameters = [r.name for r in graph.schema.parameter_relations]
+        parameter_ids = [graph.relation_id[name] for name in parameters]
+
+        def labels(task: int) -> tuple | None:  # its parameters' tails; None without any
+            found = tuple(tuple(out.get((task, p), ())) for p in parameter_ids)
+            return found if any(found) else None
+
+        # The relations through which two task instances can be siblings: a task as head (Include: the same
+        # object) or as tail (Instantiate_Task: the same class); parameter relations are what is predicted.
+        roles = {(graph.relation_id[name], rel.domain == task_type) for name, rel in graph.schema.relations.items()
+                 if name not in parameters and task_type in (rel.domain, rel.range)}
+        self.counts: dict[Key, list[int]] = defaultdict(lambda: [0, 0])
+        self._known: dict[int, int | None] = {}  # the graph's task instances' categories, once looked up
+        for table, is_head in ((inc, True), (out, False)):
+            for (_, r), members in table.items():
+                if (r, is_head) not in roles:
+                    continue
+                labelled = [(m, lab) for m in members if (lab := labels(m)) is not None]
+                for (a, la), (b, lb) in permutations(labelled, 2):
+                    count = self.counts[(r, is_head, self.category(a), self.category(b))]
+                    count[0] += la == lb
+                    count[1] += 1
+
+    def category(self, task: int, extra: list[tuple[int, int, int]] = ()) -> int | None:
+        """The task category of a task instance, looked up in the graph and then in `extra` (id triples of
+        a fold-in, where the task, its class or both may be new)."""
+        if not extra and task in self._known:
+            return self._known[task]
+        classes = self.inc.get((task, self.class_of)) or [h for h, r, t in extra if r == self.class_of and t == task]
+        found = classes and (self.inc.get((classes[0], self.category_of))
+                             or [h for h, r, t in extra if r == self.category_of and t == classes[0]])
+        category = found[0] if found else None
+        if not extra and task < self.graph.num_entities:
+            self._known[task] = category
+        return category
+
+    def odds(self, relation: int, is_head: bool, category: int | None, sibling_category: int | None) -> float:
+        """The weight of a labelled sibling met through (`relation`, the new task is its head) for a new task
+        of `category`: (agree + 1) / (disagree + 1), the odds of Laplace's estimate."""
+        agree, pairs = self.counts.get((relation, is_head, category, sibling_category), (0, 0))
+        return (agree + 1) / (pairs - agree + 1)

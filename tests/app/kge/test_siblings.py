@@ -1,0 +1,73 @@
+"""Sibling odds counted by hand on the toy graph (tests/app/kge/conftest.py).
+
+On the toy, every object has a Grasp and a Lift: a Wrench's and a Box's take the same gripper, force and
+component (their only one), a Mug's Grasp takes its body and its Lift its handle. Instances of one task
+class (Grasp_Mug on Mug_1 and Mug_2) always agree."""
+
+from __future__ import annotations
+
+import pytest
+
+from app.kge.graph import IndexedGraph
+from app.kge.predict import CandidateIndex, Predictor
+from app.kge.siblings import SiblingOdds
+from app.kge.state import train_initial
+
+
+def _odds(schema, triples):
+    graph = IndexedGraph.build(schema, triples)
+    index = CandidateIndex(graph, graph.index(triples))
+    return graph, SiblingOdds(graph, index.out, index.inc)
+
+
+def test_the_odds_follow_laplaces_rule_over_the_graphs_sibling_pairs(schema, toy):
+    graph, odds = _odds(schema, toy)
+    e, r = graph.entity_id, graph.relation_id
+    grasp, lift = e["Grasp"], e["Lift"]
+    # the same object: 6 ordered (Grasp, Lift) pairs, 4 agree (Wrenches, Boxes) → (4 + 1) / (2 + 1)
+    assert odds.counts[(r["Include"], True, grasp, lift)] == [4, 6]
+    assert odds.odds(r["Include"], True, grasp, lift) == pytest.approx(5 / 3)
+    assert odds.odds(r["Include"], True, lift, grasp) == pytest.approx(5 / 3)
+    # the same task class: 3 classes × 2 ordered pairs, all agree → (6 + 1) / (0 + 1)
+    assert odds.counts[(r["Instantiate_Task"], False, grasp, grasp)] == [6, 6]
+    assert odds.odds(r["Instantiate_Task"], False, grasp, grasp) == pytest.approx(7.0)
+    # never seen together: even odds
+    assert odds.odds(r["Include"], True, grasp, grasp) == 1.0
+
+
+def test_unlabelled_task_instances_make_no_pairs(schema, toy):
+    held_out = [x for x in toy if not (x[0] == "Lift_Mug_2" and x[1].startswith("Which_"))]
+    graph, odds = _odds(schema, held_out)
+    e, r = graph.entity_id, graph.relation_id
+    assert odds.counts[(r["Include"], True, e["Grasp"], e["Lift"])] == [4, 5]
+    assert odds.counts[(r["Instantiate_Task"], False, e["Lift"], e["Lift"])] == [4, 4]
+
+
+def test_a_new_tasks_category_is_found_in_the_graph_or_in_its_description(schema, toy):
+    graph, odds = _odds(schema, toy)
+    e, r = graph.entity_id, graph.relation_id
+    assert odds.category(e["Lift_Mug_1"]) == e["Lift"]
+    new_task, new_class = graph.num_entities, graph.num_entities + 1
+    known_class = [(e["Lift_Mug"], r["Instantiate_Task"], new_task)]
+    assert odds.category(new_task, known_class) == e["Lift"]
+    new = [(e["Grasp"], r["Specify_Task"], new_class), (new_class, r["Instantiate_Task"], new_task)]
+    assert odds.category(new_task, new) == e["Grasp"]
+    assert odds.category(new_task, []) is None
+
+
+def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    predictor = Predictor(state.graph, state.model, toy)
+    # a new Lift of Mug_2 through a new class: its siblings are Mug_2's Grasp (odds 5/3) and Lift (odds 1)
+    description = [("Lift", "Specify_Task", "Lift_Mug_New"), ("Lift_Mug_New", "Instantiate_Task", "Lift_Mug_2b"),
+                   ("Lift_Mug_2b", "Include", "Mug_2")]
+    weighted = predictor.fold_in(description).rows[-1]
+    siblings = {k[0]: v for k, v in predictor.residuals.items()}
+    e = state.graph.entity_id
+    assert set(siblings) == {e["Grasp_Mug_2"], e["Lift_Mug_2"]}
+    equal = Predictor(state.graph, state.model, toy)
+    equal._sibling_odds = type("Even", (), {"category": predictor.sibling_odds.category, "odds": lambda *_: 1.0})()
+    unweighted = equal.fold_in(description).rows[-1]
+    mean = (siblings[e["Grasp_Mug_2"]] + siblings[e["Lift_Mug_2"]]) / 2
+    odds_mean = (siblings[e["Grasp_Mug_2"]] * 5 / 3 + siblings[e["Lift_Mug_2"]]) / (5 / 3 + 1)
+    assert (weighted - unweighted).numpy() == pytest.approx(odds_mean - mean, abs=1e-5)
