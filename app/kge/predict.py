@@ -182,7 +182,8 @@ class Predictor:
         return c.gamma - (phase * float(self.model.phase_weight) + modulus * float(self.model.modulus_weight))
 
     @torch.inference_mode()
-    def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str]) -> dict[str, Ranked]:
+    def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
+             peers: dict[int, float] | None = None) -> dict[str, Ranked]:
         """Each (relation, candidate ids, back-off) query ranked for `head`, all candidates scored in one
         batched call: a known task's three parameters cost one pass over the candidates, not three.
 
@@ -191,15 +192,23 @@ class Predictor:
         the model's evidence that the task takes a component of that category at all — an Open task's lid,
         say, where the object's other tasks pull its row toward the body. On 10-fold Table 3 the component
         0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks keep
-        their answers (README, "How good it is")."""
+        their answers (README, "How good it is").
+
+        `peers` (a folded-in task's labelled siblings: row in `entity` → weight, `FoldedIn.siblings`): where the
+        relation's candidates do not depend on the task (no `candidates_via`: the gripper, the force), a
+        candidate's score adds the siblings' weighted mean score for it — what their own trained rows say,
+        beside the residual they lend the new row. The component's candidates are the task's object's own."""
         ids = [c for _, cands, _ in queries for c in cands]
         if ids:
             rel = torch.tensor([self.graph.relation_id[r] for r, cands, _ in queries for _ in cands], dtype=torch.long)
             flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
                                                entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
+        lent = self._peer_scores(queries, entity, peers) if peers else {}
         out, at = {}, 0
         for relation, cands, backoff in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
+            if relation in lent:
+                scores = [a + b for a, b in zip(scores, lent[relation])]
             if backoff:
                 members = self._members(relation)
                 member_scores = self._member_scores(relation, entity[head].numpy())
@@ -221,6 +230,24 @@ class Predictor:
                                    [weights[i] / total for i in order])
         return out
 
+    def _peer_scores(self, queries: list[Query], entity: Tensor, peers: dict[int, float]) -> dict[str, list[float]]:
+        """Per relation without `candidates_via`, each candidate's mean score from the `peers` rows, weighted,
+        in one batched call (see `rank`)."""
+        schema = self.graph.schema
+        shared = [(r, cands) for r, cands, _ in queries if cands and not schema.relations[r].candidates_via]
+        if not shared:
+            return {}
+        rows, weights = list(peers), torch.tensor(list(peers.values()), dtype=entity.dtype)
+        rel = torch.tensor([self.graph.relation_id[r] for r, cands in shared for _ in cands], dtype=torch.long)
+        tails = torch.tensor([c for _, cands in shared for c in cands], dtype=torch.long)
+        scores = self.model.score_embeddings(entity[torch.tensor(rows, dtype=torch.long)][:, None], self.model.relation[rel][None],
+                                             entity[tails][None])  # (peers, candidates)
+        mean = ((weights[:, None] * scores).sum(dim=0) / weights.sum()).tolist()
+        out, at = {}, 0
+        for r, cands in shared:
+            out[r], at = mean[at:at + len(cands)], at + len(cands)
+        return out
+
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
         """Ranked candidates of each relation for a task instance the model knows.
 
@@ -228,8 +255,8 @@ class Predictor:
         was trained only on its description, which places it near its object's other tasks whatever their
         parameters. It is answered like a new one instead: folded in from that description, taking on its
         labelled siblings' residuals. On 10-fold Table 3 this lifted all three 0.827 → 0.843 and the force
-        0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, 0.901 and 0.950
-        (README, "How good it is")."""
+        0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, with their own scores
+        lent to the gripper and force (`rank`), 0.922 and 0.965 (README, "How good it is")."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
@@ -250,7 +277,8 @@ class Predictor:
 
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
         task instance then takes on the residuals of its labelled siblings (the task class's other instances,
-        the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`).
+        the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`),
+        and its answer their scores for the gripper and force (`rank`).
         No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
         the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
@@ -260,8 +288,10 @@ class FoldedIn:
     """A frozen model plus embeddings for a handful of new entities; answers like a `Predictor`."""
 
     def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor,
-                 triples: list[tuple[int, int, int]], seconds: float) -> None:
+                 triples: list[tuple[int, int, int]], siblings: dict[int, dict[int, float]], seconds: float) -> None:
+        """`siblings`: per new task instance, its labelled siblings' odds (`_sibling_weights`)."""
         self.base, self.new_names, self.new_types, self.rows, self.seconds = base, names, types, rows, seconds
+        self.siblings = siblings
         self.n_known = base.graph.num_entities
         self.name_id = {n: self.n_known + i for i, n in enumerate(names)}
         by_type: dict[str, list[int]] = defaultdict(list)
@@ -277,12 +307,14 @@ class FoldedIn:
         head = self.entity_id(task_instance)
         queries = [self.base.query(head, r, extra=self.extra) for r in relations]
         # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
-        ids = list(dict.fromkeys([head, *(c for _, cands, _ in queries for c in cands)]))
+        siblings = self.siblings.get(head, {})
+        ids = list(dict.fromkeys([head, *(c for _, cands, _ in queries for c in cands), *siblings]))
         local = {g: i for i, g in enumerate(ids)}
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
-        return self.base.rank(0, [(r, [local[c] for c in cands], backoff) for r, cands, backoff in queries], table, names)
+        return self.base.rank(0, [(r, [local[c] for c in cands], backoff) for r, cands, backoff in queries], table, names,
+                              {local[g]: w for g, w in siblings.items()})
 
     # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no
@@ -306,8 +338,8 @@ class FoldedIn:
         local = {n: n_known + i for i, n in enumerate(names)}
         eid = lambda n: local.get(n, graph.entity_id.get(n, -1))  # noqa: E731
         rows = [(eid(h), graph.relation_id[r], eid(t)) for h, r, t in triples]
-        new = cls._initial_rows(base, names, types, rows)
-        return cls(base, names, types, new, rows, time.perf_counter() - t0)
+        new, siblings = cls._initial_rows(base, names, types, rows)
+        return cls(base, names, types, new, rows, siblings, time.perf_counter() - t0)
 
     @staticmethod
     def _estimate(base: Predictor, items: list[tuple[int, bool, np.ndarray]], fallback_modulus: np.ndarray) -> np.ndarray | None:
@@ -329,30 +361,36 @@ class FoldedIn:
         modulus = np.where(den > 1e-6, num / np.maximum(den, 1e-6), fallback_modulus)
         return np.concatenate([phase, modulus])
 
-    @classmethod
-    def _sibling_residual(cls, base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> np.ndarray | None:
-        """What training put into the labelled siblings of new entity `gid` beyond their descriptions — each
-        sibling's trained row minus its own closed form from the same kinds of triples — averaged with the
-        weight `Predictor.sibling_odds` gives that sibling (the odds that it shares the new task's parameters).
-        Unlabelled siblings (no parameter triple) carry no parameters and are left out."""
-        model, idx, odds = base.model, base.index, base.sibling_odds
-        frozen = base.rows_np
-        n_known, d = frozen.shape[0], model.config.dim
-        period = 2 * model.config.embedding_range  # of a phase in stored units
-        roles = [(r, h == gid, t if h == gid else h) for h, r, t in row_list if gid in (h, t) and h != t]
-        kinds = {(r, is_head) for r, is_head, _ in roles}
+    @staticmethod
+    def _sibling_weights(base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> dict[int, float]:
+        """The labelled siblings of new task instance `gid` — the known task instances that share its class or
+        its object — with the odds `Predictor.sibling_odds` gives each of sharing its parameters. Unlabelled
+        siblings (no parameter triple) carry no parameters and are left out."""
+        idx, odds, n_known = base.index, base.sibling_odds, base.graph.num_entities
         category = odds.category(gid, row_list)
         weights: dict[int, float] = {}
-        for r, is_head, other in roles:
-            if other < n_known:
-                for s in idx.inc.get((other, r), []) if is_head else idx.out.get((other, r), []):
+        for h, r, t in row_list:
+            if gid in (h, t) and h != t and (other := t if h == gid else h) < n_known:
+                for s in idx.inc.get((other, r), []) if h == gid else idx.out.get((other, r), []):
                     if base.labelled(s):
-                        weights[s] = max(weights.get(s, 0.0), odds.odds(r, is_head, category, odds.category(s)))
+                        weights[s] = max(weights.get(s, 0.0), odds.odds(r, h == gid, category, odds.category(s)))
+        return weights
+
+    @classmethod
+    def _sibling_residual(cls, base: Predictor, gid: int, row_list: list[tuple[int, int, int]],
+                          weights: dict[int, float]) -> np.ndarray | None:
+        """What training put into the labelled siblings of new entity `gid` beyond their descriptions — each
+        sibling's trained row minus its own closed form from the same kinds of triples — averaged with the
+        siblings' `weights`."""
+        model, idx = base.model, base.index
+        frozen = base.rows_np
+        d = model.config.dim
+        period = 2 * model.config.embedding_range  # of a phase in stored units
+        kinds = frozenset((r, h == gid) for h, r, t in row_list if gid in (h, t) and h != t)
         total, weighted = 0.0, None
-        key_kinds = frozenset(kinds)
         for s, w in weights.items():
             # A sibling's residual depends on the frozen model only: computed once per predictor.
-            if (s, key_kinds) not in base.residuals:
+            if (s, kinds) not in base.residuals:
                 items = [(r, is_head, frozen[x]) for r, is_head in kinds
                          for x in (idx.out.get((s, r), []) if is_head else idx.inc.get((s, r), []))]
                 e = cls._estimate(base, items, frozen[s, d:])
@@ -360,14 +398,15 @@ class FoldedIn:
                 if e is not None:
                     delta = frozen[s] - e
                     delta[:d] = np.remainder(delta[:d] + period / 2, period) - period / 2
-                base.residuals[(s, key_kinds)] = delta
-            if (delta := base.residuals[(s, key_kinds)]) is not None:
+                base.residuals[(s, kinds)] = delta
+            if (delta := base.residuals[(s, kinds)]) is not None:
                 weighted = delta * w if weighted is None else weighted + delta * w
                 total += w
         return None if weighted is None else weighted / total
 
     @classmethod
-    def _initial_rows(cls, base: Predictor, names: list[str], types: list[str], row_list: list[tuple[int, int, int]]) -> Tensor:
+    def _initial_rows(cls, base: Predictor, names: list[str], types: list[str],
+                      row_list: list[tuple[int, int, int]]) -> tuple[Tensor, dict[int, dict[int, float]]]:
         """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
         then again with every neighbour placed (a task on a new object sees the object's row). New task
         instances then add the weighted mean residual of their labelled siblings (`_sibling_residual`), taken
@@ -418,9 +457,11 @@ class FoldedIn:
                 out[j] = cls._estimate(base, items_of(n_known + j), fallback[j, d:])
                 solved[j] += 1
 
+        siblings: dict[int, dict[int, float]] = {}
         for j, ty in enumerate(types):
             if ty in cls.RESIDUAL_TYPES and j in placed:
-                delta = cls._sibling_residual(base, n_known + j, row_list)
+                siblings[n_known + j] = cls._sibling_weights(base, n_known + j, row_list)
+                delta = cls._sibling_residual(base, n_known + j, row_list, siblings[n_known + j])
                 if delta is not None:
                     out[j] = out[j] + delta
-        return torch.from_numpy(out)
+        return torch.from_numpy(out), siblings

@@ -1,7 +1,7 @@
 """How much a labelled sibling's parameters say about a new task instance's, learned from the graph.
 
 A new task instance takes on what training put into its labelled siblings beyond their descriptions
-(`FoldedIn._sibling_residual`). Siblings are not equally telling: on the seed graph an object's Lift takes
+(`FoldedIn._sibling_residual`), and its gripper and force candidates their scores (`Predictor.rank`). Siblings are not equally telling: on the seed graph an object's Lift takes
 exactly its Grasp's gripper, force and component, its Pull exactly its Push's, while its Open or Squeeze
 shares all three with none of its other tasks; two instances of one task class on different objects agree
 on all three about half the time. So each sibling is weighted by the odds that its three parameters equal

@@ -70,7 +70,8 @@ class Alternative(BaseModel):
     name: str
     probability: float
     score: float = Field(description="The model's score, higher is better; for a component its own plus the best "
-                                     "of its category's other classes'.")
+                                     "of its category's other classes'; for a folded-in task's gripper and force its "
+                                     "own plus its labelled sibling tasks' mean, weighted by their odds of agreeing.")
     setpoint: Setpoint | None = None
 
 

@@ -7,6 +7,7 @@ class (Grasp_Mug on Mug_1 and Mug_2) always agree."""
 from __future__ import annotations
 
 import pytest
+import torch
 
 from app.kge.graph import IndexedGraph
 from app.kge.predict import CandidateIndex, Predictor
@@ -71,3 +72,26 @@ def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tin
     mean = (siblings[e["Grasp_Mug_2"]] + siblings[e["Lift_Mug_2"]]) / 2
     odds_mean = (siblings[e["Grasp_Mug_2"]] * 5 / 3 + siblings[e["Lift_Mug_2"]]) / (5 / 3 + 1)
     assert (weighted - unweighted).numpy() == pytest.approx(odds_mean - mean, abs=1e-5)
+
+
+def test_a_new_tasks_gripper_and_force_add_its_siblings_weighted_scores_but_its_component_does_not(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, toy), state.graph
+    e, r = graph.entity_id, graph.relation_id
+    folded = predictor.fold_in([("Lift", "Specify_Task", "Lift_Mug_New"), ("Lift_Mug_New", "Instantiate_Task", "Lift_Mug_2b"),
+                                ("Lift_Mug_2b", "Include", "Mug_2")])
+    peers = folded.siblings[folded.entity_id("Lift_Mug_2b")]
+    assert peers == pytest.approx({e["Grasp_Mug_2"]: 5 / 3, e["Lift_Mug_2"]: 1.0})
+    answer = folded.predict("Lift_Mug_2b", ["Which_Gripper", "Which_Force", "Which_Component"])
+    row = folded.rows[folded.new_names.index("Lift_Mug_2b")]
+    with torch.no_grad():
+        def score(head, relation, tail):
+            return float(state.model.score_embeddings(head[None], state.model.relation[r[relation]][None], state.model.entity[e[tail]][None]))
+        for relation in ("Which_Gripper", "Which_Force"):
+            got = dict(zip(answer[relation].names, answer[relation].scores))
+            for tail in got:
+                lent = sum(w * score(state.model.entity[s], relation, tail) for s, w in peers.items()) / sum(peers.values())
+                assert got[tail] == pytest.approx(score(row, relation, tail) + lent, abs=1e-4)
+        # the component's candidates are Mug_2's own: its scores are the category back-off's alone
+        comp = dict(zip(answer["Which_Component"].names, answer["Which_Component"].scores))
+        assert comp["Mug_Handle"] == pytest.approx(2 * score(row, "Which_Component", "Mug_Handle"), abs=1e-4)
