@@ -1,14 +1,15 @@
 """How much a labelled sibling's parameters say about a new task instance's, learned from the graph.
 
 A new task instance takes on what training put into its labelled siblings beyond their descriptions
-(`FoldedIn._sibling_residual`), and its gripper and force candidates their scores (`Predictor.rank`). Siblings are not equally telling: on the seed graph an object's Lift takes
-exactly its Grasp's gripper, force and component, its Pull exactly its Push's, while its Open or Squeeze
-shares all three with none of its other tasks; two instances of one task class on different objects agree
-on all three about half the time. So each sibling is weighted by the odds that its three parameters equal
-the new task's, estimated from the pairs of labelled task instances in the graph that are siblings in the
-same way (the relation through which they meet, and the two task categories): Laplace's rule of succession,
-p = (agreeing pairs + 1) / (pairs + 2), weight p / (1 − p). Odds let a sibling that has never disagreed in
-many pairs speak for the new task almost alone, and one that always disagreed almost not at all.
+(`FoldedIn._sibling_residual`), and its gripper and force candidates their scores (`Predictor.rank`).
+Siblings are not equally telling: on the seed graph an object's Lift takes exactly its Grasp's gripper, force
+and component, its Pull exactly its Push's, while its Open or Squeeze shares all three with none of its other
+tasks; two instances of one task class on different objects agree on all three about half the time. So
+each sibling is weighted by the odds that its three parameters equal the new task's, estimated from the pairs
+of labelled task instances in the graph that are siblings in the same way (the relation through which they
+meet, and the two task categories): Laplace's rule of succession, p = (agreeing pairs + 1) / (pairs + 2),
+weight p / (1 − p). Odds let a sibling that has never disagreed in many pairs speak for the new task almost
+alone, and one that always disagreed almost not at all.
 """
 
 from __future__ import annotations
