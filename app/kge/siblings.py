@@ -30,7 +30,7 @@ class SiblingOdds:
 
     def __init__(self, graph: IndexedGraph, out: dict[tuple[int, int], list[int]], inc: dict[tuple[int, int], list[int]]) -> None:
         """`out`/`inc`: the graph's adjacency, (head, relation) → tails and (tail, relation) → heads."""
-        self.graph, self.out, self.inc = graph, out, inc
+        self.graph, self.inc = graph, inc
         self.class_of, self.category_of = graph.relation_id[CLASS_OF], graph.relation_id[CATEGORY_OF]
         task_type = graph.schema.relations[CLASS_OF].range
         parameters = [r.name for r in graph.schema.parameter_relations]
