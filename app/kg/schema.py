@@ -35,7 +35,8 @@ class Relation:
     description: str = ""
     candidates_via: tuple[PathStep, ...] = ()  # restricts a parameter relation's candidates
     # From a category to this relation's range (Specify_Component: Component_Category → Component_Class): a
-    # candidate is ranked on its own score plus the best of its category's other members (app/kge/predict.py).
+    # candidate's score adds the log odds that tasks of the head's category take its category over the other
+    # categories offered (app/kge/categories.py).
     category_via: str | None = None
 
 

@@ -15,6 +15,7 @@ from torch import Tensor
 
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
+from app.kge.categories import CategoryOdds
 from app.kge.siblings import SiblingOdds
 
 
@@ -64,20 +65,8 @@ class CandidateIndex:
         return tuple(sorted({k for tab in tables for k in tab.inc.get((candidate, sid), [])}))
 
 
-# relation, candidate ids, and per candidate (its categories, its id in the graph or -1) for the back-off
-Query = tuple[str, list[int], list[tuple[tuple[int, ...], int]]]
-
-
-@dataclass
-class _Members:
-    """A `category_via` relation's category members and their tail-side HAKE terms (see Predictor._members)."""
-
-    position: dict[int, int]  # member id → its row below
-    where: dict[int, slice]  # category id → its members' rows
-    phase: np.ndarray  # t_p · π / range, (M, d)
-    modulus: np.ndarray  # t_m (1 − r_b), (M, d)
-    r_phase: np.ndarray  # r_p · π / range, (d,)
-    r_modulus: np.ndarray  # r_m + r_b, (d,)
+# relation, candidate ids, and per candidate its categories (empty without a `category_via`)
+Query = tuple[str, list[int], list[tuple[int, ...]]]
 
 
 @dataclass
@@ -102,8 +91,8 @@ class Predictor:
         self._type_means: dict[str, np.ndarray] = {}
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
-        self._category_members: dict[str, _Members] = {}  # see _members
         self._sibling_odds: SiblingOdds | None = None
+        self._category_odds: CategoryOdds | None = None
 
     @property
     def sibling_odds(self) -> SiblingOdds:
@@ -112,6 +101,14 @@ class Predictor:
         if self._sibling_odds is None:
             self._sibling_odds = SiblingOdds(self.graph, self.index.out, self.index.inc)
         return self._sibling_odds
+
+    @property
+    def category_odds(self) -> CategoryOdds:
+        """Which component category the graph's labelled tasks of each task category take over which
+        (`app.kge.categories`). Built on first use, like `sibling_odds`."""
+        if self._category_odds is None:
+            self._category_odds = CategoryOdds(self.graph, self.index, self.sibling_odds.category)
+        return self._category_odds
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -148,51 +145,19 @@ class Predictor:
         cands = self.index.candidates(head, relation, extra=extra)
         if self.graph.schema.relations[relation].category_via is None:
             return relation, cands, []
-        n = self.graph.num_entities
-        return relation, cands, [(self.index.categories(c, relation, extra=extra), c if c < n else -1) for c in cands]
-
-    def _members(self, relation: str) -> _Members:
-        """The known members of every category of the relation's `category_via`, grouped by category, with
-        their tail-side HAKE terms. Cached: the model never changes here."""
-        if relation not in self._category_members:
-            c = self.model.config
-            d, scale = c.dim, math.pi / c.embedding_range
-            sid = self.graph.relation_id[self.graph.schema.relations[relation].category_via]
-            ids: list[int] = []
-            where: dict[int, slice] = {}
-            for (k, r), members in sorted(self.index.out.items()):
-                if r == sid:
-                    where[k] = slice(len(ids), len(ids) + len(members))
-                    ids += members
-            rel = self.model.relation.detach()[self.graph.relation_id[relation]].numpy()
-            r_p, r_m, r_b = rel[:d], np.abs(rel[d:2 * d]), rel[2 * d:]
-            r_b = np.maximum(np.minimum(r_b, 1.0), -r_m) if c.use_bias else np.zeros_like(r_b)
-            rows = self.rows_np[ids]
-            self._category_members[relation] = _Members({m: i for i, m in enumerate(ids)}, where,
-                                                        rows[:, :d] * scale, rows[:, d:] * (1 - r_b), r_p * scale, r_m + r_b)
-        return self._category_members[relation]
-
-    def _member_scores(self, relation: str, head_row: np.ndarray) -> np.ndarray:
-        """`head_row`'s HAKE score against every member of `_members(relation)`: `functional.hake_score` in
-        numpy on the cached tail terms, cheaper than torch's per-operation cost at this size (~150 rows)."""
-        m, c = self._members(relation), self.model.config
-        d, scale = c.dim, math.pi / c.embedding_range
-        phase = np.abs(np.sin((head_row[:d] * scale + m.r_phase - m.phase) / 2)).sum(axis=1)
-        modulus = np.sqrt(((head_row[d:] * m.r_modulus - m.modulus) ** 2).sum(axis=1))
-        return c.gamma - (phase * float(self.model.phase_weight) + modulus * float(self.model.modulus_weight))
+        return relation, cands, [self.index.categories(c, relation, extra=extra) for c in cands]
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
-             peers: dict[int, float] | None = None) -> dict[str, Ranked]:
-        """Each (relation, candidate ids, back-off) query ranked for `head`, all candidates scored in one
-        batched call: a known task's three parameters cost one pass over the candidates, not three.
+             peers: dict[int, float] | None = None, category: int | None = None) -> dict[str, Ranked]:
+        """Each (relation, candidate ids, their categories) query ranked for `head`, all candidates scored in
+        one batched call: a known task's three parameters cost one pass over the candidates, not three.
 
-        Where a query has a back-off (a `category_via` relation: the component), a candidate's score is its
-        own plus the best of its category's other members' (its own again when it is alone in its category):
-        the model's evidence that the task takes a component of that category at all — an Open task's lid,
-        say, where the object's other tasks pull its row toward the body. On 10-fold Table 3 the component
-        0.937 → 0.947, on the §4.3 suite 0.873 → 0.937, on the dev set 0.954 → 0.960; labelled tasks keep
-        their answers (README, "How good it is").
+        Where the candidates have categories (a `category_via` relation: the component), a candidate's score
+        adds the log odds that a task of `category` (the head's task category) takes its category over each
+        other one offered (`app.kge.categories`). On 10-fold Table 3 the component 0.966 → 0.992, on the §4.3
+        suite 0.930 → 1.000, on the dev set 0.983 → 1.000; labelled tasks keep their answers (README, "How
+        good it is").
 
         `peers` (a folded-in task's labelled siblings: row in `entity` → weight, `FoldedIn.siblings`): where the
         relation's candidates do not depend on the task (no `candidates_via`: the gripper, the force), a
@@ -205,23 +170,13 @@ class Predictor:
                                                entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
         lent = self._peer_scores(queries, entity, peers) if peers else {}
         out, at = {}, 0
-        for relation, cands, backoff in queries:
+        for relation, cands, categories in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
             if relation in lent:
                 scores = [a + b for a, b in zip(scores, lent[relation])]
-            if backoff:
-                members = self._members(relation)
-                member_scores = self._member_scores(relation, entity[head].numpy())
-                for i, (categories, me) in enumerate(backoff):
-                    best = None
-                    for k in categories:
-                        if (sl := members.where.get(k)) is not None:
-                            vals = member_scores[sl]
-                            if sl.start <= members.position.get(me, -1) < sl.stop:  # its category's *other* members
-                                vals = np.delete(vals, members.position[me] - sl.start)
-                            if len(vals):
-                                best = float(vals.max()) if best is None else max(best, float(vals.max()))
-                    scores[i] += scores[i] if best is None else best  # alone in its category, it stands for it
+            if any(categories):
+                offered, rid = {k for cats in categories for k in cats}, self.graph.relation_id[relation]
+                scores = [s + self.category_odds.log_odds(rid, category, cats, offered) for s, cats in zip(scores, categories)]
             order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
             top = max(scores, default=0.0)
             weights = [math.exp(s - top) for s in scores]
@@ -260,7 +215,8 @@ class Predictor:
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
-        return self.rank(head, [self.query(head, r) for r in relations], self.model.entity.detach(), self.graph.entities)
+        return self.rank(head, [self.query(head, r) for r in relations], self.model.entity.detach(), self.graph.entities,
+                         category=self.sibling_odds.category(head))
 
     PLACED = "\x00placed"  # the stand-in name of a known task instance answered through the fold-in
 
@@ -289,8 +245,10 @@ class FoldedIn:
 
     def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor,
                  triples: list[tuple[int, int, int]], siblings: dict[int, dict[int, float]], seconds: float) -> None:
-        """`siblings`: per new task instance, its labelled siblings' odds (`_sibling_weights`)."""
+        """`triples`: the description as id triples; `siblings`: per new task instance, its labelled siblings'
+        odds (`_sibling_weights`)."""
         self.base, self.new_names, self.new_types, self.rows, self.seconds = base, names, types, rows, seconds
+        self.triples = triples
         self.siblings = siblings
         self.n_known = base.graph.num_entities
         self.name_id = {n: self.n_known + i for i, n in enumerate(names)}
@@ -313,8 +271,9 @@ class FoldedIn:
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
-        return self.base.rank(0, [(r, [local[c] for c in cands], backoff) for r, cands, backoff in queries], table, names,
-                              {local[g]: w for g, w in siblings.items()})
+        category = self.base.sibling_odds.category(head, self.triples if head >= n else ())
+        return self.base.rank(0, [(r, [local[c] for c in cands], cats) for r, cands, cats in queries], table, names,
+                              {local[g]: w for g, w in siblings.items()}, category)
 
     # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no

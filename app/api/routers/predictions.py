@@ -69,9 +69,10 @@ class Setpoint(BaseModel):
 class Alternative(BaseModel):
     name: str
     probability: float
-    score: float = Field(description="The model's score, higher is better; for a component its own plus the best "
-                                     "of its category's other classes'; for a folded-in task's gripper and force its "
-                                     "own plus its labelled sibling tasks' mean, weighted by their odds of agreeing.")
+    score: float = Field(description="The model's score, higher is better; for a component its own plus the log "
+                                     "odds that tasks of this category take its component category over the object's "
+                                     "others; for a folded-in task's gripper and force its own plus its labelled "
+                                     "sibling tasks' mean, weighted by their odds of agreeing.")
     setpoint: Setpoint | None = None
 
 

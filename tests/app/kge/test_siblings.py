@@ -6,6 +6,8 @@ class (Grasp_Mug on Mug_1 and Mug_2) always agree."""
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -92,6 +94,7 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_weighted_scores_but_its_
             for tail in got:
                 lent = sum(w * score(state.model.entity[s], relation, tail) for s, w in peers.items()) / sum(peers.values())
                 assert got[tail] == pytest.approx(score(row, relation, tail) + lent, abs=1e-4)
-        # the component's candidates are Mug_2's own: its scores are the category back-off's alone
+        # the component's candidates are Mug_2's own: no siblings' scores, only its category's odds (a Lift's
+        # handle beat the body twice on the toy: log 3, tests/app/kge/test_categories.py)
         comp = dict(zip(answer["Which_Component"].names, answer["Which_Component"].scores))
-        assert comp["Mug_Handle"] == pytest.approx(2 * score(row, "Which_Component", "Mug_Handle"), abs=1e-4)
+        assert comp["Mug_Handle"] == pytest.approx(score(row, "Which_Component", "Mug_Handle") + math.log(3), abs=1e-4)

@@ -108,32 +108,3 @@ def test_a_task_the_graph_holds_without_parameters_is_answered_like_a_new_one(sc
     trained = predictor.rank(state.graph.entity_id["Lift_Mug_1"], [("Which_Gripper", predictor.index.candidates(
         state.graph.entity_id["Lift_Mug_1"], "Which_Gripper"), [])], state.model.entity.detach(), state.graph.entities)
     assert predictor.predict("Lift_Mug_1", ["Which_Gripper"])["Which_Gripper"].scores == trained["Which_Gripper"].scores
-
-
-def test_a_component_is_ranked_on_its_own_score_plus_the_best_of_its_categorys_other_classes(schema, toy, tiny_config):
-    state = train_initial(schema, toy, *tiny_config)
-    predictor, graph = Predictor(state.graph, state.model, toy), state.graph
-    eid = graph.entity_id
-    _, cands, backoff = predictor.query(eid["Lift_Mug_1"], "Which_Component")
-    assert {graph.entities[c]: ([graph.entities[k] for k in cats], graph.entities[me]) for c, (cats, me) in zip(cands, backoff)} == {
-        "Mug_Body": (["Body"], "Mug_Body"), "Mug_Handle": (["Handle"], "Mug_Handle")}
-    with torch.no_grad():
-        raw = {n: float(state.model.score(torch.tensor([eid["Lift_Mug_1"]]), torch.tensor([graph.relation_id["Which_Component"]]),
-                                          torch.tensor([eid[n]]))) for n in ("Mug_Body", "Mug_Handle", "Box_Body", "Wrench_Body")}
-    answer = predictor.predict("Lift_Mug_1", ["Which_Component"])["Which_Component"]
-    # the Body's other classes are Box_Body and Wrench_Body; the only Handle class stands for its category
-    assert dict(zip(answer.names, answer.scores)) == pytest.approx({
-        "Mug_Body": raw["Mug_Body"] + max(raw["Box_Body"], raw["Wrench_Body"]), "Mug_Handle": 2 * raw["Mug_Handle"]}, abs=1e-4)
-    assert answer.names[0] == "Mug_Handle"  # what the graph says of Lift_Mug_1
-    # a new object's new component class finds its category in the description and all the known Body classes
-    folded = predictor.fold_in([("Mug", "Instantiate_Object", "Mug_9"), ("Body", "Specify_Component", "Mug_9_Body"),
-                                ("Mug_9_Body", "Is_Component_Of", "Mug_9"), ("Lift_Mug", "Instantiate_Task", "Lift_Mug_9"),
-                                ("Lift_Mug_9", "Include", "Mug_9")])
-    answer = folded.predict("Lift_Mug_9", ["Which_Component"])["Which_Component"]
-    row = folded.rows[folded.new_names.index("Lift_Mug_9")]
-    with torch.no_grad():
-        r = state.model.relation[graph.relation_id["Which_Component"]]
-        body = [float(state.model.score_embeddings(row[None], r[None], state.model.entity[eid[n]][None]))
-                for n in ("Mug_Body", "Box_Body", "Wrench_Body")]
-        own = float(state.model.score_embeddings(row[None], r[None], folded.rows[folded.new_names.index("Mug_9_Body")][None]))
-    assert answer.names == ["Mug_9_Body"] and answer.scores[0] == pytest.approx(own + max(body), abs=1e-4)

@@ -1,0 +1,67 @@
+"""Component category odds counted by hand on the toy graph (tests/app/kge/conftest.py).
+
+On the toy only the Mugs offer a choice (Body or Handle): both Mugs' Grasps take the body, both Lifts the
+handle. Wrenches and Boxes have a body alone and make no pairs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from app.kge.categories import CategoryOdds
+from app.kge.graph import IndexedGraph
+from app.kge.predict import CandidateIndex, Predictor
+from app.kge.siblings import SiblingOdds
+from app.kge.state import train_initial
+
+
+def test_the_pairs_count_which_offered_category_each_labelled_task_took(schema, toy):
+    graph = IndexedGraph.build(schema, toy)
+    index = CandidateIndex(graph, graph.index(toy))
+    odds = CategoryOdds(graph, index, SiblingOdds(graph, index.out, index.inc).category)
+    e, wc = graph.entity_id, graph.relation_id["Which_Component"]
+    body, handle = e["Body"], e["Handle"]
+    assert dict(odds.wins) == {(wc, e["Grasp"], body, handle): 2, (wc, e["Lift"], handle, body): 2}
+    # Laplace: a Lift's handle beat the body twice and never lost, (2 + 1) / (0 + 1)
+    assert odds.log_odds(wc, e["Lift"], (handle,), {body, handle}) == pytest.approx(math.log(3))
+    assert odds.log_odds(wc, e["Lift"], (body,), {body, handle}) == pytest.approx(math.log(1 / 3))
+    assert odds.log_odds(wc, e["Lift"], (body,), {body}) == 0.0  # nothing to choose between
+    assert odds.log_odds(wc, None, (handle,), {body, handle}) == 0.0  # a task of no known category: even
+
+
+def test_a_components_score_is_the_models_plus_the_log_odds_of_its_category(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, toy), state.graph
+    eid, wc = graph.entity_id, graph.relation_id["Which_Component"]
+    _, cands, categories = predictor.query(eid["Lift_Mug_1"], "Which_Component")
+    assert {graph.entities[c]: [graph.entities[k] for k in cats] for c, cats in zip(cands, categories)} == {
+        "Mug_Body": ["Body"], "Mug_Handle": ["Handle"]}
+
+    def score(head_row, tail_row):
+        with torch.no_grad():
+            return float(state.model.score_embeddings(head_row[None], state.model.relation[wc][None], tail_row[None]))
+
+    entity = state.model.entity
+    answer = predictor.predict("Lift_Mug_1", ["Which_Component"])["Which_Component"]
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx({
+        "Mug_Body": score(entity[eid["Lift_Mug_1"]], entity[eid["Mug_Body"]]) + math.log(1 / 3),
+        "Mug_Handle": score(entity[eid["Lift_Mug_1"]], entity[eid["Mug_Handle"]]) + math.log(3)}, abs=1e-4)
+    assert answer.names[0] == "Mug_Handle"  # what the graph says of Lift_Mug_1
+    # a new Lift on a new mug: its category and its new component classes' come from the description
+    folded = predictor.fold_in([("Mug", "Instantiate_Object", "Mug_9"), ("Body", "Specify_Component", "Mug_9_Body"),
+                                ("Handle", "Specify_Component", "Mug_9_Handle"), ("Mug_9_Body", "Is_Component_Of", "Mug_9"),
+                                ("Mug_9_Handle", "Is_Component_Of", "Mug_9"), ("Lift", "Specify_Task", "Lift_Mug_Big"),
+                                ("Lift_Mug_Big", "Instantiate_Task", "Lift_Mug_9"), ("Lift_Mug_9", "Include", "Mug_9")])
+    answer = folded.predict("Lift_Mug_9", ["Which_Component"])["Which_Component"]
+    row = folded.rows[folded.new_names.index("Lift_Mug_9")]
+    own = {n: score(row, folded.rows[folded.new_names.index(n)]) for n in ("Mug_9_Body", "Mug_9_Handle")}
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx({
+        "Mug_9_Body": own["Mug_9_Body"] + math.log(1 / 3), "Mug_9_Handle": own["Mug_9_Handle"] + math.log(3)}, abs=1e-4)
+    # an object with a body alone leaves the score the model's
+    alone = predictor.fold_in([("Box", "Instantiate_Object", "Box_9"), ("Box_Body", "Is_Component_Of", "Box_9"),
+                               ("Lift_Box", "Instantiate_Task", "Lift_Box_9"), ("Lift_Box_9", "Include", "Box_9")])
+    answer = alone.predict("Lift_Box_9", ["Which_Component"])["Which_Component"]
+    row = alone.rows[alone.new_names.index("Lift_Box_9")]
+    assert answer.names == ["Box_Body"] and answer.scores[0] == pytest.approx(score(row, entity[eid["Box_Body"]]), abs=1e-4)
