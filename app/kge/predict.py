@@ -211,7 +211,8 @@ class Predictor:
         parameters. It is answered like a new one instead: folded in from that description, taking on its
         labelled siblings' residuals. On 10-fold Table 3 this lifted all three 0.827 → 0.843 and the force
         0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, with their own scores
-        lent to the gripper and force (`rank`), 0.922 and 0.965 (README, "How good it is")."""
+        lent to the gripper and force (`rank`), 0.922 and 0.965; with the category odds for the component, all
+        three 0.938 (README, "How good it is")."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
@@ -234,7 +235,7 @@ class Predictor:
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
         task instance then takes on the residuals of its labelled siblings (the task class's other instances,
         the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`),
-        and its answer their scores for the gripper and force (`rank`).
+        and its answer their scores for the gripper and force and the category odds for the component (`rank`).
         No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
         the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
