@@ -4,15 +4,17 @@ A task's component is one of its object's own (`candidates_via`), and what decid
 an Open takes the lid, a Grasp the handle where there is one, the body otherwise. The model carries that only
 through its rows — the task's class, the class's category, the component classes' categories, two or three hops
 away — and a new task whose class has no other labelled instance (most Open classes on the seed graph have one)
-has nothing but its object's other tasks to go by, which take the body. On 10-fold Table 3 that cost 21 of 24
-component errors (Open → body 11 times, Grasp/Lift/Pour → body where there is a handle 7 times).
+has nothing but its object's other tasks to go by, which take the body. On 10-fold Table 3 that cost 18 of 21
+component errors (an Open taking the body or handle 11 times, a Grasp, Lift or Pour the body beside a handle 7).
 
 So for each parameter relation with a `category_via` (Which_Component: Specify_Component), the graph's labelled
 task instances are counted head to head: of those of task category T whose candidates offered categories K and
-K', how many took K over K'. A candidate of category K among the offered categories A gets the sum over K' in A
-of the log odds of K beating K' — Laplace's rule of succession, log((wins + 1) / (losses + 1)) — added to its
-model score: a product of the model's softmax and the pairwise odds, weight one. Pairs, not each category's
-share: a body is what most Grasps take, but only because most objects have no handle.
+K', how many took K over K'. A candidate of category K among the offered categories A gets the sum over the
+other K' in A of the log odds of K beating K' — Laplace's rule of succession, log((wins + 1) / (losses + 1)) —
+added to its model score. Between two categories each side gets its own log odds, so they differ by twice it:
+the odds enter squared against the model's softmax. The Bradley–Terry reading (the sum over |A|, the odds to the
+power one) measured worse on the dev set (component 0.994 against 1.000). Pairs, not each category's share: a
+body is what most Grasps take, but only because most objects have no handle.
 """
 
 from __future__ import annotations
