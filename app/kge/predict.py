@@ -13,9 +13,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from app.kge.categories import CategoryOdds
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
-from app.kge.categories import CategoryOdds
 from app.kge.siblings import SiblingOdds
 
 
