@@ -38,6 +38,10 @@ class Relation:
     # candidate's score adds the log odds that tasks of the head's category take its category over the other
     # categories offered (app/kge/categories.py).
     category_via: str | None = None
+    # From a task to what its gripper or force depends on (its object's materials): where nothing else in the
+    # graph speaks for a new task, a candidate's score adds its share among the labelled tasks of the task's
+    # category in that context (app/kge/categories.py).
+    prior_via: tuple[PathStep, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -139,21 +143,21 @@ def load_schema(path: Path) -> GraphSchema:
         parameter = item.get("parameter", False)
         if not isinstance(parameter, bool):
             raise _fail(path, f"{key}.parameter", "expected true or false")
-        steps = tuple(
-            PathStep(s.lstrip("^"), s.startswith("^"))
-            for s in (_str(path, f"{key}.candidates_via[{j}]", s) for j, s in enumerate(item.get("candidates_via", [])))
-        )
+        steps = {via: tuple(PathStep(s.lstrip("^"), s.startswith("^"))
+                            for s in (_str(path, f"{key}.{via}[{j}]", s) for j, s in enumerate(item.get(via, []))))
+                 for via in ("candidates_via", "prior_via")}
         category_via = item.get("category_via")
         if category_via is not None:
             category_via = _str(path, f"{key}.category_via", category_via)
-        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")), steps,
-                                    category_via)
+        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")),
+                                    steps["candidates_via"], category_via, steps["prior_via"])
     if not relations:
         raise _fail(path, "relations", "at least one relation is required")
     for rel in relations.values():
-        for j, step in enumerate(rel.candidates_via):
-            if step.relation not in relations:
-                raise _fail(path, f"relations[{rel.name}].candidates_via[{j}]", f"unknown relation {step.relation!r}")
+        for via, path_steps in (("candidates_via", rel.candidates_via), ("prior_via", rel.prior_via)):
+            for j, step in enumerate(path_steps):
+                if step.relation not in relations:
+                    raise _fail(path, f"relations[{rel.name}].{via}[{j}]", f"unknown relation {step.relation!r}")
         if rel.category_via is not None:
             via = relations.get(rel.category_via)
             if via is None:

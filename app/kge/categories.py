@@ -1,4 +1,6 @@
-"""Which category of component a task takes when its object offers a choice, learned from the graph.
+"""What a task's category says of its parameters, counted on the graph's labelled task instances: which
+category of component it takes when its object offers a choice (`CategoryOdds`), and which gripper and force
+when little else speaks for a new task (`CategoryPrior`).
 
 A task's component is one of its object's own (`candidates_via`), and what decides it is mostly its category:
 an Open takes the lid, a Grasp the handle where there is one, the body otherwise. The model carries that only
@@ -24,6 +26,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from app.kg.schema import PathStep
 from app.kge.graph import IndexedGraph
 
 if TYPE_CHECKING:
@@ -42,7 +45,7 @@ class CategoryOdds:
             if relation.category_via is None:
                 continue
             rid = graph.relation_id[relation.name]
-            for (task, r), taken in list(index.out.items()):
+            for (task, r), taken in index.out.items():
                 if r != rid:
                     continue
                 took = {k for c in taken for k in index.categories(c, relation.name)}
@@ -59,3 +62,50 @@ class CategoryOdds:
             return sum(math.log((self.wins.get((relation, task_category, k, o), 0) + 1)
                                 / (self.wins.get((relation, task_category, o, k), 0) + 1)) for o in offered - set(categories))
         return max((against(k) for k in categories), default=0.0)
+
+
+class CategoryPrior:
+    """How often the graph's labelled task instances of each task category took each tail of a relation with
+    a `prior_via` (the gripper, the force), per entity of their context (their object's materials).
+
+    A new task whose object and class have no other labelled task has only its description to go by, and the
+    model carries its task category two hops away, behind a task class it trained on without any parameter. On
+    10-fold Table 3 the five such tasks (a Pull on the one utility knife, a Rotate on the one glue gun, ...)
+    mostly took the soft gripper at Weak, which a Pull or a Rotate on metal or plastic almost never does. And a
+    Squeeze's labelled siblings hardly ever share its gripper (they hold the foam block with the soft gripper,
+    the Squeeze takes the jaw), yet lend it their scores in full (`Predictor.rank`). So a new task's gripper and
+    force scores add, weighted by `FoldedIn.prior_weight`, the mean over the task's context entities of the
+    log of the candidate's share among the category's tasks in that context (Laplace: (n + 1) / (N +
+    candidates)); without a context, among all the category's tasks. In context, because a Lift on paper takes
+    the soft cup at Weak where a Lift in general takes the jaw at Medium. Given in full to every new task,
+    the prior lost on the dev set (gripper 0.983 → 0.971): where siblings speak, they know the object.
+    Measured: README, "How good it is"."""
+
+    # The tasks on the instances of a task's object's class: a new task with a labelled one among them has
+    # its object's class-mates to go by (the KGE places it near them), and no prior. A new paper cup's Lift
+    # takes the soft gripper at Weak like the known paper cup's, where the materials' prior says the soft cup.
+    CLASSMATES = (PathStep("Include", False), PathStep("Instantiate_Object", True),
+                  PathStep("Instantiate_Object", False), PathStep("Include", True))
+
+    def __init__(self, graph: IndexedGraph, index: CandidateIndex, task_category: Callable[[int], int | None]) -> None:
+        """`index`: the graph's adjacency; `task_category`: a task instance's category id."""
+        relations = {graph.relation_id[r.name]: r.prior_via for r in graph.schema.parameter_relations if r.prior_via}
+        self.taken: dict[tuple[int, int | None, int | None, int], int] = defaultdict(int)
+        self.total: dict[tuple[int, int | None, int | None], int] = defaultdict(int)
+        for (task, r), tails in index.out.items():
+            if r not in relations:
+                continue
+            category = task_category(task)
+            for context in (None, *index.walk(task, relations[r])):
+                self.total[(r, category, context)] += len(tails)
+                for t in tails:
+                    self.taken[(r, category, context, t)] += 1
+
+    def log_prior(self, relation: int, task_category: int | None, context: tuple[int, ...], tail: int,
+                  candidates: int) -> float:
+        """The mean over `context` (or, without one, the category's whole share) of log P(`tail` | the task
+        category, the context entity) among `candidates` tails, by Laplace's rule of succession."""
+        def share(c: int | None) -> float:
+            return math.log((self.taken.get((relation, task_category, c, tail), 0) + 1)
+                            / (self.total.get((relation, task_category, c), 0) + candidates))
+        return sum(map(share, context)) / len(context) if context else share(None)

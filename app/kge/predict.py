@@ -8,12 +8,14 @@ import time
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from app.kge.categories import CategoryOdds
+from app.kge.categories import CategoryOdds, CategoryPrior
+from app.kg.schema import PathStep
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
 from app.kge.siblings import SiblingOdds
@@ -38,21 +40,26 @@ class CandidateIndex:
             self.out[(h, r)].append(t)
             self.inc[(t, r)].append(h)
 
+    def walk(self, head: int, steps: tuple[PathStep, ...], *, extra: CandidateIndex | None = None) -> set[int]:
+        """The entities `steps` lead to from `head` (a step with `inverse` walks from tail to head); a fold-in's
+        new triples are in `extra`."""
+        frontier = {head}
+        for step in steps:
+            sid = self.graph.relation_id[step.relation]
+            tables = [self.inc if step.inverse else self.out]
+            if extra is not None:
+                tables.append(extra.inc if step.inverse else extra.out)
+            frontier = {n for f in frontier for tab in tables for n in tab.get((f, sid), [])}
+        return frontier
+
     def candidates(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> list[int]:
         rel = self.graph.schema.relations[relation]
         rid = self.graph.relation_id[relation]
         pool = self.range_pool[rid]
         if not rel.candidates_via:
             return pool
-        frontier = {head}
-        for step in rel.candidates_via:
-            sid = self.graph.relation_id[step.relation]
-            tables = [self.inc if step.inverse else self.out]
-            if extra is not None:
-                tables.append(extra.inc if step.inverse else extra.out)
-            frontier = {n for f in frontier for tab in tables for n in tab.get((f, sid), [])}
         allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid])
-        return sorted(frontier & allowed)
+        return sorted(self.walk(head, rel.candidates_via, extra=extra) & allowed)
 
     def categories(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> tuple[int, ...]:
         """The categories of `candidate` under the relation's `category_via` (none without one); a fold-in's
@@ -65,8 +72,13 @@ class CandidateIndex:
         return tuple(sorted({k for tab in tables for k in tab.inc.get((candidate, sid), [])}))
 
 
-# relation, candidate ids, and per candidate its categories (empty without a `category_via`)
-Query = tuple[str, list[int], list[tuple[int, ...]]]
+class Query(NamedTuple):
+    """One parameter relation to rank for a head."""
+
+    relation: str
+    candidates: list[int]
+    categories: list[tuple[int, ...]]  # per candidate, its categories (none without a `category_via`)
+    context: tuple[int, ...] = ()  # what `prior_via` leads to from the head (its object's materials)
 
 
 @dataclass
@@ -93,6 +105,7 @@ class Predictor:
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
         self._sibling_odds: SiblingOdds | None = None
         self._category_odds: CategoryOdds | None = None
+        self._category_prior: CategoryPrior | None = None
 
     @property
     def sibling_odds(self) -> SiblingOdds:
@@ -109,6 +122,14 @@ class Predictor:
         if self._category_odds is None:
             self._category_odds = CategoryOdds(self.graph, self.index, self.sibling_odds.category)
         return self._category_odds
+
+    @property
+    def category_prior(self) -> CategoryPrior:
+        """Which gripper and force the graph's labelled tasks of each task category took
+        (`app.kge.categories`). Built on first use, like `sibling_odds`."""
+        if self._category_prior is None:
+            self._category_prior = CategoryPrior(self.graph, self.index, self.sibling_odds.category)
+        return self._category_prior
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""
@@ -141,16 +162,18 @@ class Predictor:
         return self._closed_form
 
     def query(self, head: int, relation: str, *, extra: CandidateIndex | None = None) -> Query:
-        """The candidates of (head, relation, ?) and, for a relation with a `category_via`, their categories."""
+        """The candidates of (head, relation, ?), for a relation with a `category_via` their categories, and
+        with a `prior_via` the head's context."""
+        rel = self.graph.schema.relations[relation]
         cands = self.index.candidates(head, relation, extra=extra)
-        if self.graph.schema.relations[relation].category_via is None:
-            return relation, cands, []
-        return relation, cands, [self.index.categories(c, relation, extra=extra) for c in cands]
+        categories = [self.index.categories(c, relation, extra=extra) for c in cands] if rel.category_via else []
+        context = tuple(sorted(self.index.walk(head, rel.prior_via, extra=extra))) if rel.prior_via else ()
+        return Query(relation, cands, categories, context)
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
-             peers: dict[int, float] | None = None, category: int | None = None) -> dict[str, Ranked]:
-        """Each (relation, candidate ids, their categories) query ranked for `head`, all candidates scored in
+             peers: dict[int, float] | None = None, category: int | None = None, prior: float = 0.0) -> dict[str, Ranked]:
+        """Each query (relation, candidate ids, their categories, the head's context) ranked for `head`, all candidates scored in
         one batched call: a known task's three parameters cost one pass over the candidates, not three.
 
         Where the candidates have categories (a `category_via` relation: the component), a candidate's score
@@ -159,21 +182,28 @@ class Predictor:
         suite 0.930 → 1.000, on the dev set 0.983 → 1.000; labelled tasks keep their answers (README, "How
         good it is").
 
-        `peers` (a folded-in task's labelled siblings: row in `entity` → weight, `FoldedIn.siblings`): where the
-        relation's candidates do not depend on the task (no `candidates_via`: the gripper, the force), a
-        candidate's score adds the siblings' weighted mean score for it — what their own trained rows say,
-        beside the residual they lend the new row. The component's candidates are the task's object's own."""
-        ids = [c for _, cands, _ in queries for c in cands]
+        `peers` (a folded-in task's labelled siblings: row in `entity` → weight, `FoldedIn.siblings`; None for a
+        labelled task): where the relation's candidates do not depend on the task (no `candidates_via`: the
+        gripper, the force), a candidate's score adds the siblings' weighted mean score for it — what their own
+        trained rows say, beside the residual they lend the new row. `prior` (a folded-in task's weight for its
+        category's prior, `FoldedIn.prior_weight`): for a relation with a `prior_via`, a candidate's score adds
+        that times its log share among the labelled tasks of the head's category in its context
+        (`app.kge.categories.CategoryPrior`). The component's candidates are the task's object's own."""
+        ids = [c for q in queries for c in q.candidates]
         if ids:
-            rel = torch.tensor([self.graph.relation_id[r] for r, cands, _ in queries for _ in cands], dtype=torch.long)
+            rel = torch.tensor([self.graph.relation_id[q.relation] for q in queries for _ in q.candidates], dtype=torch.long)
             flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
                                                entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
         lent = self._peer_scores(queries, entity, peers) if peers else {}
         out, at = {}, 0
-        for relation, cands, categories in queries:
+        for relation, cands, categories, context in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
             if relation in lent:
                 scores = [a + b for a, b in zip(scores, lent[relation])]
+            if prior and self.graph.schema.relations[relation].prior_via:
+                rid, ids = self.graph.relation_id[relation], self.graph.entity_id
+                scores = [s + prior * self.category_prior.log_prior(rid, category, context, ids.get(names[c], -1), len(cands))
+                          for s, c in zip(scores, cands)]
             if any(categories):
                 offered, rid = {k for cats in categories for k in cats}, self.graph.relation_id[relation]
                 scores = [s + self.category_odds.log_odds(rid, category, cats, offered) for s, cats in zip(scores, categories)]
@@ -189,7 +219,7 @@ class Predictor:
         """Per relation without `candidates_via`, each candidate's mean score from the `peers` rows, weighted,
         in one batched call (see `rank`)."""
         schema = self.graph.schema
-        shared = [(r, cands) for r, cands, _ in queries if cands and not schema.relations[r].candidates_via]
+        shared = [(q.relation, q.candidates) for q in queries if q.candidates and not schema.relations[q.relation].candidates_via]
         if not shared:
             return {}
         rows, weights = list(peers), torch.tensor(list(peers.values()), dtype=entity.dtype)
@@ -212,7 +242,8 @@ class Predictor:
         labelled siblings' residuals. On 10-fold Table 3 this lifted all three 0.827 → 0.843 and the force
         0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, with their own scores
         lent to the gripper and force (`rank`), 0.922 and 0.965; with the category odds for the component, all
-        three 0.938 (README, "How good it is")."""
+        three 0.938; with the category prior for the gripper and force, 0.946, the force 0.970 (README, "How
+        good it is")."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
@@ -235,7 +266,8 @@ class Predictor:
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
         task instance then takes on the residuals of its labelled siblings (the task class's other instances,
         the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`),
-        and its answer their scores for the gripper and force and the category odds for the component (`rank`).
+        and its answer their scores and its category's prior for the gripper and force and the category odds
+        for the component (`rank`).
         No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
         the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
@@ -267,14 +299,25 @@ class FoldedIn:
         queries = [self.base.query(head, r, extra=self.extra) for r in relations]
         # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
         siblings = self.siblings.get(head, {})
-        ids = list(dict.fromkeys([head, *(c for _, cands, _ in queries for c in cands), *siblings]))
+        ids = list(dict.fromkeys([head, *(c for q in queries for c in q.candidates), *siblings]))
         local = {g: i for i, g in enumerate(ids)}
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
         category = self.base.sibling_odds.category(head, self.triples if head >= n else ())
-        return self.base.rank(0, [(r, [local[c] for c in cands], cats) for r, cands, cats in queries], table, names,
-                              {local[g]: w for g, w in siblings.items()}, category)
+        return self.base.rank(0, [q._replace(candidates=[local[c] for c in q.candidates]) for q in queries], table, names,
+                              {local[g]: w for g, w in siblings.items()}, category, self.prior_weight(head))
+
+    def prior_weight(self, task: int) -> float:
+        """How much the category prior (`CategoryPrior`) speaks for new task `task`: as one more sibling at even
+        odds, 1 / (1 + the labelled siblings' summed odds) — a Squeeze's siblings hardly ever share its
+        gripper, a Pull's Push always does. Without a labelled sibling, 1 if no task on an instance of its
+        object's class is labelled either (`CategoryPrior.CLASSMATES`), else 0: the model places it near
+        those (measured on the §4.3 suite: a new paper cup's Lift)."""
+        if siblings := self.siblings.get(task):
+            return 1.0 / (1.0 + sum(siblings.values()))
+        mates = self.base.index.walk(task, CategoryPrior.CLASSMATES, extra=self.extra)
+        return 0.0 if any(map(self.base.labelled, mates)) else 1.0
 
     # New entities of these types also take on their labelled siblings' residuals (what training put into a
     # task instance beyond its description: its parameters). For objects and components it measured no

@@ -20,6 +20,9 @@ def test_default_schema_has_the_papers_types_relations_and_parameters(schema):
     steps = schema.relations["Which_Component"].candidates_via
     assert [(s.relation, s.inverse) for s in steps] == [("Include", False), ("Is_Component_Of", True)]
     assert schema.relations["Which_Component"].category_via == "Specify_Component"
+    steps = schema.relations["Which_Gripper"].prior_via
+    assert [(s.relation, s.inverse) for s in steps] == [("Include", False), ("Is_Component_Of", True), ("Make", True)]
+    assert schema.relations["Which_Force"].prior_via == steps and not schema.relations["Which_Component"].prior_via
 
 
 def test_a_different_graph_is_a_different_file(tmp_path):
@@ -44,6 +47,8 @@ def test_a_different_graph_is_a_different_file(tmp_path):
         ('name = "X"\ncolour = 1\n', "colour: unknown key"),
         ('name = "X"\n[[entity_types]]\nname = "A"\n[[relations]]\nname = "R"\ndomain = "A"\nrange = "A"\n'
          'category_via = "S"\n', "relations[R].category_via: unknown relation 'S'"),
+        ('name = "X"\n[[entity_types]]\nname = "A"\n[[relations]]\nname = "R"\ndomain = "A"\nrange = "A"\n'
+         'prior_via = ["R", "^Q"]\n', "relations[R].prior_via[1]: unknown relation 'Q'"),
         ('name = "X"\n[[entity_types]]\nname = "A"\n[[entity_types]]\nname = "B"\n[[relations]]\nname = "R"\n'
          'domain = "A"\nrange = "A"\ncategory_via = "S"\n[[relations]]\nname = "S"\ndomain = "A"\nrange = "B"\n',
          "S ends in B, not in R's range A"),

@@ -1,7 +1,9 @@
-"""Component category odds counted by hand on the toy graph (tests/app/kge/conftest.py).
+"""Component category odds and the gripper and force prior, counted by hand on the toy graph
+(tests/app/kge/conftest.py).
 
 On the toy only the Mugs offer a choice (Body or Handle): both Mugs' Grasps take the body, both Lifts the
-handle. Wrenches and Boxes have a body alone and make no pairs."""
+handle. Wrenches and Boxes have a body alone and make no pairs. The Grasps take the jaw on the two (metal)
+wrenches, the soft gripper on the two (ceramic) mugs, the soft cup on the two (paper) boxes."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import math
 import pytest
 import torch
 
-from app.kge.categories import CategoryOdds
+from app.kge.categories import CategoryOdds, CategoryPrior
 from app.kge.graph import IndexedGraph
 from app.kge.predict import CandidateIndex, Predictor
 from app.kge.siblings import SiblingOdds
@@ -35,7 +37,7 @@ def test_a_components_score_is_the_models_plus_the_log_odds_of_its_category(sche
     state = train_initial(schema, toy, *tiny_config)
     predictor, graph = Predictor(state.graph, state.model, toy), state.graph
     eid, wc = graph.entity_id, graph.relation_id["Which_Component"]
-    _, cands, categories = predictor.query(eid["Lift_Mug_1"], "Which_Component")
+    _, cands, categories, _ = predictor.query(eid["Lift_Mug_1"], "Which_Component")
     assert {graph.entities[c]: [graph.entities[k] for k in cats] for c, cats in zip(cands, categories)} == {
         "Mug_Body": ["Body"], "Mug_Handle": ["Handle"]}
 
@@ -65,3 +67,61 @@ def test_a_components_score_is_the_models_plus_the_log_odds_of_its_category(sche
     answer = alone.predict("Lift_Box_9", ["Which_Component"])["Which_Component"]
     row = alone.rows[alone.new_names.index("Lift_Box_9")]
     assert answer.names == ["Box_Body"] and answer.scores[0] == pytest.approx(score(row, entity[eid["Box_Body"]]), abs=1e-4)
+
+
+def test_the_prior_counts_what_each_task_category_took_in_each_material(schema, toy):
+    graph = IndexedGraph.build(schema, toy)
+    index = CandidateIndex(graph, graph.index(toy))
+    prior = CategoryPrior(graph, index, SiblingOdds(graph, index.out, index.inc).category)
+    e, wg, wf = graph.entity_id, graph.relation_id["Which_Gripper"], graph.relation_id["Which_Force"]
+    jaw, soft, metal, ceramic = e["Parallel_Jaw_Gripper"], e["Soft_Gripper"], e["Metal"], e["Ceramic"]
+    # among the toy's 3 grippers: both Grasps on metal took the jaw, (2 + 1) / (2 + 3); none the soft gripper
+    assert prior.log_prior(wg, e["Grasp"], (metal,), jaw, 3) == pytest.approx(math.log(3 / 5))
+    assert prior.log_prior(wg, e["Grasp"], (metal,), soft, 3) == pytest.approx(math.log(1 / 5))
+    assert prior.log_prior(wg, e["Grasp"], (metal, ceramic), jaw, 3) == pytest.approx((math.log(3 / 5) + math.log(1 / 5)) / 2)
+    assert prior.log_prior(wg, e["Grasp"], (), jaw, 3) == pytest.approx(math.log(3 / 9))  # 2 of the 6 Grasps
+    assert prior.log_prior(wf, e["Lift"], (metal,), e["Medium"], 2) == pytest.approx(math.log(3 / 4))
+    assert prior.log_prior(wg, None, (metal,), jaw, 3) == pytest.approx(math.log(1 / 3))  # no category: even
+
+
+def test_a_new_task_takes_the_prior_as_far_as_nothing_labelled_speaks_for_it(schema, toy, tiny_config):
+    state = train_initial(schema, toy, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, toy), state.graph
+    e, wg = graph.entity_id, graph.relation_id["Which_Gripper"]
+    entity = state.model.entity.detach()
+
+    def own_scores(folded, task):
+        row = folded.rows[folded.new_names.index(task)]
+        grippers = ["Parallel_Jaw_Gripper", "Soft_Gripper", "Soft_Suction_Cup"]
+        with torch.no_grad():
+            scores = state.model.score_embeddings(row[None, None], state.model.relation[wg][None, None],
+                                                  entity[[e[g] for g in grippers]][None]).squeeze(0)
+        return dict(zip(grippers, scores.tolist()))
+
+    # a Grasp on an object of a new class: no sibling, no labelled task on its class — the prior alone
+    spanner = [("Spanner", "Instantiate_Object", "Spanner_1"), ("Body", "Specify_Component", "Spanner_Body"),
+               ("Metal", "Make", "Spanner_Body"), ("Spanner_Body", "Is_Component_Of", "Spanner_1"),
+               ("Grasp", "Specify_Task", "Grasp_Spanner"), ("Grasp_Spanner", "Instantiate_Task", "Grasp_Spanner_1"),
+               ("Grasp_Spanner_1", "Include", "Spanner_1")]
+    folded = predictor.fold_in(spanner)
+    assert folded.prior_weight(folded.entity_id("Grasp_Spanner_1")) == 1.0
+    answer = folded.predict("Grasp_Spanner_1", ["Which_Gripper"])["Which_Gripper"]
+    own = own_scores(folded, "Grasp_Spanner_1")
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx({
+        "Parallel_Jaw_Gripper": own["Parallel_Jaw_Gripper"] + math.log(3 / 5),
+        "Soft_Gripper": own["Soft_Gripper"] + math.log(1 / 5), "Soft_Suction_Cup": own["Soft_Suction_Cup"] + math.log(1 / 5)},
+        abs=1e-4)
+    assert answer.names[0] == "Parallel_Jaw_Gripper"
+    # a new wrench in a new task class: no sibling, but its class's other wrenches are labelled — no prior
+    wrench = [("Wrench", "Instantiate_Object", "Wrench_3"), ("Wrench_Body", "Is_Component_Of", "Wrench_3"),
+              ("Grasp", "Specify_Task", "Grasp_Big_Wrench"), ("Grasp_Big_Wrench", "Instantiate_Task", "Grasp_Wrench_3"),
+              ("Grasp_Wrench_3", "Include", "Wrench_3")]
+    folded = predictor.fold_in(wrench)
+    assert folded.prior_weight(folded.entity_id("Grasp_Wrench_3")) == 0.0
+    answer = folded.predict("Grasp_Wrench_3", ["Which_Gripper"])["Which_Gripper"]
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx(own_scores(folded, "Grasp_Wrench_3"), abs=1e-4)
+    # a new Grasp_Wrench: its class's two labelled Grasps are siblings, each at odds 7 (all 6 pairs of the
+    # toy's same-class Grasps agree: (6 + 1) / (0 + 1)), so the prior speaks as one sibling in 15
+    folded = predictor.fold_in([("Wrench", "Instantiate_Object", "Wrench_4"), ("Wrench_Body", "Is_Component_Of", "Wrench_4"),
+                                ("Grasp_Wrench", "Instantiate_Task", "Grasp_Wrench_4"), ("Grasp_Wrench_4", "Include", "Wrench_4")])
+    assert folded.prior_weight(folded.entity_id("Grasp_Wrench_4")) == pytest.approx(1 / 15)

@@ -7,7 +7,7 @@ import torch
 
 from app.errors import IrmkgError
 from app.kge.functional import hake_distance_parts
-from app.kge.predict import Predictor
+from app.kge.predict import Predictor, Query
 from app.kge.state import ModelState, continue_session, train_initial
 from app.kge.train import DivergedError, TrainConfig
 
@@ -105,6 +105,6 @@ def test_a_task_the_graph_holds_without_parameters_is_answered_like_a_new_one(sc
         assert answer[r].scores == pytest.approx(expected[r].scores)
     assert answer["Which_Gripper"].names[0] == "Soft_Gripper"
     # a labelled task is still ranked from its trained row
-    trained = predictor.rank(state.graph.entity_id["Lift_Mug_1"], [("Which_Gripper", predictor.index.candidates(
+    trained = predictor.rank(state.graph.entity_id["Lift_Mug_1"], [Query("Which_Gripper", predictor.index.candidates(
         state.graph.entity_id["Lift_Mug_1"], "Which_Gripper"), [])], state.model.entity.detach(), state.graph.entities)
     assert predictor.predict("Lift_Mug_1", ["Which_Gripper"])["Which_Gripper"].scores == trained["Which_Gripper"].scores
