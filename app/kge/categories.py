@@ -76,10 +76,11 @@ class CategoryPrior:
     the Squeeze takes the jaw), yet lend it their scores in full (`Predictor.rank`). So a new task's gripper and
     force scores add, weighted by `FoldedIn.prior_weight`, the mean over the task's context entities of the
     log of the candidate's share among the category's tasks in that context (Laplace: (n + 1) / (N +
-    candidates)); without a context, among all the category's tasks. In context, because a Lift on paper takes
-    the soft cup at Weak where a Lift in general takes the jaw at Medium. Given in full to every new task,
-    the prior lost on the dev set (gripper 0.983 → 0.971): where siblings speak, they know the object.
-    Measured: README, "How good it is"."""
+    candidates)); without a context, among all the category's tasks. In context, because for an object of a
+    new class its materials are what the expert decides from (a Lift on paper takes the soft cup at Weak where
+    a Lift in general takes the jaw at Medium); on the measured sets the context is nearly neutral. Given in
+    full to every task, the prior lost on the dev set (gripper 0.983 → 0.971): where siblings speak, they know
+    the object. Measured: README, "How good it is"."""
 
     # The tasks on the instances of a task's object's class: a new task with a labelled one among them has
     # its object's class-mates to go by (the KGE places it near them), and no prior. A new paper cup's Lift
