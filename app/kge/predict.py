@@ -14,8 +14,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from app.kge.categories import CategoryOdds, CategoryPrior
 from app.kg.schema import PathStep
+from app.kge.categories import CategoryOdds, CategoryPrior
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
 from app.kge.siblings import SiblingOdds
@@ -173,8 +173,9 @@ class Predictor:
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
              peers: dict[int, float] | None = None, category: int | None = None, prior: float = 0.0) -> dict[str, Ranked]:
-        """Each query (relation, candidate ids, their categories, the head's context) ranked for `head`, all candidates scored in
-        one batched call: a known task's three parameters cost one pass over the candidates, not three.
+        """Each query (relation, candidate ids, their categories, the head's context) ranked for `head`, all
+        candidates scored in one batched call: a known task's three parameters cost one pass over the
+        candidates, not three.
 
         Where the candidates have categories (a `category_via` relation: the component), a candidate's score
         adds the log odds that a task of `category` (the head's task category) takes its category over each
