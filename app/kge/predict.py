@@ -8,6 +8,7 @@ import time
 from collections import defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -103,33 +104,24 @@ class Predictor:
         self._type_means: dict[str, np.ndarray] = {}
         self._closed_form: np.ndarray | None = None
         self.residuals: dict[tuple[int, frozenset], np.ndarray | None] = {}  # see FoldedIn._sibling_residual
-        self._sibling_odds: SiblingOdds | None = None
-        self._category_odds: CategoryOdds | None = None
-        self._category_prior: CategoryPrior | None = None
 
-    @property
+    # Built on first use from the graph's labelled task instances, once per predictor: the model never changes
+    # here. `functools.cached_property` keeps each in the instance's __dict__.
+    @cached_property
     def sibling_odds(self) -> SiblingOdds:
-        """How much each labelled sibling speaks for a new task instance (`app.kge.siblings`). Built on first
-        use from the graph's labelled task instances: the model never changes here."""
-        if self._sibling_odds is None:
-            self._sibling_odds = SiblingOdds(self.graph, self.index.out, self.index.inc)
-        return self._sibling_odds
+        """How much each labelled sibling speaks for a new task instance (`app.kge.siblings`)."""
+        return SiblingOdds(self.graph, self.index.out, self.index.inc)
 
-    @property
+    @cached_property
     def category_odds(self) -> CategoryOdds:
         """Which component category the graph's labelled tasks of each task category take over which
-        (`app.kge.categories`). Built on first use, like `sibling_odds`."""
-        if self._category_odds is None:
-            self._category_odds = CategoryOdds(self.graph, self.index, self.sibling_odds.category)
-        return self._category_odds
+        (`app.kge.categories`)."""
+        return CategoryOdds(self.graph, self.index, self.sibling_odds.category)
 
-    @property
+    @cached_property
     def category_prior(self) -> CategoryPrior:
-        """Which gripper and force the graph's labelled tasks of each task category took
-        (`app.kge.categories`). Built on first use, like `sibling_odds`."""
-        if self._category_prior is None:
-            self._category_prior = CategoryPrior(self.graph, self.index, self.sibling_odds.category)
-        return self._category_prior
+        """Which gripper and force the graph's labelled tasks of each task category took (`app.kge.categories`)."""
+        return CategoryPrior(self.graph, self.index, self.sibling_odds.category)
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""

@@ -69,7 +69,7 @@ def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tin
     e = state.graph.entity_id
     assert set(siblings) == {e["Grasp_Mug_2"], e["Lift_Mug_2"]}
     equal = Predictor(state.graph, state.model, toy)
-    equal._sibling_odds = type("Even", (), {"category": predictor.sibling_odds.category, "odds": lambda *_: 1.0})()
+    equal.sibling_odds = type("Even", (), {"category": predictor.sibling_odds.category, "odds": lambda *_: 1.0})()
     unweighted = equal.fold_in(description).rows[-1]
     mean = (siblings[e["Grasp_Mug_2"]] + siblings[e["Lift_Mug_2"]]) / 2
     odds_mean = (siblings[e["Grasp_Mug_2"]] * 5 / 3 + siblings[e["Lift_Mug_2"]]) / (5 / 3 + 1)
