@@ -74,9 +74,10 @@ class CategoryPrior:
     mostly took the soft gripper at Weak, which a Pull or a Rotate on metal or plastic almost never does. And a
     Squeeze's labelled siblings hardly ever share its gripper (they hold the foam block with the soft gripper,
     the Squeeze takes the jaw), yet lend it their scores in full (`Predictor.rank`). So a new task's gripper and
-    force scores add, weighted by `FoldedIn.prior_weight`, the mean over the task's context entities of the
-    log of the candidate's share among the category's tasks in that context (Laplace: (n + 1) / (N +
-    candidates)); without a context, among all the category's tasks. In context, because for an object of a
+    force take a vote in which the prior is one more sibling at even odds (`FoldedIn.prior_mass`), spread
+    over the candidates by `shares`: the mean over the task's context entities of the log of the candidate's
+    share among the category's tasks in that context (Laplace: (n + 1) / (N + candidates)), exponentiated and
+    normalised; without a context, among all the category's tasks. In context, because for an object of a
     new class its materials are what the expert decides from (a Lift on paper takes the soft cup at Weak where
     a Lift in general takes the jaw at Medium); on the measured sets the context is nearly neutral. Given in
     full to every task, the prior lost on the dev set (gripper 0.983 → 0.971): where siblings speak, they know
@@ -110,3 +111,10 @@ class CategoryPrior:
             return math.log((self.taken.get((relation, task_category, c, tail), 0) + 1)
                             / (self.total.get((relation, task_category, c), 0) + candidates))
         return sum(map(share, context)) / len(context) if context else share(None)
+
+    def shares(self, relation: int, task_category: int | None, context: tuple[int, ...], tails: list[int]) -> list[float]:
+        """The prior over `tails` (a relation's candidates): `log_prior` of each, exponentiated and normalised
+        to sum to 1 (the mean of logs over a context is a geometric mean, which does not)."""
+        weights = [math.exp(self.log_prior(relation, task_category, context, t, len(tails))) for t in tails]
+        total = sum(weights)
+        return [w / total for w in weights]

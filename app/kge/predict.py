@@ -82,6 +82,15 @@ class Query(NamedTuple):
     context: tuple[int, ...] = ()  # what `prior_via` leads to from the head (its object's materials)
 
 
+class Evidence(NamedTuple):
+    """What a folded-in task's labelled siblings and its category's prior say beside the model
+    (`FoldedIn.evidence`); ids are rows of the table `Predictor.rank` scores."""
+
+    rows: dict[int, float]  # each labelled sibling's row → its odds of sharing the task's parameters
+    votes: dict[str, dict[int, float]]  # per relation, per candidate: the summed odds of the siblings that took it
+    prior: float  # the category prior's mass beside them: 1, or 0 for a task its object's class-mates speak for
+
+
 @dataclass
 class Ranked:
     """One parameter relation's answer: candidates best first, with scores and softmax probabilities."""
@@ -162,9 +171,15 @@ class Predictor:
         context = tuple(sorted(self.index.walk(head, rel.prior_via, extra=extra))) if rel.prior_via else ()
         return Query(relation, cands, categories, context)
 
+    # How much the siblings' and the prior's vote (`rank`) counts against the model's scores. On 10-fold Table 3
+    # the force read 0.971 / 0.973 (training seeds 0 / 1) at 1, 0.973 at 2 and 0.976 from 3 to 16; from 8 on,
+    # the §4.3 suite's new sandwich box loses its tasks to the jaw, which only the model's rows point away from
+    # (all three 0.880 → 0.848 with seed 0).
+    VOTE_WEIGHT = 4.0
+
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
-             peers: dict[int, float] | None = None, category: int | None = None, prior: float = 0.0) -> dict[str, Ranked]:
+             evidence: Evidence | None = None, category: int | None = None) -> dict[str, Ranked]:
         """Each query (relation, candidate ids, their categories, the head's context) ranked for `head`, all
         candidates scored in one batched call: a known task's three parameters cost one pass over the
         candidates, not three.
@@ -175,28 +190,33 @@ class Predictor:
         suite 0.930 → 1.000, on the dev set 0.983 → 1.000; labelled tasks keep their answers (README, "How
         good it is").
 
-        `peers` (a folded-in task's labelled siblings: row in `entity` → weight, `FoldedIn.siblings`; None for a
-        labelled task): where the relation's candidates do not depend on the task (no `candidates_via`: the
-        gripper, the force), a candidate's score adds the siblings' weighted mean score for it — what their own
-        trained rows say, beside the residual they lend the new row. `prior` (a folded-in task's weight for its
-        category's prior, `FoldedIn.prior_weight`): for a relation with a `prior_via`, a candidate's score adds
-        that times its log share among the labelled tasks of the head's category in its context
-        (`app.kge.categories.CategoryPrior`). The component's candidates are the task's object's own."""
+        `evidence` (a folded-in task's, `FoldedIn.evidence`; None for a labelled task): where the relation's
+        candidates do not depend on the task (no `candidates_via`: the gripper, the force), a candidate's score
+        adds
+        - the siblings' weighted mean score for it: what their own trained rows say, beside the residual they
+          lend the new row;
+        - `VOTE_WEIGHT` times the log of its share of a vote: each sibling votes for the parameter the graph
+          gives it with its odds, and the category's prior (`CategoryPrior.shares`; uniform without a
+          `prior_via`) spreads a mass of `evidence.prior` over the candidates:
+          log((Σ odds of the siblings that took it + mass · prior share) / (Σ odds + mass)).
+        The vote reads what the siblings took where their rows only approximate it: a Grasp whose row holds
+        its Medium by a small margin lent less than the Weak of the object's Pull and Rotate, whose rows hold
+        theirs by a large one, though the Grasp's odds for a Lift were 66 against their 11 (10-fold Table 3:
+        the force 0.970 → 0.976). Its mass sets how far the siblings are trusted: a Squeeze's siblings, at small
+        odds, leave the prior most of its say. The component's candidates are the task's object's own."""
         ids = [c for q in queries for c in q.candidates]
         if ids:
             rel = torch.tensor([self.graph.relation_id[q.relation] for q in queries for _ in q.candidates], dtype=torch.long)
             flat = self.model.score_embeddings(entity[head][None, None], self.model.relation[rel][None],
                                                entity[torch.tensor(ids, dtype=torch.long)][None]).squeeze(0).tolist()
-        lent = self._peer_scores(queries, entity, peers) if peers else {}
+        lent = self._peer_scores(queries, entity, evidence.rows) if evidence and evidence.rows else {}
         out, at = {}, 0
         for relation, cands, categories, context in queries:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
             if relation in lent:
                 scores = [a + b for a, b in zip(scores, lent[relation])]
-            if prior and self.graph.schema.relations[relation].prior_via:
-                rid, ids = self.graph.relation_id[relation], self.graph.entity_id
-                scores = [s + prior * self.category_prior.log_prior(rid, category, context, ids.get(names[c], -1), len(cands))
-                          for s, c in zip(scores, cands)]
+            if evidence is not None and evidence.prior and cands and not self.graph.schema.relations[relation].candidates_via:
+                scores = [s + self.VOTE_WEIGHT * math.log(v) for s, v in zip(scores, self._vote(relation, cands, names, context, category, evidence))]
             if any(categories):
                 offered, rid = {k for cats in categories for k in cats}, self.graph.relation_id[relation]
                 scores = [s + self.category_odds.log_odds(rid, category, cats, offered) for s, cats in zip(scores, categories)]
@@ -207,6 +227,19 @@ class Predictor:
             out[relation] = Ranked([names[cands[i]] for i in order], [scores[i] for i in order],
                                    [weights[i] / total for i in order])
         return out
+
+    def _vote(self, relation: str, cands: list[int], names: list[str], context: tuple[int, ...], category: int | None,
+              evidence: Evidence) -> list[float]:
+        """Each candidate's share of the siblings' and the prior's vote (see `rank`)."""
+        rid = self.graph.relation_id[relation]
+        if self.graph.schema.relations[relation].prior_via:
+            ids = self.graph.entity_id
+            base = self.category_prior.shares(rid, category, context, [ids.get(names[c], -1) for c in cands])
+        else:
+            base = [1 / len(cands)] * len(cands)
+        votes = evidence.votes.get(relation, {})
+        total = sum(votes.values()) + evidence.prior
+        return [(votes.get(c, 0.0) + evidence.prior * b) / total for c, b in zip(cands, base)]
 
     def _peer_scores(self, queries: list[Query], entity: Tensor, peers: dict[int, float]) -> dict[str, list[float]]:
         """Per relation without `candidates_via`, each candidate's mean score from the `peers` rows, weighted,
@@ -235,8 +268,8 @@ class Predictor:
         labelled siblings' residuals. On 10-fold Table 3 this lifted all three 0.827 → 0.843 and the force
         0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, with their own scores
         lent to the gripper and force (`rank`), 0.922 and 0.965; with the category odds for the component, all
-        three 0.938; with the category prior for the gripper and force, 0.946, the force 0.970 (README, "How
-        good it is")."""
+        three 0.938; with the category prior for the gripper and force, 0.946, the force 0.970; with the
+        siblings' and the prior's vote, 0.950 and 0.976 (README, "How good it is")."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
@@ -259,8 +292,8 @@ class Predictor:
         Rows are solved in closed form from the HAKE relation algebra over the description triples; a new
         task instance then takes on the residuals of its labelled siblings (the task class's other instances,
         the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`),
-        and its answer their scores and its category's prior for the gripper and force and the category odds
-        for the component (`rank`).
+        and its answer their scores and their and its category prior's vote for the gripper and force, and the
+        category odds for the component (`rank`).
         No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
         the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
@@ -299,16 +332,29 @@ class FoldedIn:
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
         category = self.base.sibling_odds.category(head, self.triples if head >= n else ())
         return self.base.rank(0, [q._replace(candidates=[local[c] for c in q.candidates]) for q in queries], table, names,
-                              {local[g]: w for g, w in siblings.items()}, category, self.prior_weight(head))
+                              self.evidence(head, queries, local), category)
 
-    def prior_weight(self, task: int) -> float:
-        """How much the category prior (`CategoryPrior`) speaks for new task `task`: as one more sibling at even
-        odds, 1 / (1 + the labelled siblings' summed odds) — a Squeeze's siblings hardly ever share its
-        gripper, a Pull's Push always does. Without a labelled sibling, 1 if no task on an instance of its
-        object's class is labelled either (`CategoryPrior.CLASSMATES`), else 0: the model places it near
-        those (measured on the §4.3 suite: a new paper cup's Lift)."""
-        if siblings := self.siblings.get(task):
-            return 1.0 / (1.0 + sum(siblings.values()))
+    def evidence(self, task: int, queries: list[Query], local: dict[int, int]) -> Evidence:
+        """New task `task`'s labelled siblings with their odds, what each took for the queried relations, and
+        the prior's mass (`prior_mass`), in the rows `local` numbers (see `Predictor.rank`)."""
+        siblings, out, rid = self.siblings.get(task, {}), self.base.index.out, self.base.graph.relation_id
+        votes: dict[str, dict[int, float]] = {}
+        for q in queries:
+            tally = votes[q.relation] = defaultdict(float)
+            for s, w in siblings.items():
+                for t in out.get((s, rid[q.relation]), []):
+                    if t in local:
+                        tally[local[t]] += w
+        return Evidence({local[g]: w for g, w in siblings.items()}, votes, self.prior_mass(task))
+
+    def prior_mass(self, task: int) -> float:
+        """How much the category prior (`CategoryPrior`) votes for new task `task`: as one more sibling at even
+        odds, 1 — against a Squeeze's siblings, whose odds of sharing its gripper are small, nearly alone;
+        against a Pull's Push, which always shares it, hardly at all. Without a labelled sibling, 1 if no task
+        on an instance of its object's class is labelled either (`CategoryPrior.CLASSMATES`), else 0: the model
+        places it near those (measured on the §4.3 suite: a new paper cup's Lift)."""
+        if self.siblings.get(task):
+            return 1.0
         mates = self.base.index.walk(task, CategoryPrior.CLASSMATES, extra=self.extra)
         return 0.0 if any(map(self.base.labelled, mates)) else 1.0
 

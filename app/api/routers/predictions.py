@@ -72,9 +72,10 @@ class Alternative(BaseModel):
     score: float = Field(description="The model's score, higher is better; for a component its own plus the log "
                                      "odds that tasks of this category take its component category over the object's "
                                      "others; for a folded-in task's gripper and force its own plus its labelled "
-                                     "sibling tasks' mean, weighted by their odds of agreeing, plus the log share "
-                                     "of the candidate among known tasks of its category on its object's materials, "
-                                     "weighted by how little its siblings speak for it.")
+                                     "sibling tasks' mean, weighted by their odds of agreeing, plus 4 times the log "
+                                     "of the candidate's share of a vote: the siblings that took it, by their odds, "
+                                     "and the share of known tasks of its category on its object's materials that "
+                                     "took it, as one more sibling at even odds.")
     setpoint: Setpoint | None = None
 
 

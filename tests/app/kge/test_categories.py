@@ -84,44 +84,68 @@ def test_the_prior_counts_what_each_task_category_took_in_each_material(schema, 
     assert prior.log_prior(wg, None, (metal,), jaw, 3) == pytest.approx(math.log(1 / 3))  # no category: even
 
 
+def test_the_prior_shares_are_normalised_over_the_candidates(schema, toy):
+    graph = IndexedGraph.build(schema, toy)
+    index = CandidateIndex(graph, graph.index(toy))
+    prior = CategoryPrior(graph, index, SiblingOdds(graph, index.out, index.inc).category)
+    e, wg = graph.entity_id, graph.relation_id["Which_Gripper"]
+    grippers = [e["Parallel_Jaw_Gripper"], e["Soft_Gripper"], e["Soft_Suction_Cup"]]
+    assert prior.shares(wg, e["Grasp"], (e["Metal"],), grippers) == pytest.approx([3 / 5, 1 / 5, 1 / 5])
+    # over metal and ceramic, the geometric means √(3/5 · 1/5), √(1/5 · 3/5), √(1/5 · 1/5), normalised
+    mixed = [math.sqrt(3 / 25), math.sqrt(3 / 25), math.sqrt(1 / 25)]
+    assert prior.shares(wg, e["Grasp"], (e["Metal"], e["Ceramic"]), grippers) == pytest.approx([m / sum(mixed) for m in mixed])
+
+
 def test_a_new_task_takes_the_prior_as_far_as_nothing_labelled_speaks_for_it(schema, toy, tiny_config):
     state = train_initial(schema, toy, *tiny_config)
     predictor, graph = Predictor(state.graph, state.model, toy), state.graph
     e, wg = graph.entity_id, graph.relation_id["Which_Gripper"]
     entity = state.model.entity.detach()
+    grippers = ["Parallel_Jaw_Gripper", "Soft_Gripper", "Soft_Suction_Cup"]
+    vote = Predictor.VOTE_WEIGHT
 
-    def own_scores(folded, task):
-        row = folded.rows[folded.new_names.index(task)]
-        grippers = ["Parallel_Jaw_Gripper", "Soft_Gripper", "Soft_Suction_Cup"]
+    def scores(head, names=grippers):
         with torch.no_grad():
-            scores = state.model.score_embeddings(row[None, None], state.model.relation[wg][None, None],
-                                                  entity[[e[g] for g in grippers]][None]).squeeze(0)
-        return dict(zip(grippers, scores.tolist()))
+            got = state.model.score_embeddings(head[None, None], state.model.relation[wg][None, None],
+                                               entity[[e[g] for g in names]][None]).squeeze(0)
+        return dict(zip(names, got.tolist()))
 
-    # a Grasp on an object of a new class: no sibling, no labelled task on its class — the prior alone
+    def own(folded, task):
+        return scores(folded.rows[folded.new_names.index(task)])
+
+    # a Grasp on an object of a new class: no sibling, no labelled task on its class — the prior votes alone
     spanner = [("Spanner", "Instantiate_Object", "Spanner_1"), ("Body", "Specify_Component", "Spanner_Body"),
                ("Metal", "Make", "Spanner_Body"), ("Spanner_Body", "Is_Component_Of", "Spanner_1"),
                ("Grasp", "Specify_Task", "Grasp_Spanner"), ("Grasp_Spanner", "Instantiate_Task", "Grasp_Spanner_1"),
                ("Grasp_Spanner_1", "Include", "Spanner_1")]
     folded = predictor.fold_in(spanner)
-    assert folded.prior_weight(folded.entity_id("Grasp_Spanner_1")) == 1.0
+    assert folded.prior_mass(folded.entity_id("Grasp_Spanner_1")) == 1.0
     answer = folded.predict("Grasp_Spanner_1", ["Which_Gripper"])["Which_Gripper"]
-    own = own_scores(folded, "Grasp_Spanner_1")
+    mine = own(folded, "Grasp_Spanner_1")
     assert dict(zip(answer.names, answer.scores)) == pytest.approx({
-        "Parallel_Jaw_Gripper": own["Parallel_Jaw_Gripper"] + math.log(3 / 5),
-        "Soft_Gripper": own["Soft_Gripper"] + math.log(1 / 5), "Soft_Suction_Cup": own["Soft_Suction_Cup"] + math.log(1 / 5)},
-        abs=1e-4)
+        "Parallel_Jaw_Gripper": mine["Parallel_Jaw_Gripper"] + vote * math.log(3 / 5),
+        "Soft_Gripper": mine["Soft_Gripper"] + vote * math.log(1 / 5),
+        "Soft_Suction_Cup": mine["Soft_Suction_Cup"] + vote * math.log(1 / 5)}, abs=1e-4)
     assert answer.names[0] == "Parallel_Jaw_Gripper"
     # a new wrench in a new task class: no sibling, but its class's other wrenches are labelled — no prior
     wrench = [("Wrench", "Instantiate_Object", "Wrench_3"), ("Wrench_Body", "Is_Component_Of", "Wrench_3"),
               ("Grasp", "Specify_Task", "Grasp_Big_Wrench"), ("Grasp_Big_Wrench", "Instantiate_Task", "Grasp_Wrench_3"),
               ("Grasp_Wrench_3", "Include", "Wrench_3")]
     folded = predictor.fold_in(wrench)
-    assert folded.prior_weight(folded.entity_id("Grasp_Wrench_3")) == 0.0
+    assert folded.prior_mass(folded.entity_id("Grasp_Wrench_3")) == 0.0
     answer = folded.predict("Grasp_Wrench_3", ["Which_Gripper"])["Which_Gripper"]
-    assert dict(zip(answer.names, answer.scores)) == pytest.approx(own_scores(folded, "Grasp_Wrench_3"), abs=1e-4)
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx(own(folded, "Grasp_Wrench_3"), abs=1e-4)
     # a new Grasp_Wrench: its class's two labelled Grasps are siblings, each at odds 7 (all 6 pairs of the
-    # toy's same-class Grasps agree: (6 + 1) / (0 + 1)), so the prior speaks as one sibling in 15
+    # toy's same-class Grasps agree: (6 + 1) / (0 + 1)), and both took the jaw; the prior (Grasp on metal)
+    # is one voter more: the jaw's share (14 + 3/5) / 15, the others' (1/5) / 15
     folded = predictor.fold_in([("Wrench", "Instantiate_Object", "Wrench_4"), ("Wrench_Body", "Is_Component_Of", "Wrench_4"),
                                 ("Grasp_Wrench", "Instantiate_Task", "Grasp_Wrench_4"), ("Grasp_Wrench_4", "Include", "Wrench_4")])
-    assert folded.prior_weight(folded.entity_id("Grasp_Wrench_4")) == pytest.approx(1 / 15)
+    task = folded.entity_id("Grasp_Wrench_4")
+    assert folded.siblings[task] == pytest.approx({e["Grasp_Wrench_1"]: 7.0, e["Grasp_Wrench_2"]: 7.0})
+    assert folded.prior_mass(task) == 1.0
+    answer = folded.predict("Grasp_Wrench_4", ["Which_Gripper"])["Which_Gripper"]
+    mine = own(folded, "Grasp_Wrench_4")
+    lent = [scores(entity[e[s]]) for s in ("Grasp_Wrench_1", "Grasp_Wrench_2")]
+    share = {"Parallel_Jaw_Gripper": (14 + 3 / 5) / 15, "Soft_Gripper": 1 / 75, "Soft_Suction_Cup": 1 / 75}
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx(
+        {g: mine[g] + (lent[0][g] + lent[1][g]) / 2 + vote * math.log(share[g]) for g in grippers}, abs=1e-4)

@@ -76,7 +76,7 @@ def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tin
     assert (weighted - unweighted).numpy() == pytest.approx(odds_mean - mean, abs=1e-5)
 
 
-def test_a_new_tasks_gripper_and_force_add_its_siblings_weighted_scores_and_the_prior_but_its_component_does_not(schema, toy, tiny_config):
+def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_component_does_not(schema, toy, tiny_config):
     state = train_initial(schema, toy, *tiny_config)
     predictor, graph = Predictor(state.graph, state.model, toy), state.graph
     e, r = graph.entity_id, graph.relation_id
@@ -84,23 +84,25 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_weighted_scores_and_the_
                                 ("Lift_Mug_2b", "Include", "Mug_2")])
     peers = folded.siblings[folded.entity_id("Lift_Mug_2b")]
     assert peers == pytest.approx({e["Grasp_Mug_2"]: 5 / 3, e["Lift_Mug_2"]: 1.0})
+    assert folded.prior_mass(folded.entity_id("Lift_Mug_2b")) == 1.0
     answer = folded.predict("Lift_Mug_2b", ["Which_Gripper", "Which_Force", "Which_Component"])
     row = folded.rows[folded.new_names.index("Lift_Mug_2b")]
     with torch.no_grad():
         def score(head, relation, tail):
             return float(state.model.score_embeddings(head[None], state.model.relation[r[relation]][None], state.model.entity[e[tail]][None]))
-        # and the Lift-on-ceramic prior (both Lifts on the ceramic mugs took the soft gripper at Medium:
-        # test_categories.py), as one sibling at even odds among siblings of odds 5/3 and 1: weight 3/11
-        prior = {"Which_Gripper": {"Soft_Gripper": math.log(3 / 5), "Parallel_Jaw_Gripper": math.log(1 / 5),
-                                   "Soft_Suction_Cup": math.log(1 / 5)},
-                 "Which_Force": {"Medium": math.log(3 / 4), "Weak": math.log(1 / 4)}}
-        assert folded.prior_weight(folded.entity_id("Lift_Mug_2b")) == pytest.approx(3 / 11)
+        # Both siblings took the soft gripper at Medium (the toy's mugs all do): they vote 5/3 + 1 = 8/3 for
+        # those. The Lift-on-ceramic prior (test_categories.py: soft 3/5, jaw 1/5, soft cup 1/5; Medium 3/4,
+        # Weak 1/4) votes with mass 1, so the shares are (8/3 + 3/5) / (11/3) = 49/55 against (1/5) / (11/3) =
+        # 3/55, and (8/3 + 3/4) / (11/3) = 41/44 against 3/44.
+        vote = {"Which_Gripper": {"Soft_Gripper": 49 / 55, "Parallel_Jaw_Gripper": 3 / 55, "Soft_Suction_Cup": 3 / 55},
+                "Which_Force": {"Medium": 41 / 44, "Weak": 3 / 44}}
         for relation in ("Which_Gripper", "Which_Force"):
             got = dict(zip(answer[relation].names, answer[relation].scores))
-            assert set(got) == set(prior[relation])
+            assert set(got) == set(vote[relation])
             for tail in got:
                 lent = sum(w * score(state.model.entity[s], relation, tail) for s, w in peers.items()) / sum(peers.values())
-                assert got[tail] == pytest.approx(score(row, relation, tail) + lent + 3 / 11 * prior[relation][tail], abs=1e-4)
+                expected = score(row, relation, tail) + lent + Predictor.VOTE_WEIGHT * math.log(vote[relation][tail])
+                assert got[tail] == pytest.approx(expected, abs=1e-4)
         # the component's candidates are Mug_2's own: no siblings' scores, only its category's odds (a Lift's
         # handle beat the body twice on the toy: log 3, tests/app/kge/test_categories.py)
         comp = dict(zip(answer["Which_Component"].names, answer["Which_Component"].scores))
