@@ -94,6 +94,7 @@ class CategoryPrior:
         relations = {graph.relation_id[r.name]: r.prior_via for r in graph.schema.parameter_relations if r.prior_via}
         self.taken: dict[tuple[int, int | None, int | None, int], int] = defaultdict(int)
         self.total: dict[tuple[int, int | None, int | None], int] = defaultdict(int)
+        self._shares: dict[tuple, list[float]] = {}
         for (task, r), tails in index.out.items():
             if r not in relations:
                 continue
@@ -112,9 +113,13 @@ class CategoryPrior:
                             / (self.total.get((relation, task_category, c), 0) + candidates))
         return sum(map(share, context)) / len(context) if context else share(None)
 
-    def shares(self, relation: int, task_category: int | None, context: tuple[int, ...], tails: list[int]) -> list[float]:
+    def shares(self, relation: int, task_category: int | None, context: tuple[int, ...], tails: tuple[int, ...]) -> list[float]:
         """The prior over `tails` (a relation's candidates): `log_prior` of each, exponentiated and normalised
-        to sum to 1 (the mean of logs over a context is a geometric mean, which does not)."""
-        weights = [math.exp(self.log_prior(relation, task_category, context, t, len(tails))) for t in tails]
-        total = sum(weights)
-        return [w / total for w in weights]
+        to sum to 1 (the mean of logs over a context is a geometric mean, which does not). Kept per query: the
+        counts never change, and the combinations of category and materials are few."""
+        key = (relation, task_category, context, tails)
+        if (found := self._shares.get(key)) is None:
+            weights = [math.exp(self.log_prior(relation, task_category, context, t, len(tails))) for t in tails]
+            total = sum(weights)
+            found = self._shares[key] = [w / total for w in weights]
+        return found

@@ -234,7 +234,7 @@ class Predictor:
         rid = self.graph.relation_id[relation]
         if self.graph.schema.relations[relation].prior_via:
             ids = self.graph.entity_id
-            base = self.category_prior.shares(rid, category, context, [ids.get(names[c], -1) for c in cands])
+            base = self.category_prior.shares(rid, category, context, tuple(ids.get(names[c], -1) for c in cands))
         else:
             base = [1 / len(cands)] * len(cands)
         votes = evidence.votes.get(relation, {})
@@ -335,11 +335,14 @@ class FoldedIn:
                               self.evidence(head, queries, local), category)
 
     def evidence(self, task: int, queries: list[Query], local: dict[int, int]) -> Evidence:
-        """New task `task`'s labelled siblings with their odds, what each took for the queried relations, and
-        the prior's mass (`prior_mass`), in the rows `local` numbers (see `Predictor.rank`)."""
+        """New task `task`'s labelled siblings with their odds, what each took for the queried relations whose
+        candidates do not depend on the task (the gripper, the force), and the prior's mass (`prior_mass`), in
+        the rows `local` numbers (see `Predictor.rank`)."""
         siblings, out, rid = self.siblings.get(task, {}), self.base.index.out, self.base.graph.relation_id
         votes: dict[str, dict[int, float]] = {}
         for q in queries:
+            if self.base.graph.schema.relations[q.relation].candidates_via:
+                continue
             tally = votes[q.relation] = defaultdict(float)
             for s, w in siblings.items():
                 for t in out.get((s, rid[q.relation]), []):

@@ -89,7 +89,7 @@ def test_the_prior_shares_are_normalised_over_the_candidates(schema, toy):
     index = CandidateIndex(graph, graph.index(toy))
     prior = CategoryPrior(graph, index, SiblingOdds(graph, index.out, index.inc).category)
     e, wg = graph.entity_id, graph.relation_id["Which_Gripper"]
-    grippers = [e["Parallel_Jaw_Gripper"], e["Soft_Gripper"], e["Soft_Suction_Cup"]]
+    grippers = (e["Parallel_Jaw_Gripper"], e["Soft_Gripper"], e["Soft_Suction_Cup"])
     assert prior.shares(wg, e["Grasp"], (e["Metal"],), grippers) == pytest.approx([3 / 5, 1 / 5, 1 / 5])
     # over metal and ceramic, the geometric means √(3/5 · 1/5), √(1/5 · 3/5), √(1/5 · 1/5), normalised
     mixed = [math.sqrt(3 / 25), math.sqrt(3 / 25), math.sqrt(1 / 25)]
