@@ -104,7 +104,23 @@ def table3(
         cells = [f"{res[r]:.3f} ± {res['std'][r]:.3f}" + (f" [{paper[r]:.3f}]" if r in paper else "") for r in ROWS]
         table.add_row(name, *cells)
     out.print(table)
+    for name, res in result["methods"].items():
+        if "calibration" in res:
+            _print_calibration(res["calibration"], f"{name}'s probabilities on the held-out tasks")
     _write(result, json_path)
+
+
+def _print_calibration(summary: dict, title: str) -> None:
+    """Per row: accuracy beside the mean probability, log loss, ECE and a threshold's catch (`app.bench.calibration`)."""
+    from app.bench.calibration import FLAG_BELOW
+
+    table = Table(title=title)
+    for col in ("row", "accuracy", "mean p", "log loss", "ECE", f"p < {FLAG_BELOW}: share", "wrong caught"):
+        table.add_column(col, justify="left" if col == "row" else "right")
+    for row, c in summary.items():
+        table.add_row(row, f"{c['accuracy']:.3f}", f"{c['mean_probability']:.3f}", f"{c['log_loss']:.3f}", f"{c['ece']:.3f}",
+                      f"{c['flagged_share']:.3f}", f"{c['wrong_flagged']} of {c['wrong']}")
+    out.print(table)
 
 
 @bench_cli.command("continual")
@@ -187,6 +203,7 @@ def foldin(json_path: JsonOpt = None, dim: DimOpt = HakeConfig.dim, steps: Steps
             ms = result["foldin_ms_p50"].get(kind)
             table.add_row(kind, str(r["n"]), *(f"{r[row]:.3f}" for row in ROWS), f"{ms:.1f}" if ms is not None else "")
     out.print(table)
+    _print_calibration(result["calibration"], f"the probabilities on the {task_set} set")
     _write({"set": task_set, "seed": seed, **result}, json_path)
 
 

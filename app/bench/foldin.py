@@ -18,6 +18,7 @@ from collections.abc import Callable
 import torch
 
 from app.baselines.rule_report import task_spec
+from app.bench.calibration import Calibration
 from app.kg import views
 from app.kg.describe import task_triples
 from app.kge.graph import Triple
@@ -58,6 +59,7 @@ def evaluate(state: ModelState, items: list[dict], *, progress: Callable[[int, i
     count = dict.fromkeys(hits, 0)
     ms: dict[str, list[float]] = {"known_object": [], "unknown_object": []}
     wrong = []
+    calibration = Calibration()
     for i, item in enumerate(items):
         if "triples" in item:  # a held-out task: its description as the graph stores it
             name = item["task_instance"]
@@ -75,6 +77,8 @@ def evaluate(state: ModelState, items: list[dict], *, progress: Callable[[int, i
         got = [answer[r].names[0] if answer[r].names else "" for r in views.PARAMETER_RELATIONS]
         want = [item["expert"][KEYS[r]] for r in views.PARAMETER_RELATIONS]
         ok = [g == w for g, w in zip(got, want)]
+        for r, w in zip(views.PARAMETER_RELATIONS, want):
+            calibration.add(KEYS[r], answer[r].names, answer[r].probabilities, w)
         ok.append(all(ok))
         if not ok[-1]:
             wrong.append({"task": name, "object_in_seed": item["object_in_seed"], "predicted": got, "expert": want})
@@ -88,5 +92,6 @@ def evaluate(state: ModelState, items: list[dict], *, progress: Callable[[int, i
         raise AssertionError("fold-in changed the trained model")
     out: dict = {k: {row: hits[k][row] / count[k] for row in ROWS} | {"n": count[k]} for k in hits if count[k]}
     out["foldin_ms_p50"] = {k: statistics.median(v) for k, v in ms.items() if v}
+    out["calibration"] = calibration.summary()
     out["wrong"] = wrong
     return out

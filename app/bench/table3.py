@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from app.baselines.mln import MarkovLogicNetwork
 from app.baselines.rule import rule_parameters
 from app.baselines.statistical import DistributionRandom, NaiveBayes, RandomPrediction, TrainingSetMemory
+from app.bench.calibration import Calibration
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
@@ -53,6 +54,7 @@ def score(predicted: dict[str, Parameters], truth: dict[str, Parameters]) -> dic
 class Method:
     name: str
     run: Callable[[list[Triple], dict[str, TaskSpec], dict[str, Parameters], set[str]], dict[str, Parameters]]
+    calibration: Calibration | None = None  # a method with probabilities collects its held-out answers here
 
 
 def _baseline(factory) -> Callable:
@@ -69,6 +71,8 @@ def _rule(train_triples, specs, labels, test):
 
 def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
                   progress: Callable[[Progress], None] | None = None, name: str = "SI-HAKE") -> Method:
+    calibration = Calibration()
+
     def run(train_triples, specs, labels, test):
         state = train_initial(schema, train_triples, hake, training, progress=progress)
         predictor = Predictor(state.graph, state.model, train_triples)
@@ -76,8 +80,10 @@ def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
         for t in sorted(test):
             answer = predictor.predict(t, PARAMETERS)
             out[t] = Parameters(*(answer[r].names[0] if answer[r].names else "" for r in PARAMETERS))
+            for r, row in zip(PARAMETERS, ROWS):  # the "all" row has no probability
+                calibration.add(row, answer[r].names, answer[r].probabilities, getattr(labels[t], row))
         return out
-    return Method(name, run)
+    return Method(name, run, calibration)
 
 
 def peer_methods(schema: GraphSchema, seed: int = 0) -> list[Method]:
@@ -128,4 +134,7 @@ def run_table3(
         summary[name] = {row: statistics.fmean(r[row] for r in results) for row in ROWS}
         summary[name]["std"] = {row: statistics.pstdev([r[row] for r in results]) for row in ROWS}
         summary[name]["per_fold"] = results
+    for m in methods:
+        if m.calibration is not None and m.calibration.answers:
+            summary[m.name]["calibration"] = m.calibration.summary()
     return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "methods": summary, "paper": PAPER}

@@ -176,6 +176,12 @@ class Predictor:
     # the §4.3 suite's new sandwich box loses its tasks to the jaw, which only the model's rows point away from
     # (all three 0.880 → 0.848 with seed 0).
     VOTE_WEIGHT = 4.0
+    # The vote enters as VOTE_WEIGHT × a log share, which sharpens the softmax by about that factor: on 10-fold
+    # Table 3 the folded-in gripper and force read a mean probability of 0.996 and 0.997 for an accuracy of
+    # 0.970 and 0.976. So their probabilities are the softmax of the scores over this temperature — fitted by
+    # the log loss of those answers (training seed 0; grid 3–7 by 0.05), 4.8; checked on training seed 1 and the
+    # §4.3 suite (README, "How sure it is"). The ranking, and so every accuracy, is unchanged.
+    VOTE_TEMPERATURE = 4.8
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
@@ -203,7 +209,10 @@ class Predictor:
         its Medium by a small margin lent less than the Weak of the object's Pull and Rotate, whose rows hold
         theirs by a large one, though the Grasp's odds for a Lift were 66 against their 11 (10-fold Table 3:
         the force 0.970 → 0.976). Its mass sets how far the siblings are trusted: a Squeeze's siblings, at small
-        odds, leave the prior most of its say. The component's candidates are the task's object's own."""
+        odds, leave the prior most of its say. The component's candidates are the task's object's own.
+
+        Probabilities are the softmax of the scores over the candidates — for a relation that took the vote, of
+        the scores divided by `VOTE_TEMPERATURE`."""
         ids = [c for q in queries for c in q.candidates]
         if ids:
             rel = torch.tensor([self.graph.relation_id[q.relation] for q in queries for _ in q.candidates], dtype=torch.long)
@@ -215,14 +224,16 @@ class Predictor:
             scores, at = flat[at:at + len(cands)] if cands else [], at + len(cands)
             if relation in lent:
                 scores = [a + b for a, b in zip(scores, lent[relation])]
+            temperature = 1.0
             if evidence is not None and evidence.prior and cands and not self.graph.schema.relations[relation].candidates_via:
                 scores = [s + self.VOTE_WEIGHT * math.log(v) for s, v in zip(scores, self._vote(relation, cands, names, context, category, evidence))]
+                temperature = self.VOTE_TEMPERATURE
             if any(categories):
                 offered, rid = {k for cats in categories for k in cats}, self.graph.relation_id[relation]
                 scores = [s + self.category_odds.log_odds(rid, category, cats, offered) for s, cats in zip(scores, categories)]
             order = sorted(range(len(cands)), key=scores.__getitem__, reverse=True)
             top = max(scores, default=0.0)
-            weights = [math.exp(s - top) for s in scores]
+            weights = [math.exp((s - top) / temperature) for s in scores]
             total = sum(weights)
             out[relation] = Ranked([names[cands[i]] for i in order], [scores[i] for i in order],
                                    [weights[i] / total for i in order])

@@ -15,7 +15,7 @@ from app.api.problems import ApiError
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
-from app.kge.predict import Ranked
+from app.kge.predict import Predictor, Ranked
 from app.predictions.service import Prediction, PredictionService, rank_links
 
 router = APIRouter(prefix="/v1", tags=["predictions"])
@@ -72,7 +72,8 @@ class Alternative(BaseModel):
     score: float = Field(description="The model's score, higher is better; for a component its own plus the log "
                                      "odds that tasks of this category take its component category over the object's "
                                      "others; for a folded-in task's gripper and force its own plus its labelled "
-                                     "sibling tasks' mean, weighted by their odds of agreeing, plus 4 times the log "
+                                     "sibling tasks' mean, weighted by their odds of agreeing, plus "
+                                     f"{Predictor.VOTE_WEIGHT:g} times the log "
                                      "of the candidate's share of a vote: the siblings that took it, by their odds, "
                                      "and the share of known tasks of its category on its object's materials that "
                                      "took it, as one more sibling at even odds.")
@@ -81,7 +82,11 @@ class Alternative(BaseModel):
 
 class ParameterAnswer(BaseModel):
     name: str = Field(description="The chosen gripper type, force level or component class.")
-    probability: float = Field(description="Softmax over the candidates of this parameter.")
+    probability: float = Field(description="Softmax over the candidates of this parameter; for a folded-in task's "
+                                           "gripper and force, of the scores divided by the vote's temperature "
+                                           f"({Predictor.VOTE_TEMPERATURE:g}), "
+                                           "fitted so that on held-out tasks answers given at p are right about p of "
+                                           "the time (README, \"How sure it is\").")
     setpoint: Setpoint | None = Field(default=None, description="For the force: its physical value for the chosen gripper.")
     category: str | None = Field(default=None, description="For the component: its category.")
     alternatives: list[Alternative] = Field(description="All candidates, best first.")

@@ -25,6 +25,11 @@ def test_table3_reports_every_method_in_the_design_form(tmp_path):
         assert 0.0 <= result["methods"]["SI-HAKE"][row] <= 1.0
     assert result["methods"]["TM"]["gripper"] > result["methods"]["RD"]["gripper"]  # memory beats chance
     assert "0.957" in table  # the paper's figure is printed beside ours
+    calibration = result["methods"]["SI-HAKE"]["calibration"]  # pooled over the folds, so ≈ the folds' mean
+    for row in ("gripper", "force", "component"):
+        assert calibration[row]["n"] == 625
+        assert abs(calibration[row]["accuracy"] - result["methods"]["SI-HAKE"][row]) < 0.01
+    assert "log loss" in table
 
 
 def test_continual_reports_the_six_metrics_for_both_methods(tmp_path):
@@ -48,6 +53,8 @@ def test_foldin_scores_the_suite_split_by_known_and_unknown_objects(tmp_path):
         assert 0.0 <= result["total"][row] <= 1.0
     assert result["total"]["all"] <= min(result["total"][r] for r in ("gripper", "force", "component"))
     assert len(result["wrong"]) == round((1 - result["total"]["all"]) * 158)
+    for row in ("gripper", "force", "component"):
+        assert result["calibration"][row]["accuracy"] == result["total"][row]
     assert "unknown_object" in table
 
 

@@ -103,6 +103,14 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_
                 lent = sum(w * score(state.model.entity[s], relation, tail) for s, w in peers.items()) / sum(peers.values())
                 expected = score(row, relation, tail) + lent + Predictor.VOTE_WEIGHT * math.log(vote[relation][tail])
                 assert got[tail] == pytest.approx(expected, abs=1e-4)
+        # the vote's relations give the softmax of their scores over the vote's temperature
+        for relation in ("Which_Gripper", "Which_Force"):
+            scores = answer[relation].scores
+            weights = [math.exp((s - scores[0]) / Predictor.VOTE_TEMPERATURE) for s in scores]
+            assert answer[relation].probabilities == pytest.approx([w / sum(weights) for w in weights])
+        comp_scores = answer["Which_Component"].scores
+        weights = [math.exp(s - comp_scores[0]) for s in comp_scores]
+        assert answer["Which_Component"].probabilities == pytest.approx([w / sum(weights) for w in weights])
         # the component's candidates are Mug_2's own: no siblings' scores, only its category's odds (a Lift's
         # handle beat the body twice on the toy: log 3, tests/app/kge/test_categories.py)
         comp = dict(zip(answer["Which_Component"].names, answer["Which_Component"].scores))
