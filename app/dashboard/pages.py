@@ -54,6 +54,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     by_reason = {m: {r: t["total"] for r, t in cells.items()} for m, cells in
                  _by(failures["groups"], "method", "failure_reason").items()}
     timeline, bucket = figures.over_time(queries.outcome_points(db, f))
+    bands = _confidence(queries.confidence_points(db, f))
     recent, job_total = queries.recent_jobs(db, f)
     return {
         "overall": table4["overall"],
@@ -65,13 +66,27 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
             "timeline": timeline,
             "versions": figures.rate_bars(by_version, version_labels, x_title="model version"),
             "failures": figures.failure_reasons(by_reason),
+            "confidence": figures.rate_bars({"irmkg": {b["band"]: b for b in bands}}, [b["band"] for b in bands],
+                                            x_title="the model's probability of all three choices"),
         },
+        "confidence": bands,
         "bucket": bucket,
         "failure_total": failures["overall"]["total"],
         "jobs": [_job(j) for j in recent],
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
     }
+
+
+def _confidence(points: list[tuple[float, bool]]) -> list[dict]:
+    """Per confidence band with outcomes: its label, successes, total, rate and the mean probability."""
+    tallies: dict[str, list[float]] = {}
+    for p, success in points:
+        t = tallies.setdefault(queries.band_of(p), [0, 0, 0.0])
+        t[0], t[1], t[2] = t[0] + success, t[1] + 1, t[2] + p
+    labels = [queries.band_of(lo) for lo, _ in queries.CONFIDENCE_BANDS]
+    return [{"band": b, "success": int(t[0]), "total": int(t[1]), "rate": round(t[0] / t[1], 4),
+             "mean_probability": t[2] / t[1]} for b in labels if (t := tallies.get(b))]
 
 
 def _job(job) -> dict:

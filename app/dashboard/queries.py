@@ -31,6 +31,39 @@ def outcome_points(db: Database, f: DashboardFilter) -> list[OutcomePoint]:
     return [OutcomePoint(as_utc(at), bool(ok), method) for at, ok, method in reversed(rows)]
 
 
+# Bands of the model's probability that all three of a job's choices are right, for the confidence panel.
+CONFIDENCE_BANDS = ((0.0, 0.5), (0.5, 0.7), (0.7, 0.9), (0.9, 0.99), (0.99, 1.0))
+
+
+def band_of(p: float) -> str:
+    """The label of the band `p` falls in: "0.7–0.9" holds 0.7 ≤ p < 0.9; the last band holds 1."""
+    for lo, hi in CONFIDENCE_BANDS:
+        if p < hi or hi == CONFIDENCE_BANDS[-1][1]:
+            return f"{lo:g}–{hi:g}"
+    raise AssertionError("unreachable")
+
+
+def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, bool]]:
+    """The filtered outcomes of jobs the model answered (method irmkg, with probabilities): the product of the
+    gripper's, force's and component's probabilities — the model's chance that all three are the expert's,
+    taking them as independent — and whether the task succeeded. At most TIMELINE_MAX, the newest."""
+    if f.method not in (None, "irmkg"):
+        return []
+    with db.read() as session:
+        rows = session.execute(select(Job.parameters, Outcome.success).join(Job, Job.id == Outcome.job_id)
+                               .where(*f.outcomes().where(), Outcome.method == "irmkg")
+                               .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
+    out = []
+    for parameters, success in rows:
+        probabilities = (parameters or {}).get("probabilities") or {}
+        if probabilities:
+            p = 1.0
+            for v in probabilities.values():
+                p *= v
+            out.append((p, bool(success)))
+    return out
+
+
 def _job_where(f: DashboardFilter) -> list:
     where = [getattr(Job, k) == v for k, v in
              (("method", f.method), ("task_category", f.task_category), ("object_class", f.object_class)) if v]

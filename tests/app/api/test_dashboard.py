@@ -13,7 +13,7 @@ import plotly
 import pytest
 
 from app.auth import keys
-from app.dashboard import auth
+from app.dashboard import auth, queries
 from app.db.models import LearningSession
 from app.kg.service import graph_stats
 
@@ -197,6 +197,32 @@ def test_every_outcome_panel_honours_the_filters_in_the_url(history):
     later = page(history, "/dashboard", since=tomorrow)
     assert "No outcomes match the filters yet." in later and "table4" not in figures(later)
     assert 'data-job="' not in later
+
+
+def test_the_confidence_panel_bands_the_models_jobs_by_the_product_of_their_probabilities(history):
+    # a known task (the tiny model's answer is sure) and a new object's task (folded in: less sure)
+    sure = run(history, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"}, True)
+    new_mug = {"task": "Grasp", "object": {"object_class": "Mug", "name": "Mug_Test", "components": [
+        {"category": "Body", "material": "Ceramic"}, {"category": "Handle", "material": "Ceramic"}]}, "method": "irmkg"}
+    unsure = [run(history, new_mug, ok) for ok in (True, False)]
+    product = {}
+    for job in (sure, *unsure):
+        probabilities = history.get(f"/v1/jobs/{job}", headers=history.key("client")).json()["parameters"]["probabilities"]
+        product[job] = probabilities["gripper"] * probabilities["force"] * probabilities["component"]
+    expected: dict[str, list[int]] = {}
+    members: dict[str, list[float]] = {}
+    for job, ok in ((sure, True), (unsure[0], True), (unsure[1], False)):
+        band = queries.band_of(product[job])
+        expected[band] = [expected.get(band, [0, 0])[0] + ok, expected.get(band, [0, 0])[1] + 1]
+        members.setdefault(band, []).append(product[job])
+    html = page(history, "/dashboard")
+    assert bars(figures(html)["confidence"]) == {"irmkg": expected}  # the rule and explicit jobs have no probabilities
+    table = unescape(re.search(r'<table id="confidence">.*?</table>', html, re.DOTALL).group(0))
+    rows = re.findall(r"<tr><td>(.*?)</td><td[^>]*>(\d+)</td><td[^>]*>.*?</td><td[^>]*>([\d.]+)</td></tr>", table)
+    assert {band: (int(n), float(mean)) for band, n, mean in rows} == {
+        band: (len(ps), pytest.approx(sum(ps) / len(ps), abs=5e-4)) for band, ps in members.items()}
+    assert "No outcomes of model-answered jobs" in page(history, "/dashboard", method="rule")
+    assert [queries.band_of(p) for p in (0.0, 0.5, 0.89, 0.9, 0.995, 1.0)] == ["0–0.5", "0.5–0.7", "0.7–0.9", "0.9–0.99", "0.99–1", "0.99–1"]
 
 
 def test_values_that_do_not_parse_are_ignored_with_a_note(history):
