@@ -5,7 +5,7 @@
 # Elsewhere it says so and skips; under CI=true a missing server fails.
 set -euo pipefail
 PY=${1:-.venv/bin/python}
-SUITES="tests/app/db tests/app/jobs tests/app/kg tests/app/idempotency tests/app/webhooks tests/app/api/test_jobs.py tests/app/api/test_sessions.py tests/app/api/test_hostile_input.py tests/app/api/test_security.py tests/app/api/test_dashboard.py tests/app/bench/test_load_bench.py tests/e2e"
+SUITES="tests/app/db tests/app/jobs tests/app/kg tests/app/idempotency tests/app/webhooks tests/app/api tests/app/bench/test_load_bench.py tests/e2e"
 if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
   if ! command -v pg_ctlcluster >/dev/null; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
