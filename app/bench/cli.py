@@ -67,6 +67,7 @@ def table3(
     json_path: JsonOpt = None,
     dim: DimOpt = HakeConfig.dim,
     steps: StepsOpt = TrainConfig.steps,
+    lr: Annotated[float, typer.Option(help="SI-HAKE's learning rate (Adam).")] = TrainConfig.lr,
     seed: int = 0,
     peers: Annotated[bool, typer.Option(help="Also PyKEEN's TransE, RotatE, DistMult, ComplEx (bench extra).")] = True,
     only: Annotated[int | None, typer.Option(help="Run only the first ONLY folds (of --folds).")] = None,
@@ -88,10 +89,13 @@ def table3(
                 bar.update(fold_task, completed=i + 1)
                 bar.update(task, completed=0)
 
-        methods = [*([sihake_method(schema, HakeConfig(dim=dim), TrainConfig(steps=steps, seed=seed), on_step),
+        hake, training = HakeConfig(dim=dim), TrainConfig(steps=steps, lr=lr, seed=seed)
+        methods = [*([sihake_method(schema, hake, training, on_step),
                       *baseline_methods()] if sihake else []), *(peer_methods(schema, seed) if peers else [])]
         result = run_table3(triples, methods, k=folds, seed=seed, on_fold=on_fold,
                             only_folds=range(only) if only else None)
+    if sihake:
+        result["sihake_config"] = {"hake": hake.to_dict(), "train": training.to_dict()}
     title = f"Table 3: prediction success, {folds}-fold cross-validation"
     if only:
         title += f" (first {only} folds)"

@@ -6,8 +6,9 @@ from __future__ import annotations
 
 import random
 import statistics
+import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from app.baselines.mln import MarkovLogicNetwork
 from app.baselines.rule import rule_parameters
@@ -55,6 +56,7 @@ class Method:
     name: str
     run: Callable[[list[Triple], dict[str, TaskSpec], dict[str, Parameters], set[str]], dict[str, Parameters]]
     calibration: Calibration | None = None  # a method with probabilities collects its held-out answers here
+    train_seconds: list[float] = field(default_factory=list)  # a trained model's wall time per fold
 
 
 def _baseline(factory) -> Callable:
@@ -71,10 +73,12 @@ def _rule(train_triples, specs, labels, test):
 
 def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
                   progress: Callable[[Progress], None] | None = None, name: str = "SI-HAKE") -> Method:
-    calibration = Calibration()
+    calibration, seconds = Calibration(), []
 
     def run(train_triples, specs, labels, test):
+        t0 = time.perf_counter()
         state = train_initial(schema, train_triples, hake, training, progress=progress)
+        seconds.append(time.perf_counter() - t0)
         predictor = Predictor(state.graph, state.model, train_triples)
         out = {}
         for t in sorted(test):
@@ -83,7 +87,7 @@ def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
             for r, row in zip(PARAMETERS, ROWS):  # the "all" row has no probability
                 calibration.add(row, answer[r].names, answer[r].probabilities, getattr(labels[t], row))
         return out
-    return Method(name, run, calibration)
+    return Method(name, run, calibration, seconds)
 
 
 def peer_methods(schema: GraphSchema, seed: int = 0) -> list[Method]:
@@ -137,4 +141,6 @@ def run_table3(
     for m in methods:
         if m.calibration is not None and m.calibration.answers:
             summary[m.name]["calibration"] = m.calibration.summary()
+        if m.train_seconds:
+            summary[m.name]["train_seconds_mean"] = statistics.fmean(m.train_seconds)
     return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "methods": summary, "paper": PAPER}

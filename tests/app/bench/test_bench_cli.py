@@ -30,6 +30,8 @@ def test_table3_reports_every_method_in_the_design_form(tmp_path):
         assert calibration[row]["n"] == 625
         assert abs(calibration[row]["accuracy"] - result["methods"]["SI-HAKE"][row]) < 0.01
     assert "log loss" in table
+    assert result["methods"]["SI-HAKE"]["train_seconds_mean"] > 0
+    assert result["sihake_config"]["hake"]["dim"] == 8 and result["sihake_config"]["train"]["steps"] == 30
 
 
 def test_continual_reports_the_six_metrics_for_both_methods(tmp_path):
