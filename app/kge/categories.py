@@ -81,7 +81,7 @@ class CategoryPrior:
     new class its materials are what the expert decides from (a Lift on paper takes the soft cup at Weak where
     a Lift in general takes the jaw at Medium); on the measured sets the context is nearly neutral. Given in
     full to every task, the prior lost on the dev set (gripper 0.983 → 0.971): where siblings speak, they know
-    the object. Measured: README, "How good it is"."""
+    the object. Measured: docs/measurements.md, "How a new task is answered"."""
 
     # The tasks on the instances of a task's object's class: a new task with a labelled one among them has
     # its object's class-mates to go by (the KGE places it near them), and no prior. A new paper cup's Lift

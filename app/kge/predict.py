@@ -193,8 +193,8 @@ class Predictor:
         Where the candidates have categories (a `category_via` relation: the component), a candidate's score
         adds the log odds that a task of `category` (the head's task category) takes its category over each
         other one offered (`app.kge.categories`). On 10-fold Table 3 the component 0.966 → 0.992, on the §4.3
-        suite 0.930 → 1.000, on the dev set 0.983 → 1.000; labelled tasks keep their answers (README, "How
-        good it is").
+        suite 0.930 → 1.000, on the dev set 0.983 → 1.000; labelled tasks keep their answers
+        (docs/measurements.md).
 
         `evidence` (a folded-in task's, `FoldedIn.evidence`; None for a labelled task): where the relation's
         candidates do not depend on the task (no `candidates_via`: the gripper, the force), a candidate's score
@@ -280,7 +280,7 @@ class Predictor:
         0.894 → 0.918 with the siblings' plain mean; weighted by their odds of agreeing, with their own scores
         lent to the gripper and force (`rank`), 0.922 and 0.965; with the category odds for the component, all
         three 0.938; with the category prior for the gripper and force, 0.946, the force 0.970; with the
-        siblings' and the prior's vote, 0.950 and 0.976 (README, "How good it is")."""
+        siblings' and the prior's vote, 0.950 and 0.976 (docs/measurements.md)."""
         head = self.graph.entity_id[task_instance]
         if not self.labelled(head):
             return self._placed(task_instance).predict(self.PLACED, relations)
