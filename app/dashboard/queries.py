@@ -1,8 +1,10 @@
-"""The dashboard's reads that the domain services do not offer: outcome points over time, recent jobs
-with their outcomes, learning sessions and graph growth in a time window, the values filters can take."""
+"""The dashboard's reads that the domain services do not offer: outcome points over time, the model's
+confidence beside each outcome, recent jobs with their outcomes, learning sessions and graph growth in a time
+window, the values filters can take."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -37,10 +39,8 @@ CONFIDENCE_BANDS = ((0.0, 0.5), (0.5, 0.7), (0.7, 0.9), (0.9, 0.99), (0.99, 1.0)
 
 def band_of(p: float) -> str:
     """The label of the band `p` falls in: "0.7–0.9" holds 0.7 ≤ p < 0.9; the last band holds 1."""
-    for lo, hi in CONFIDENCE_BANDS:
-        if p < hi or hi == CONFIDENCE_BANDS[-1][1]:
-            return f"{lo:g}–{hi:g}"
-    raise AssertionError("unreachable")
+    lo, hi = next((b for b in CONFIDENCE_BANDS if p < b[1]), CONFIDENCE_BANDS[-1])
+    return f"{lo:g}–{hi:g}"
 
 
 def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, bool]]:
@@ -53,15 +53,8 @@ def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, boo
         rows = session.execute(select(Job.parameters, Outcome.success).join(Job, Job.id == Outcome.job_id)
                                .where(*f.outcomes().where(), Outcome.method == "irmkg")
                                .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
-    out = []
-    for parameters, success in rows:
-        probabilities = (parameters or {}).get("probabilities") or {}
-        if probabilities:
-            p = 1.0
-            for v in probabilities.values():
-                p *= v
-            out.append((p, bool(success)))
-    return out
+    probabilities = [((parameters or {}).get("probabilities"), success) for parameters, success in rows]
+    return [(math.prod(p.values()), bool(success)) for p, success in probabilities if p]
 
 
 def _job_where(f: DashboardFilter) -> list:
