@@ -17,6 +17,9 @@ added to its model score. Between two categories each side gets its own log odds
 the odds enter squared against the model's softmax. The Bradley–Terry reading (the sum over |A|, the odds to the
 power one) measured worse on the dev set (component 0.994 against 1.000). Pairs, not each category's share: a
 body is what most Grasps take, but only because most objects have no handle.
+
+The odds say what a task of its category usually takes; an object's own labelled tasks say where that object
+is unusual (`CategoryExceptions`).
 """
 
 from __future__ import annotations
@@ -123,3 +126,69 @@ class CategoryPrior:
             total = sum(weights)
             found = self._shares[key] = [w / total for w in weights]
         return found
+
+
+class CategoryExceptions:
+    """The labelled task instances that took a category their task category does not usually take among the
+    ones their object offers, and what that says of the object's other tasks.
+
+    A task that took what the category odds favour says nothing of its object they do not already say. One
+    that took something else tells of the object: a canvas tool bag's Push and Rotate take its handle, where a
+    Push or a Rotate offered a body and a handle usually takes the body (fabric: no cup seals on it, and it is
+    wider than the jaw opens), and so does its Pull — which the odds alone gave the body (10-fold Table 3,
+    docs/measurements.md). So a new task's component takes a vote of the exceptional labelled tasks on its
+    object (the tasks with the same candidates), each for the candidate it took, with the odds that a task of
+    the new one's category took the same categories as an exceptional one of the sibling's category on the
+    same object: Laplace's rule, (agreeing pairs + 1) / (disagreeing pairs + 1), over the graph's pairs
+    (`Predictor.rank` adds it as it adds the gripper's vote, against one even-handed voter). A task is
+    exceptional when every category it took has lower `CategoryOdds.log_odds` among its offered ones than
+    the best."""
+
+    def __init__(self, graph: IndexedGraph, index: CandidateIndex, task_category: Callable[[int], int | None],
+                 odds: CategoryOdds) -> None:
+        """`index`: the graph's candidates and categories; `task_category`: a task instance's category id;
+        `odds`: the graph's `CategoryOdds`."""
+        self.task_category = task_category
+        self.taken: dict[tuple[int, int], list[int]] = {}  # (relation id, exceptional task) → the candidates it took
+        self.pairs: dict[tuple[int, int | None, int | None], list[int]] = defaultdict(lambda: [0, 0])
+        # (relation id, candidates) → the labelled tasks offered them: an object's tasks, for the component
+        self.tasks_on: dict[tuple[int, tuple[int, ...]], list[int]] = defaultdict(list)
+        for relation in graph.schema.parameter_relations:
+            if relation.category_via is None:
+                continue
+            rid = graph.relation_id[relation.name]
+            took: dict[int, frozenset[int]] = {}
+            offered: dict[int, set[int]] = {}
+            for (task, r), taken in index.out.items():
+                if r != rid:
+                    continue
+                candidates = tuple(index.candidates(task, relation.name))
+                self.tasks_on[(rid, candidates)].append(task)
+                took[task] = frozenset(k for c in taken for k in index.categories(c, relation.name))
+                offered[task] = {k for c in candidates for k in index.categories(c, relation.name)}
+                if len(offered[task]) > 1:
+                    says = {k: odds.log_odds(rid, task_category(task), (k,), offered[task]) for k in offered[task]}
+                    if max((says[k] for k in took[task]), default=math.inf) < max(says.values()):
+                        self.taken[(rid, task)] = list(taken)
+            for (r, _), tasks in self.tasks_on.items():
+                if r != rid:
+                    continue
+                for a in tasks:
+                    if len(offered[a]) < 2:
+                        continue
+                    for b in tasks:
+                        if b != a and (rid, b) in self.taken:
+                            count = self.pairs[(rid, task_category(a), task_category(b))]
+                            count[0] += took[a] == took[b]
+                            count[1] += 1
+
+    def votes(self, relation: int, task_category: int | None, candidates: list[int]) -> dict[int, float]:
+        """Per candidate, the summed odds of the exceptional labelled tasks offered exactly `candidates` (the
+        same object's) that took it, for a new task of `task_category`."""
+        out: dict[int, float] = defaultdict(float)
+        for s in self.tasks_on.get((relation, tuple(candidates)), ()):
+            if (taken := self.taken.get((relation, s))) is not None:
+                agree, pairs = self.pairs.get((relation, task_category, self.task_category(s)), (0, 0))
+                for c in taken:
+                    out[c] += (agree + 1) / (pairs - agree + 1)
+        return dict(out)

@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from app.kg.schema import PathStep
-from app.kge.categories import CategoryOdds, CategoryPrior
+from app.kge.categories import CategoryExceptions, CategoryOdds, CategoryPrior
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
 from app.kge.siblings import SiblingOdds
@@ -88,6 +88,7 @@ class Evidence(NamedTuple):
 
     rows: dict[int, float]  # each labelled sibling's row → its odds of sharing the task's parameters
     votes: dict[str, dict[int, float]]  # per relation, per candidate: the summed odds of the siblings that took it
+    # (for a relation with `candidates_via`, of the exceptional ones on the task's object: `CategoryExceptions`)
     prior: float  # the category prior's mass beside them: 1, or 0 for a task its object's class-mates speak for
 
 
@@ -126,6 +127,12 @@ class Predictor:
         """Which component category the graph's labelled tasks of each task category take over which
         (`app.kge.categories`)."""
         return CategoryOdds(self.graph, self.index, self.sibling_odds.category)
+
+    @cached_property
+    def category_exceptions(self) -> CategoryExceptions:
+        """Which labelled tasks took a component category their category does not usually take, and what
+        that says of their object's other tasks (`app.kge.categories`)."""
+        return CategoryExceptions(self.graph, self.index, self.sibling_odds.category, self.category_odds)
 
     @cached_property
     def category_prior(self) -> CategoryPrior:
@@ -225,9 +232,14 @@ class Predictor:
             if relation in lent:
                 scores = [a + b for a, b in zip(scores, lent[relation])]
             temperature = 1.0
-            if evidence is not None and evidence.prior and cands and not self.graph.schema.relations[relation].candidates_via:
+            own_candidates = bool(self.graph.schema.relations[relation].candidates_via)
+            if evidence is not None and evidence.prior and cands and not own_candidates:
                 scores = [s + self.VOTE_WEIGHT * math.log(v) for s, v in zip(scores, self._vote(relation, cands, names, context, category, evidence))]
                 temperature = self.VOTE_TEMPERATURE
+            elif evidence is not None and own_candidates and (votes := evidence.votes.get(relation)):
+                # the object's exceptions (`CategoryExceptions`), against one voter spread evenly
+                total = sum(votes.values()) + 1.0
+                scores = [s + self.VOTE_WEIGHT * math.log((votes.get(c, 0.0) + 1 / len(cands)) / total) for s, c in zip(scores, cands)]
             if any(categories):
                 offered, rid = {k for cats in categories for k in cats}, self.graph.relation_id[relation]
                 scores = [s + self.category_odds.log_odds(rid, category, cats, offered) for s, cats in zip(scores, categories)]
@@ -353,6 +365,11 @@ class FoldedIn:
         votes: dict[str, dict[int, float]] = {}
         for q in queries:
             if self.base.graph.schema.relations[q.relation].candidates_via:
+                exceptions = self.base.category_exceptions
+                category = self.base.sibling_odds.category(task, self.triples if task >= self.n_known else ())
+                found = exceptions.votes(rid[q.relation], category, q.candidates)
+                if found:
+                    votes[q.relation] = {local[c]: w for c, w in found.items()}
                 continue
             tally = votes[q.relation] = defaultdict(float)
             for s, w in siblings.items():

@@ -7,9 +7,17 @@ and component, its Pull exactly its Push's, while its Open or Squeeze shares all
 tasks; two instances of one task class on different objects agree on all three about half the time. So
 each sibling is weighted by the odds that its three parameters equal the new task's, estimated from the pairs
 of labelled task instances in the graph that are siblings in the same way (the relation through which they
-meet, and the two task categories): Laplace's rule of succession, p = (agreeing pairs + 1) / (pairs + 2),
-weight p / (1 − p). Odds let a sibling that has never disagreed in many pairs speak for the new task almost
-alone, and one that always disagreed almost not at all.
+meet, and the two task categories), weight p / (1 − p). Odds let a sibling that has never disagreed in many
+pairs speak for the new task almost alone, and one that always disagreed almost not at all.
+
+Many such keys have few pairs or none: a Screw and its object's Pull meet in 4 pairs on the seed graph. Their
+estimate is backed off to what the new task's category does with all its siblings met that way (empirical
+Bayes): p = (agreeing pairs + k·m) / (pairs + k), with m = (agreeing + 1) / (pairs + 2) over the category's
+pairs of every sibling category, and k = `SiblingOdds.PSEUDO_PAIRS`. A Screw shares its parameters with
+none of the 31 other tasks on its objects in the seed graph: its object's Pull (4 pairs) now weighs 1/165
+where Laplace's rule (m = 1/2, k = 2) gave it 1/5, and an unseen pairing 1/32 instead of even odds. Before,
+the Grasp, Lift and Rotate of a held-out lag screw's Screw carried its vote to their jaw gripper against
+every Screw's screwdriver (10-fold Table 3, docs/measurements.md).
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ class SiblingOdds:
         roles = {(graph.relation_id[name], rel.domain == task_type) for name, rel in graph.schema.relations.items()
                  if name not in parameters and task_type in (rel.domain, rel.range)}
         self.counts: dict[Key, list[int]] = defaultdict(lambda: [0, 0])
+        self.pooled: dict[tuple[int, bool, int | None], list[int]] = defaultdict(lambda: [0, 0])  # over sibling categories
         self._known: dict[int, int | None] = {}  # the graph's task instances' categories, once looked up
         for table, is_head in ((inc, True), (out, False)):
             for (_, r), members in table.items():
@@ -55,6 +64,9 @@ class SiblingOdds:
                     count = self.counts[(r, is_head, self.category(a), self.category(b))]
                     count[0] += la == lb
                     count[1] += 1
+                    pooled = self.pooled[(r, is_head, self.category(a))]
+                    pooled[0] += la == lb
+                    pooled[1] += 1
 
     def category(self, task: int, extra: list[tuple[int, int, int]] = ()) -> int | None:
         """The task category of a task instance, looked up in the graph and then in `extra` (id triples of
@@ -69,8 +81,14 @@ class SiblingOdds:
             self._known[task] = category
         return category
 
+    # The back-off's strength, in pairs: on 10-fold Table 3 (training seeds 0 and 1) 0.25 to 1 gave the gripper
+    # 0.978 and 2 (Laplace's strength) 0.976–0.978, against 0.968–0.970 with Laplace's rule.
+    PSEUDO_PAIRS = 1.0
+
     def odds(self, relation: int, is_head: bool, category: int | None, sibling_category: int | None) -> float:
         """The weight of a labelled sibling met through (`relation`, the new task is its head) for a new task
-        of `category`: (agree + 1) / (disagree + 1), the odds of Laplace's estimate."""
+        of `category`: p / (1 − p) of the backed-off estimate (module docstring)."""
         agree, pairs = self.counts.get((relation, is_head, category, sibling_category), (0, 0))
-        return (agree + 1) / (pairs - agree + 1)
+        pooled_agree, pooled_pairs = self.pooled.get((relation, is_head, category), (0, 0))
+        mean = (pooled_agree + 1) / (pooled_pairs + 2)
+        return (agree + self.PSEUDO_PAIRS * mean) / (pairs - agree + self.PSEUDO_PAIRS * (1 - mean))

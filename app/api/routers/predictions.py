@@ -71,7 +71,10 @@ class Alternative(BaseModel):
     probability: float
     score: float = Field(description="The model's score, higher is better; for a component its own plus the log "
                                      "odds that tasks of this category take its component category over the object's "
-                                     "others; for a folded-in task's gripper and force its own plus its labelled "
+                                     "others (for a folded-in task, plus "
+                                     f"{Predictor.VOTE_WEIGHT:g} times the log of its share of a vote of the "
+                                     "object's tasks that took what their category usually passes over); for a "
+                                     "folded-in task's gripper and force its own plus its labelled "
                                      "sibling tasks' mean, weighted by their odds of agreeing, plus "
                                      f"{Predictor.VOTE_WEIGHT:g} times the log "
                                      "of the candidate's share of a vote: the siblings that took it, by their odds, "

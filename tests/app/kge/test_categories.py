@@ -12,7 +12,7 @@ import math
 import pytest
 import torch
 
-from app.kge.categories import CategoryOdds, CategoryPrior
+from app.kge.categories import CategoryExceptions, CategoryOdds, CategoryPrior
 from app.kge.graph import IndexedGraph
 from app.kge.predict import CandidateIndex, Predictor
 from app.kge.siblings import SiblingOdds
@@ -135,17 +135,75 @@ def test_a_new_task_takes_the_prior_as_far_as_nothing_labelled_speaks_for_it(sch
     assert folded.prior_mass(folded.entity_id("Grasp_Wrench_3")) == 0.0
     answer = folded.predict("Grasp_Wrench_3", ["Which_Gripper"])["Which_Gripper"]
     assert dict(zip(answer.names, answer.scores)) == pytest.approx(own(folded, "Grasp_Wrench_3"), abs=1e-4)
-    # a new Grasp_Wrench: its class's two labelled Grasps are siblings, each at odds 7 (all 6 pairs of the
-    # toy's same-class Grasps agree: (6 + 1) / (0 + 1)), and both took the jaw; the prior (Grasp on metal)
-    # is one voter more: the jaw's share (14 + 3/5) / 15, the others' (1/5) / 15
+    # a new Grasp_Wrench: its class's two labelled Grasps are siblings, each at odds 55 (all 6 pairs of the
+    # toy's same-class Grasps agree, as do all a Grasp's same-class pairs: (6 + 7/8) / (0 + 1/8),
+    # test_siblings.py), and both took the jaw; the prior (Grasp on metal) is one voter more: the jaw's
+    # share (110 + 3/5) / 111, the others' (1/5) / 111
     folded = predictor.fold_in([("Wrench", "Instantiate_Object", "Wrench_4"), ("Wrench_Body", "Is_Component_Of", "Wrench_4"),
                                 ("Grasp_Wrench", "Instantiate_Task", "Grasp_Wrench_4"), ("Grasp_Wrench_4", "Include", "Wrench_4")])
     task = folded.entity_id("Grasp_Wrench_4")
-    assert folded.siblings[task] == pytest.approx({e["Grasp_Wrench_1"]: 7.0, e["Grasp_Wrench_2"]: 7.0})
+    assert folded.siblings[task] == pytest.approx({e["Grasp_Wrench_1"]: 55.0, e["Grasp_Wrench_2"]: 55.0})
     assert folded.prior_mass(task) == 1.0
     answer = folded.predict("Grasp_Wrench_4", ["Which_Gripper"])["Which_Gripper"]
     mine = own(folded, "Grasp_Wrench_4")
     lent = [scores(entity[e[s]]) for s in ("Grasp_Wrench_1", "Grasp_Wrench_2")]
-    share = {"Parallel_Jaw_Gripper": (14 + 3 / 5) / 15, "Soft_Gripper": 1 / 75, "Soft_Suction_Cup": 1 / 75}
+    share = {"Parallel_Jaw_Gripper": (110 + 3 / 5) / 111, "Soft_Gripper": 1 / 5 / 111, "Soft_Suction_Cup": 1 / 5 / 111}
     assert dict(zip(answer.names, answer.scores)) == pytest.approx(
         {g: mine[g] + (lent[0][g] + lent[1][g]) / 2 + vote * math.log(share[g]) for g in grippers}, abs=1e-4)
+
+
+def _with_bag(toy):
+    """The toy plus a canvas bag (body and handle, fabric) whose Grasp takes the handle, as its Lift does:
+    an exception, where both mugs' Grasps took the body over the handle."""
+    out = [("Bag", "Instantiate_Object", "Bag_1")]
+    for cat, comp in (("Body", "Bag_Body"), ("Handle", "Bag_Handle")):
+        out += [(cat, "Specify_Component", comp), ("Fabric", "Make", comp), (comp, "Is_Component_Of", "Bag_1")]
+    for task in ("Grasp", "Lift"):
+        out += [(task, "Specify_Task", f"{task}_Bag"), (f"{task}_Bag", "Instantiate_Task", f"{task}_Bag_1"),
+                (f"{task}_Bag_1", "Include", "Bag_1"), (f"{task}_Bag_1", "Which_Gripper", "Parallel_Jaw_Gripper"),
+                (f"{task}_Bag_1", "Which_Force", "Medium"), (f"{task}_Bag_1", "Which_Component", "Bag_Handle")]
+    return toy + out
+
+
+def test_an_exception_is_a_task_that_took_what_its_category_usually_passes_over(schema, toy):
+    triples = _with_bag(toy)
+    graph = IndexedGraph.build(schema, triples)
+    index = CandidateIndex(graph, graph.index(triples))
+    category = SiblingOdds(graph, index.out, index.inc).category
+    exceptions = CategoryExceptions(graph, index, category, CategoryOdds(graph, index, category))
+    e, wc = graph.entity_id, graph.relation_id["Which_Component"]
+    # a Grasp took the body over the handle twice (the mugs) and the handle over the body once (the bag):
+    # the bag's Grasp is the one exception; every Lift took the handle
+    assert exceptions.taken == {(wc, e["Grasp_Bag_1"]): [e["Bag_Handle"]]}
+    # its one same-object pair: the bag's Lift took what it took
+    assert dict(exceptions.pairs) == {(wc, e["Lift"], e["Grasp"]): [1, 1]}
+    # a new task on the bag hears it with Laplace's odds (1 + 1) / (0 + 1); on a mug, nothing
+    bag = index.candidates(e["Lift_Bag_1"], "Which_Component")
+    assert exceptions.votes(wc, e["Lift"], bag) == {e["Bag_Handle"]: 2.0}
+    assert exceptions.votes(wc, e["Grasp"], bag) == {e["Bag_Handle"]: 1.0}  # never paired: even odds
+    assert exceptions.votes(wc, e["Lift"], index.candidates(e["Lift_Mug_1"], "Which_Component")) == {}
+
+
+def test_a_new_tasks_component_takes_the_vote_of_its_objects_exceptions(schema, toy, tiny_config):
+    triples = _with_bag(toy)
+    state = train_initial(schema, triples, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, triples), state.graph
+    e, wc = graph.entity_id, graph.relation_id["Which_Component"]
+    # a second Lift on the bag, in a new class: the bag's Grasp votes for the handle at odds 2 against one
+    # even-handed voter (1/2 each of the two components)
+    folded = predictor.fold_in([("Lift", "Specify_Task", "Lift_Bag_Big"), ("Lift_Bag_Big", "Instantiate_Task", "Lift_Bag_1b"),
+                                ("Lift_Bag_1b", "Include", "Bag_1")])
+    answer = folded.predict("Lift_Bag_1b", ["Which_Component"])["Which_Component"]
+    row = folded.rows[folded.new_names.index("Lift_Bag_1b")]
+    entity = state.model.entity.detach()
+
+    def score(tail):
+        with torch.no_grad():
+            return float(state.model.score_embeddings(row[None], state.model.relation[wc][None], entity[e[tail]][None]))
+
+    offered = {e["Body"], e["Handle"]}
+    odds = {t: predictor.category_odds.log_odds(wc, e["Lift"], (e[k],), offered) for t, k in (("Bag_Body", "Body"), ("Bag_Handle", "Handle"))}
+    vote = {"Bag_Handle": (2 + 1 / 2) / 3, "Bag_Body": (1 / 2) / 3}
+    assert dict(zip(answer.names, answer.scores)) == pytest.approx(
+        {t: score(t) + odds[t] + Predictor.VOTE_WEIGHT * math.log(vote[t]) for t in vote}, abs=1e-4)
+    assert answer.names[0] == "Bag_Handle"

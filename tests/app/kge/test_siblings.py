@@ -23,19 +23,24 @@ def _odds(schema, triples):
     return graph, SiblingOdds(graph, index.out, index.inc)
 
 
-def test_the_odds_follow_laplaces_rule_over_the_graphs_sibling_pairs(schema, toy):
+def test_the_odds_count_the_graphs_sibling_pairs_backed_off_to_the_categorys_pooled_agreement(schema, toy):
     graph, odds = _odds(schema, toy)
     e, r = graph.entity_id, graph.relation_id
     grasp, lift = e["Grasp"], e["Lift"]
-    # the same object: 6 ordered (Grasp, Lift) pairs, 4 agree (Wrenches, Boxes) → (4 + 1) / (2 + 1)
+    assert SiblingOdds.PSEUDO_PAIRS == 1.0  # the figures below are for one pseudo-pair
+    # the same object: 6 ordered (Grasp, Lift) pairs, 4 agree (Wrenches, Boxes); a Grasp meets no other
+    # category on its object, so its pooled agreement is the same 4 of 6, Laplace-smoothed: m = 5/8
     assert odds.counts[(r["Include"], True, grasp, lift)] == [4, 6]
-    assert odds.odds(r["Include"], True, grasp, lift) == pytest.approx(5 / 3)
-    assert odds.odds(r["Include"], True, lift, grasp) == pytest.approx(5 / 3)
-    # the same task class: 3 classes × 2 ordered pairs, all agree → (6 + 1) / (0 + 1)
+    assert odds.pooled[(r["Include"], True, grasp)] == [4, 6]
+    assert odds.odds(r["Include"], True, grasp, lift) == pytest.approx((4 + 5 / 8) / (2 + 3 / 8))  # 37/19
+    assert odds.odds(r["Include"], True, lift, grasp) == pytest.approx(37 / 19)
+    # the same task class: 3 classes × 2 ordered pairs, all agree: m = 7/8
     assert odds.counts[(r["Instantiate_Task"], False, grasp, grasp)] == [6, 6]
-    assert odds.odds(r["Instantiate_Task"], False, grasp, grasp) == pytest.approx(7.0)
-    # never seen together: even odds
-    assert odds.odds(r["Include"], True, grasp, grasp) == 1.0
+    assert odds.odds(r["Instantiate_Task"], False, grasp, grasp) == pytest.approx((6 + 7 / 8) / (0 + 1 / 8))  # 55
+    # never seen together: the odds of the category's pooled agreement, 5/8 against 3/8
+    assert odds.odds(r["Include"], True, grasp, grasp) == pytest.approx(5 / 3)
+    # a task of no known category has no pairs at all: even odds (Laplace's m = 1/2)
+    assert odds.odds(r["Include"], True, None, grasp) == pytest.approx(1.0)
 
 
 def test_unlabelled_task_instances_make_no_pairs(schema, toy):
@@ -61,7 +66,8 @@ def test_a_new_tasks_category_is_found_in_the_graph_or_in_its_description(schema
 def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tiny_config):
     state = train_initial(schema, toy, *tiny_config)
     predictor = Predictor(state.graph, state.model, toy)
-    # a new Lift of Mug_2 through a new class: its siblings are Mug_2's Grasp (odds 5/3) and Lift (odds 1)
+    # a new Lift of Mug_2 through a new class: its siblings are Mug_2's Grasp (odds 37/19: 4 of 6 pairs agree,
+    # backed off to a Lift's 4 of 6 with m = 5/8) and Lift (never paired: the pooled odds, 5/3)
     description = [("Lift", "Specify_Task", "Lift_Mug_New"), ("Lift_Mug_New", "Instantiate_Task", "Lift_Mug_2b"),
                    ("Lift_Mug_2b", "Include", "Mug_2")]
     weighted = predictor.fold_in(description).rows[-1]
@@ -72,7 +78,7 @@ def test_the_fold_in_weights_each_siblings_residual_by_its_odds(schema, toy, tin
     equal.sibling_odds = type("Even", (), {"category": predictor.sibling_odds.category, "odds": lambda *_: 1.0})()
     unweighted = equal.fold_in(description).rows[-1]
     mean = (siblings[e["Grasp_Mug_2"]] + siblings[e["Lift_Mug_2"]]) / 2
-    odds_mean = (siblings[e["Grasp_Mug_2"]] * 5 / 3 + siblings[e["Lift_Mug_2"]]) / (5 / 3 + 1)
+    odds_mean = (siblings[e["Grasp_Mug_2"]] * 37 / 19 + siblings[e["Lift_Mug_2"]] * 5 / 3) / (37 / 19 + 5 / 3)
     assert (weighted - unweighted).numpy() == pytest.approx(odds_mean - mean, abs=1e-5)
 
 
@@ -83,19 +89,21 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_
     folded = predictor.fold_in([("Lift", "Specify_Task", "Lift_Mug_New"), ("Lift_Mug_New", "Instantiate_Task", "Lift_Mug_2b"),
                                 ("Lift_Mug_2b", "Include", "Mug_2")])
     peers = folded.siblings[folded.entity_id("Lift_Mug_2b")]
-    assert peers == pytest.approx({e["Grasp_Mug_2"]: 5 / 3, e["Lift_Mug_2"]: 1.0})
+    assert peers == pytest.approx({e["Grasp_Mug_2"]: 37 / 19, e["Lift_Mug_2"]: 5 / 3})  # as in the test above
     assert folded.prior_mass(folded.entity_id("Lift_Mug_2b")) == 1.0
     answer = folded.predict("Lift_Mug_2b", ["Which_Gripper", "Which_Force", "Which_Component"])
     row = folded.rows[folded.new_names.index("Lift_Mug_2b")]
     with torch.no_grad():
         def score(head, relation, tail):
             return float(state.model.score_embeddings(head[None], state.model.relation[r[relation]][None], state.model.entity[e[tail]][None]))
-        # Both siblings took the soft gripper at Medium (the toy's mugs all do): they vote 5/3 + 1 = 8/3 for
+        # Both siblings took the soft gripper at Medium (the toy's mugs all do): they vote S = 37/19 + 5/3 for
         # those. The Lift-on-ceramic prior (test_categories.py: soft 3/5, jaw 1/5, soft cup 1/5; Medium 3/4,
-        # Weak 1/4) votes with mass 1, so the shares are (8/3 + 3/5) / (11/3) = 49/55 against (1/5) / (11/3) =
-        # 3/55, and (8/3 + 3/4) / (11/3) = 41/44 against 3/44.
-        vote = {"Which_Gripper": {"Soft_Gripper": 49 / 55, "Parallel_Jaw_Gripper": 3 / 55, "Soft_Suction_Cup": 3 / 55},
-                "Which_Force": {"Medium": 41 / 44, "Weak": 3 / 44}}
+        # Weak 1/4) votes with mass 1, so the shares are (S + 3/5) / (S + 1) against (1/5) / (S + 1), and
+        # (S + 3/4) / (S + 1) against (1/4) / (S + 1).
+        total = 37 / 19 + 5 / 3 + 1
+        vote = {"Which_Gripper": {"Soft_Gripper": (total - 2 / 5) / total, "Parallel_Jaw_Gripper": 1 / 5 / total,
+                                  "Soft_Suction_Cup": 1 / 5 / total},
+                "Which_Force": {"Medium": (total - 1 / 4) / total, "Weak": 1 / 4 / total}}
         for relation in ("Which_Gripper", "Which_Force"):
             got = dict(zip(answer[relation].names, answer[relation].scores))
             assert set(got) == set(vote[relation])
