@@ -150,6 +150,7 @@ class CategoryExceptions:
         `odds`: the graph's `CategoryOdds`."""
         self.task_category = task_category
         self.taken: dict[tuple[int, int], list[int]] = {}  # (relation id, exceptional task) → the candidates it took
+        # (relation id, a task's category, an exceptional same-object task's category) → [took the same, pairs]
         self.pairs: dict[tuple[int, int | None, int | None], list[int]] = defaultdict(lambda: [0, 0])
         # (relation id, candidates) → the labelled tasks offered them: an object's tasks, for the component
         self.tasks_on: dict[tuple[int, tuple[int, ...]], list[int]] = defaultdict(list)

@@ -355,19 +355,18 @@ class FoldedIn:
         names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
         category = self.base.sibling_odds.category(head, self.triples if head >= n else ())
         return self.base.rank(0, [q._replace(candidates=[local[c] for c in q.candidates]) for q in queries], table, names,
-                              self.evidence(head, queries, local), category)
+                              self.evidence(head, queries, local, category), category)
 
-    def evidence(self, task: int, queries: list[Query], local: dict[int, int]) -> Evidence:
+    def evidence(self, task: int, queries: list[Query], local: dict[int, int], category: int | None) -> Evidence:
         """New task `task`'s labelled siblings with their odds, what each took for the queried relations whose
-        candidates do not depend on the task (the gripper, the force), and the prior's mass (`prior_mass`), in
-        the rows `local` numbers (see `Predictor.rank`)."""
+        candidates do not depend on the task (the gripper, the force), the votes of its object's exceptions
+        for a task of `category` (its task category) where they do (the component), and the prior's mass
+        (`prior_mass`), in the rows `local` numbers (see `Predictor.rank`)."""
         siblings, out, rid = self.siblings.get(task, {}), self.base.index.out, self.base.graph.relation_id
         votes: dict[str, dict[int, float]] = {}
         for q in queries:
             if self.base.graph.schema.relations[q.relation].candidates_via:
-                exceptions = self.base.category_exceptions
-                category = self.base.sibling_odds.category(task, self.triples if task >= self.n_known else ())
-                found = exceptions.votes(rid[q.relation], category, q.candidates)
+                found = self.base.category_exceptions.votes(rid[q.relation], category, q.candidates)
                 if found:
                     votes[q.relation] = {local[c]: w for c, w in found.items()}
                 continue
