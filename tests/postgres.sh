@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The database-facing and end-to-end suites again on a real PostgreSQL server (`make test` runs this after
 # the whole suite on SQLite). Uses IRMKG_TEST_POSTGRES if set; otherwise, as root with apt-get, installs
-# Debian's postgresql, starts its cluster and creates a role `irmkg` that may create the test databases.
+# Debian's postgresql, starts its cluster and creates a role `irmkg` that may create and drop the test databases.
 # Elsewhere it says so and skips; under CI=true a missing server fails.
 set -euo pipefail
 PY=${1:-.venv/bin/python}
@@ -22,6 +22,10 @@ if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
   su postgres -c "psql -qtc \"SELECT 1 FROM pg_roles WHERE rolname = 'irmkg'\"" | grep -q 1 \
     || su postgres -c "psql -qc \"CREATE ROLE irmkg LOGIN PASSWORD 'irmkg' CREATEDB\""
   su postgres -c "psql -qc \"ALTER ROLE irmkg CREATEDB\""
+  # A test database is dropped WITH (FORCE), which must end every session in it — an autovacuum worker's too,
+  # and that takes pg_signal_backend (without it the drop failed once: "must be a member of the role whose
+  # process is being terminated or member of pg_signal_backend").
+  su postgres -c "psql -qc \"GRANT pg_signal_backend TO irmkg\""
   export IRMKG_TEST_POSTGRES="postgresql+psycopg://irmkg:irmkg@127.0.0.1:5432/postgres"
 fi
 echo "the database-facing and end-to-end suites on PostgreSQL ($IRMKG_TEST_POSTGRES)"
