@@ -82,13 +82,23 @@ class Query(NamedTuple):
     context: tuple[int, ...] = ()  # what `prior_via` leads to from the head (its object's materials)
 
 
+class Sibling(NamedTuple):
+    """A labelled sibling of a new task instance: its odds of sharing the task's parameters
+    (`SiblingOdds.odds`) and how the two meet — the relation, and whether the new task is its head."""
+
+    odds: float
+    relation: int
+    is_head: bool
+
+
 class Evidence(NamedTuple):
     """What a folded-in task's labelled siblings and its category's prior say beside the model
     (`FoldedIn.evidence`); ids are rows of the table `Predictor.rank` scores."""
 
     rows: dict[int, float]  # each labelled sibling's row → its odds of sharing the task's parameters
-    votes: dict[str, dict[int, float]]  # per relation, per candidate: the summed odds of the siblings that took it
-    # (for a relation with `candidates_via`, of the exceptional ones on the task's object: `CategoryExceptions`)
+    votes: dict[str, dict[int, float]]  # per relation, per candidate: the siblings' odds, each spread over the
+    # candidates by what its answer implies (`SiblingOdds.implied`); for a relation with `candidates_via`, the
+    # summed odds of the exceptional siblings on the task's object that took it (`CategoryExceptions`)
     prior: float  # the category prior's mass beside them: 1, or 0 for a task its object's class-mates speak for
 
 
@@ -208,15 +218,18 @@ class Predictor:
         adds
         - the siblings' weighted mean score for it: what their own trained rows say, beside the residual they
           lend the new row;
-        - `VOTE_WEIGHT` times the log of its share of a vote: each sibling votes for the parameter the graph
-          gives it with its odds, and the category's prior (`CategoryPrior.shares`; uniform without a
-          `prior_via`) spreads a mass of `evidence.prior` over the candidates:
-          log((Σ odds of the siblings that took it + mass · prior share) / (Σ odds + mass)).
+        - `VOTE_WEIGHT` times the log of its share of a vote: each sibling spreads its odds over the candidates
+          by what the parameter the graph gives it implies for a task of this category
+          (`SiblingOdds.implied`), and the category's prior (`CategoryPrior.shares`; uniform without a
+          `prior_via`) spreads a mass of `evidence.prior`:
+          log((Σ odds · P(candidate | the sibling's parameter) + mass · prior share) / (Σ odds + mass)).
         The vote reads what the siblings took where their rows only approximate it: a Grasp whose row holds
         its Medium by a small margin lent less than the Weak of the object's Pull and Rotate, whose rows hold
         theirs by a large one, though the Grasp's odds for a Lift were 66 against their 11 (10-fold Table 3:
-        the force 0.970 → 0.976). Its mass sets how far the siblings are trusted: a Squeeze's siblings, at small
-        odds, leave the prior most of its say. The component's candidates are the task's object's own.
+        the force 0.970 → 0.976). Read through what it implies rather than as it stands, a Grasp at Strong
+        votes for its object's Push at Medium, as a drag carries less than a lift (the force 0.973 → 0.974).
+        Its mass sets how far the siblings are trusted: a Squeeze's siblings, at small odds, leave the prior
+        most of its say. The component's candidates are the task's object's own.
 
         Probabilities are the softmax of the scores over the candidates — for a relation that took the vote, of
         the scores divided by `VOTE_TEMPERATURE`."""
@@ -326,9 +339,9 @@ class FoldedIn:
     """A frozen model plus embeddings for a handful of new entities; answers like a `Predictor`."""
 
     def __init__(self, base: Predictor, names: list[str], types: list[str], rows: Tensor,
-                 triples: list[tuple[int, int, int]], siblings: dict[int, dict[int, float]], seconds: float) -> None:
-        """`triples`: the description as id triples; `siblings`: per new task instance, its labelled siblings'
-        odds (`_sibling_weights`)."""
+                 triples: list[tuple[int, int, int]], siblings: dict[int, dict[int, Sibling]], seconds: float) -> None:
+        """`triples`: the description as id triples; `siblings`: per new task instance, its labelled siblings
+        (`_sibling_weights`)."""
         self.base, self.new_names, self.new_types, self.rows, self.seconds = base, names, types, rows, seconds
         self.triples = triples
         self.siblings = siblings
@@ -363,6 +376,7 @@ class FoldedIn:
         for a task of `category` (its task category) where they do (the component), and the prior's mass
         (`prior_mass`), in the rows `local` numbers (see `Predictor.rank`)."""
         siblings, out, rid = self.siblings.get(task, {}), self.base.index.out, self.base.graph.relation_id
+        odds = self.base.sibling_odds
         votes: dict[str, dict[int, float]] = {}
         for q in queries:
             if self.base.graph.schema.relations[q.relation].candidates_via:
@@ -371,11 +385,12 @@ class FoldedIn:
                     votes[q.relation] = {local[c]: w for c, w in found.items()}
                 continue
             tally = votes[q.relation] = defaultdict(float)
-            for s, w in siblings.items():
+            for s, met in siblings.items():
                 for t in out.get((s, rid[q.relation]), []):
-                    if t in local:
-                        tally[local[t]] += w
-        return Evidence({local[g]: w for g, w in siblings.items()}, votes, self.prior_mass(task))
+                    implied = odds.implied(met.relation, met.is_head, category, odds.category(s), rid[q.relation], t, q.candidates)
+                    for c, p in zip(q.candidates, implied):
+                        tally[local[c]] += met.odds * p
+        return Evidence({local[g]: met.odds for g, met in siblings.items()}, votes, self.prior_mass(task))
 
     def prior_mass(self, task: int) -> float:
         """How much the category prior (`CategoryPrior`) votes for new task `task`: as one more sibling at even
@@ -434,33 +449,35 @@ class FoldedIn:
         return np.concatenate([phase, modulus])
 
     @staticmethod
-    def _sibling_weights(base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> dict[int, float]:
+    def _sibling_weights(base: Predictor, gid: int, row_list: list[tuple[int, int, int]]) -> dict[int, Sibling]:
         """The labelled siblings of new task instance `gid` — the known task instances that share its class or
-        its object — with the odds `Predictor.sibling_odds` gives each of sharing its parameters. Unlabelled
-        siblings (no parameter triple) carry no parameters and are left out."""
+        its object — with the odds `Predictor.sibling_odds` gives each of sharing its parameters (met two
+        ways, the better). Unlabelled siblings (no parameter triple) carry no parameters and are left out."""
         idx, odds, n_known = base.index, base.sibling_odds, base.graph.num_entities
         category = odds.category(gid, row_list)
-        weights: dict[int, float] = {}
+        found: dict[int, Sibling] = {}
         for h, r, t in row_list:
             if gid in (h, t) and h != t and (other := t if h == gid else h) < n_known:
                 for s in idx.inc.get((other, r), []) if h == gid else idx.out.get((other, r), []):
                     if base.labelled(s):
-                        weights[s] = max(weights.get(s, 0.0), odds.odds(r, h == gid, category, odds.category(s)))
-        return weights
+                        met = Sibling(odds.odds(r, h == gid, category, odds.category(s)), r, h == gid)
+                        if s not in found or met.odds > found[s].odds:
+                            found[s] = met
+        return found
 
     @classmethod
     def _sibling_residual(cls, base: Predictor, gid: int, row_list: list[tuple[int, int, int]],
-                          weights: dict[int, float]) -> np.ndarray | None:
+                          siblings: dict[int, Sibling]) -> np.ndarray | None:
         """What training put into the labelled siblings of new entity `gid` beyond their descriptions — each
         sibling's trained row minus its own closed form from the same kinds of triples — averaged with the
-        siblings' `weights`."""
+        siblings' odds."""
         model, idx = base.model, base.index
         frozen = base.rows_np
         d = model.config.dim
         period = 2 * model.config.embedding_range  # of a phase in stored units
         kinds = frozenset((r, h == gid) for h, r, t in row_list if gid in (h, t) and h != t)
         total, weighted = 0.0, None
-        for s, w in weights.items():
+        for s, (w, *_) in siblings.items():
             # A sibling's residual depends on the frozen model only: computed once per predictor.
             if (s, kinds) not in base.residuals:
                 items = [(r, is_head, frozen[x]) for r, is_head in kinds
@@ -478,7 +495,7 @@ class FoldedIn:
 
     @classmethod
     def _initial_rows(cls, base: Predictor, names: list[str], types: list[str],
-                      row_list: list[tuple[int, int, int]]) -> tuple[Tensor, dict[int, dict[int, float]]]:
+                      row_list: list[tuple[int, int, int]]) -> tuple[Tensor, dict[int, dict[int, Sibling]]]:
         """Closed-form rows (`_estimate`) in two sweeps: first in order of reachability from the known graph,
         then again with every neighbour placed (a task on a new object sees the object's row). New task
         instances then add the weighted mean residual of their labelled siblings (`_sibling_residual`), taken
@@ -529,7 +546,7 @@ class FoldedIn:
                 out[j] = cls._estimate(base, items_of(n_known + j), fallback[j, d:])
                 solved[j] += 1
 
-        siblings: dict[int, dict[int, float]] = {}
+        siblings: dict[int, dict[int, Sibling]] = {}
         for j, ty in enumerate(types):
             if ty in cls.RESIDUAL_TYPES and j in placed:
                 siblings[n_known + j] = cls._sibling_weights(base, n_known + j, row_list)

@@ -18,6 +18,12 @@ none of the 31 other tasks on its objects in the seed graph: its object's Pull (
 where Laplace's rule (m = 1/2, k = 2) gave it 1/5, and an unseen pairing 1/32 instead of even odds. Before,
 the Grasp, Lift and Rotate of a held-out lag screw's Screw carried its vote to their jaw gripper against
 every Screw's screwdriver (10-fold Table 3, docs/measurements.md).
+
+Agreeing is not the whole of what a sibling says. A sibling votes for the new task's gripper and force
+(`Predictor.rank`) with what its own answer implies for a task of the new one's category, counted on the same
+pairs (`SiblingOdds.implied`): on the seed graph a Push never takes Strong where its object's Grasp does — the
+drag carries a fraction of the load the lift does (Medium 5 times, Weak once) — so a Grasp at Strong votes for a
+Push at Medium, where agreeing would have it vote for Strong.
 """
 
 from __future__ import annotations
@@ -31,6 +37,8 @@ from app.kge.graph import IndexedGraph
 # Instantiate_Task. The key of a pair's agreement is (relation id, the tasks are its heads, category, category).
 CLASS_OF, CATEGORY_OF = "Instantiate_Task", "Specify_Task"
 Key = tuple[int, bool, int | None, int | None]
+# The key of what a sibling's answer implies: a pair's key, the parameter relation and the sibling's tail.
+ImpliedKey = tuple[int, bool, int | None, int | None, int, int]
 
 
 class SiblingOdds:
@@ -54,6 +62,9 @@ class SiblingOdds:
                  if name not in parameters and task_type in (rel.domain, rel.range)}
         self.counts: dict[Key, list[int]] = defaultdict(lambda: [0, 0])
         self.pooled: dict[tuple[int, bool, int | None], list[int]] = defaultdict(lambda: [0, 0])  # over sibling categories
+        # per ImpliedKey (and pooled over sibling categories), how often each tail was the task's
+        self.implies: dict[ImpliedKey, dict[int, int]] = defaultdict(lambda: defaultdict(int))
+        self.implies_pooled: dict[tuple[int, bool, int | None, int, int], dict[int, int]] = defaultdict(lambda: defaultdict(int))
         self._known: dict[int, int | None] = {}  # the graph's task instances' categories, once looked up
         for table, is_head in ((inc, True), (out, False)):
             for (_, r), members in table.items():
@@ -61,12 +72,18 @@ class SiblingOdds:
                     continue
                 labelled = [(m, lab) for m in members if (lab := labels(m)) is not None]
                 for (a, la), (b, lb) in permutations(labelled, 2):
-                    count = self.counts[(r, is_head, self.category(a), self.category(b))]
+                    ca, cb = self.category(a), self.category(b)
+                    count = self.counts[(r, is_head, ca, cb)]
                     count[0] += la == lb
                     count[1] += 1
-                    pooled = self.pooled[(r, is_head, self.category(a))]
+                    pooled = self.pooled[(r, is_head, ca)]
                     pooled[0] += la == lb
                     pooled[1] += 1
+                    for p, tails_a, tails_b in zip(parameter_ids, la, lb):
+                        for tb in tails_b:
+                            for ta in tails_a:
+                                self.implies[(r, is_head, ca, cb, p, tb)][ta] += 1
+                                self.implies_pooled[(r, is_head, ca, p, tb)][ta] += 1
 
     def category(self, task: int, extra: list[tuple[int, int, int]] = ()) -> int | None:
         """The task category of a task instance, looked up in the graph and then in `extra` (id triples of
@@ -92,3 +109,15 @@ class SiblingOdds:
         pooled_agree, pooled_pairs = self.pooled.get((relation, is_head, category), (0, 0))
         mean = (pooled_agree + 1) / (pooled_pairs + 2)
         return (agree + self.PSEUDO_PAIRS * mean) / (pairs - agree + self.PSEUDO_PAIRS * (1 - mean))
+
+    def implied(self, relation: int, is_head: bool, category: int | None, sibling_category: int | None,
+                parameter: int, tail: int, candidates: list[int]) -> list[float]:
+        """P(the new task's `parameter` is each of `candidates` | a sibling met through (`relation`, `is_head`)
+        took `tail`), counted on the graph's sibling pairs of the two categories and backed off, like `odds`,
+        to the new task's category's pairs with every sibling category:
+        (n(tail → c) + k · m(c)) / (n(tail) + k), m(c) = (pooled n(tail → c) + 1/C) / (pooled n(tail) + 1)
+        over the C candidates, k = `PSEUDO_PAIRS`."""
+        seen = self.implies.get((relation, is_head, category, sibling_category, parameter, tail), {})
+        pooled = self.implies_pooled.get((relation, is_head, category, parameter, tail), {})
+        n, n_pooled, k = sum(seen.values()), sum(pooled.values()), self.PSEUDO_PAIRS
+        return [(seen.get(c, 0) + k * (pooled.get(c, 0) + 1 / len(candidates)) / (n_pooled + 1)) / (n + k) for c in candidates]

@@ -77,7 +77,8 @@ class Alternative(BaseModel):
                                      "folded-in task's gripper and force its own plus its labelled "
                                      "sibling tasks' mean, weighted by their odds of agreeing, plus "
                                      f"{Predictor.VOTE_WEIGHT:g} times the log "
-                                     "of the candidate's share of a vote: the siblings that took it, by their odds, "
+                                     "of the candidate's share of a vote: each sibling's odds spread by how often a task "
+                                     "of this category took the candidate beside a sibling that took what this one took, "
                                      "and the share of known tasks of its category on its object's materials that "
                                      "took it, as one more sibling at even odds.")
     setpoint: Setpoint | None = None

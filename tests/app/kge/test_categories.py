@@ -137,17 +137,19 @@ def test_a_new_task_takes_the_prior_as_far_as_nothing_labelled_speaks_for_it(sch
     assert dict(zip(answer.names, answer.scores)) == pytest.approx(own(folded, "Grasp_Wrench_3"), abs=1e-4)
     # a new Grasp_Wrench: its class's two labelled Grasps are siblings, each at odds 55 (all 6 pairs of the
     # toy's same-class Grasps agree, as do all a Grasp's same-class pairs: (6 + 7/8) / (0 + 1/8),
-    # test_siblings.py), and both took the jaw; the prior (Grasp on metal) is one voter more: the jaw's
-    # share (110 + 3/5) / 111, the others' (1/5) / 111
+    # test_siblings.py), and both took the jaw, which implies the jaw at 25/27 and each other gripper at 1/27
+    # (test_siblings.py); the prior (Grasp on metal) is one voter more: the jaw's share
+    # (110 · 25/27 + 3/5) / 111, the others' (110/27 + 1/5) / 111
     folded = predictor.fold_in([("Wrench", "Instantiate_Object", "Wrench_4"), ("Wrench_Body", "Is_Component_Of", "Wrench_4"),
                                 ("Grasp_Wrench", "Instantiate_Task", "Grasp_Wrench_4"), ("Grasp_Wrench_4", "Include", "Wrench_4")])
     task = folded.entity_id("Grasp_Wrench_4")
-    assert folded.siblings[task] == pytest.approx({e["Grasp_Wrench_1"]: 55.0, e["Grasp_Wrench_2"]: 55.0})
+    assert {s: met.odds for s, met in folded.siblings[task].items()} == pytest.approx({e["Grasp_Wrench_1"]: 55.0, e["Grasp_Wrench_2"]: 55.0})
     assert folded.prior_mass(task) == 1.0
     answer = folded.predict("Grasp_Wrench_4", ["Which_Gripper"])["Which_Gripper"]
     mine = own(folded, "Grasp_Wrench_4")
     lent = [scores(entity[e[s]]) for s in ("Grasp_Wrench_1", "Grasp_Wrench_2")]
-    share = {"Parallel_Jaw_Gripper": (110 + 3 / 5) / 111, "Soft_Gripper": 1 / 5 / 111, "Soft_Suction_Cup": 1 / 5 / 111}
+    share = {"Parallel_Jaw_Gripper": (110 * 25 / 27 + 3 / 5) / 111, "Soft_Gripper": (110 / 27 + 1 / 5) / 111,
+             "Soft_Suction_Cup": (110 / 27 + 1 / 5) / 111}
     assert dict(zip(answer.names, answer.scores)) == pytest.approx(
         {g: mine[g] + (lent[0][g] + lent[1][g]) / 2 + vote * math.log(share[g]) for g in grippers}, abs=1e-4)
 

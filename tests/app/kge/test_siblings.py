@@ -43,6 +43,70 @@ def test_the_odds_count_the_graphs_sibling_pairs_backed_off_to_the_categorys_poo
     assert odds.odds(r["Include"], True, None, grasp) == pytest.approx(1.0)
 
 
+def test_what_a_siblings_answer_implies_is_counted_on_the_same_pairs_and_backed_off_alike(schema, toy):
+    graph, odds = _odds(schema, toy)
+    e, r = graph.entity_id, graph.relation_id
+    grippers = [e["Soft_Gripper"], e["Parallel_Jaw_Gripper"], e["Soft_Suction_Cup"]]
+    # a Lift whose object's Grasp took the soft gripper: on the toy that happened twice (the mugs) and both
+    # Lifts took it too; a Lift meets no other category on its object, so the pooled count is the same:
+    # m = (2 + 1/3) / (2 + 1) = 7/9 for the soft gripper, (0 + 1/3) / 3 = 1/9 for each other, and
+    # P = (2 + 7/9) / (2 + 1) = 25/27, (0 + 1/9) / 3 = 1/27
+    assert odds.implied(r["Include"], True, e["Lift"], e["Grasp"], r["Which_Gripper"], e["Soft_Gripper"], grippers) \
+        == pytest.approx([25 / 27, 1 / 27, 1 / 27])
+    # a Lift beside a Lift was never seen: the pooled estimate alone
+    assert odds.implied(r["Include"], True, e["Lift"], e["Lift"], r["Which_Gripper"], e["Soft_Gripper"], grippers) \
+        == pytest.approx([7 / 9, 1 / 9, 1 / 9])
+    # the Grasp's Weak (the boxes) for a Lift: Medium (0 + (0 + 1/2) / 3) / 3 = 1/18, Weak 17/18
+    assert odds.implied(r["Include"], True, e["Lift"], e["Grasp"], r["Which_Force"], e["Weak"], [e["Medium"], e["Weak"]]) \
+        == pytest.approx([1 / 18, 17 / 18])
+    # a task of no known category has no pairs: the candidates evenly
+    assert odds.implied(r["Include"], True, None, e["Grasp"], r["Which_Force"], e["Weak"], [e["Medium"], e["Weak"]]) \
+        == pytest.approx([1 / 2, 1 / 2])
+
+
+def test_a_sibling_votes_for_what_its_answer_implies_not_for_its_answer(schema, toy, tiny_config):
+    """Two anvils whose Grasp takes Strong and Push Medium (a drag carries a fraction of a lift's load): a
+    third anvil's new Push, whose only sibling is its Grasp at Strong, gets that Grasp's vote for Medium."""
+    anvils = []
+    for i in (1, 2, 3):
+        obj = f"Anvil_{i}"
+        anvils += [("Anvil", "Instantiate_Object", obj), ("Body", "Specify_Component", "Anvil_Body"),
+                   ("Metal", "Make", "Anvil_Body"), ("Anvil_Body", "Is_Component_Of", obj)]
+        for task, force in (("Grasp", "Strong"), ("Push", "Medium"))[:2 if i < 3 else 1]:
+            ti = f"{task}_{obj}"
+            anvils += [(task, "Specify_Task", f"{task}_Anvil"), (f"{task}_Anvil", "Instantiate_Task", ti), (ti, "Include", obj),
+                       (ti, "Which_Gripper", "Parallel_Jaw_Gripper"), (ti, "Which_Force", force), (ti, "Which_Component", "Anvil_Body")]
+    triples = toy + anvils
+    state = train_initial(schema, triples, *tiny_config)
+    predictor, graph = Predictor(state.graph, state.model, triples), state.graph
+    e, r = graph.entity_id, graph.relation_id
+    forces = [e["Medium"], e["Strong"], e["Weak"]]
+    # the two anvils' (Push, Grasp) pairs: Grasp Strong, Push Medium — never all three alike, 0 of 2 (a Push
+    # meets only Grasps on its object: m = 1/4), odds (0 + 1/4) / (2 + 3/4) = 1/11; the Strong implies Medium
+    # at (2 + 7/9) / 3 = 25/27 and Strong and Weak at 1/27 each
+    odds = predictor.sibling_odds
+    assert odds.odds(r["Include"], True, e["Push"], e["Grasp"]) == pytest.approx(1 / 11)
+    assert odds.implied(r["Include"], True, e["Push"], e["Grasp"], r["Which_Force"], e["Strong"], forces) \
+        == pytest.approx([25 / 27, 1 / 27, 1 / 27])
+    # a new Push on the third anvil, of a new class: its object's Grasp is its only sibling. The prior (Pushes
+    # on metal: Medium twice) shares Medium (2 + 1) / (2 + 3) = 3/5, Strong and Weak 1/5 each.
+    folded = predictor.fold_in([("Push", "Specify_Task", "Push_Anvil_Big"), ("Push_Anvil_Big", "Instantiate_Task", "Push_Anvil_3"),
+                                ("Push_Anvil_3", "Include", "Anvil_3")])
+    task = folded.entity_id("Push_Anvil_3")
+    assert {s: met.odds for s, met in folded.siblings[task].items()} == pytest.approx({e["Grasp_Anvil_3"]: 1 / 11})
+    answer = folded.predict("Push_Anvil_3", ["Which_Force"])["Which_Force"]
+    row = folded.rows[folded.new_names.index("Push_Anvil_3")]
+    w = 1 / 11
+    share = {"Medium": (w * 25 / 27 + 3 / 5) / (w + 1), "Strong": (w / 27 + 1 / 5) / (w + 1), "Weak": (w / 27 + 1 / 5) / (w + 1)}
+    with torch.no_grad():
+        def score(head, tail):
+            return float(state.model.score_embeddings(head[None], state.model.relation[r["Which_Force"]][None], state.model.entity[e[tail]][None]))
+        got = dict(zip(answer.names, answer.scores))
+        for tail in share:
+            expected = score(row, tail) + score(state.model.entity[e["Grasp_Anvil_3"]], tail) + Predictor.VOTE_WEIGHT * math.log(share[tail])
+            assert got[tail] == pytest.approx(expected, abs=1e-4)
+
+
 def test_unlabelled_task_instances_make_no_pairs(schema, toy):
     held_out = [x for x in toy if not (x[0] == "Lift_Mug_2" and x[1].startswith("Which_"))]
     graph, odds = _odds(schema, held_out)
@@ -88,7 +152,7 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_
     e, r = graph.entity_id, graph.relation_id
     folded = predictor.fold_in([("Lift", "Specify_Task", "Lift_Mug_New"), ("Lift_Mug_New", "Instantiate_Task", "Lift_Mug_2b"),
                                 ("Lift_Mug_2b", "Include", "Mug_2")])
-    peers = folded.siblings[folded.entity_id("Lift_Mug_2b")]
+    peers = {s: met.odds for s, met in folded.siblings[folded.entity_id("Lift_Mug_2b")].items()}
     assert peers == pytest.approx({e["Grasp_Mug_2"]: 37 / 19, e["Lift_Mug_2"]: 5 / 3})  # as in the test above
     assert folded.prior_mass(folded.entity_id("Lift_Mug_2b")) == 1.0
     answer = folded.predict("Lift_Mug_2b", ["Which_Gripper", "Which_Force", "Which_Component"])
@@ -96,14 +160,19 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_
     with torch.no_grad():
         def score(head, relation, tail):
             return float(state.model.score_embeddings(head[None], state.model.relation[r[relation]][None], state.model.entity[e[tail]][None]))
-        # Both siblings took the soft gripper at Medium (the toy's mugs all do): they vote S = 37/19 + 5/3 for
-        # those. The Lift-on-ceramic prior (test_categories.py: soft 3/5, jaw 1/5, soft cup 1/5; Medium 3/4,
-        # Weak 1/4) votes with mass 1, so the shares are (S + 3/5) / (S + 1) against (1/5) / (S + 1), and
-        # (S + 3/4) / (S + 1) against (1/4) / (S + 1).
-        total = 37 / 19 + 5 / 3 + 1
-        vote = {"Which_Gripper": {"Soft_Gripper": (total - 2 / 5) / total, "Parallel_Jaw_Gripper": 1 / 5 / total,
-                                  "Soft_Suction_Cup": 1 / 5 / total},
-                "Which_Force": {"Medium": (total - 1 / 4) / total, "Weak": 1 / 4 / total}}
+        # Both siblings took the soft gripper at Medium (the toy's mugs all do). Each spreads its odds by what
+        # that implies (test above): the Grasp's soft gripper 25/27 soft, 1/27 each other; the Lift's, never
+        # paired, the pooled 7/9 and 1/9; the Grasp's Medium a Medium at 49/50, the Lift's at 9/10. The
+        # Lift-on-ceramic prior (test_categories.py: soft 3/5, jaw 1/5, soft cup 1/5; Medium 3/4, Weak 1/4)
+        # votes with mass 1 beside their S = 37/19 + 5/3.
+        grasp, lift = 37 / 19, 5 / 3
+        total = grasp + lift + 1
+        other_grip = (grasp / 27 + lift / 9 + 1 / 5) / total
+        vote = {"Which_Gripper": {"Soft_Gripper": (grasp * 25 / 27 + lift * 7 / 9 + 3 / 5) / total,
+                                  "Parallel_Jaw_Gripper": other_grip, "Soft_Suction_Cup": other_grip},
+                "Which_Force": {"Medium": (grasp * 49 / 50 + lift * 9 / 10 + 3 / 4) / total,
+                                "Weak": (grasp / 50 + lift / 10 + 1 / 4) / total}}
+        assert sum(vote["Which_Gripper"].values()) == pytest.approx(1.0)
         for relation in ("Which_Gripper", "Which_Force"):
             got = dict(zip(answer[relation].names, answer[relation].scores))
             assert set(got) == set(vote[relation])
