@@ -196,9 +196,11 @@ class Predictor:
     # The vote enters as VOTE_WEIGHT × a log share, which sharpens the softmax by about that factor: on 10-fold
     # Table 3 the folded-in gripper and force read a mean probability of 0.996 and 0.997 for an accuracy of
     # 0.970 and 0.976. So their probabilities are the softmax of the scores over this temperature — fitted by
-    # the log loss of those answers (training seed 0; grid 3–7 by 0.05), 4.8; checked on training seed 1 and the
-    # §4.3 suite (README, "How sure it is"). The ranking, and so every accuracy, is unchanged.
-    VOTE_TEMPERATURE = 4.8
+    # the log loss of those answers (training seed 0; grid 3–7 by 0.05): 4.8 in session 10, refitted to 4.2 when
+    # the vote came to spread each sibling's odds by what its answer implies (session 12; log loss 0.084 against
+    # 0.086 at 4.8); checked on training seed 1, the §4.3 suite and the dev set (README, "How sure it is"). The
+    # ranking, and so every accuracy, is unchanged.
+    VOTE_TEMPERATURE = 4.2
 
     @torch.inference_mode()
     def rank(self, head: int, queries: list[Query], entity: Tensor, names: list[str],
