@@ -51,6 +51,8 @@ class SiblingOdds:
         task_type = graph.schema.relations[CLASS_OF].range
         parameters = [r.name for r in graph.schema.parameter_relations]
         parameter_ids = [graph.relation_id[name] for name in parameters]
+        # what the vote is for (`implied`): the parameters whose candidates do not depend on the task
+        voted = [(i, graph.relation_id[r.name]) for i, r in enumerate(graph.schema.parameter_relations) if not r.candidates_via]
 
         def labels(task: int) -> tuple | None:  # its parameters' tails; None without any
             found = tuple(tuple(out.get((task, p), ())) for p in parameter_ids)
@@ -79,9 +81,9 @@ class SiblingOdds:
                     pooled = self.pooled[(r, is_head, ca)]
                     pooled[0] += la == lb
                     pooled[1] += 1
-                    for p, tails_a, tails_b in zip(parameter_ids, la, lb):
-                        for tb in tails_b:
-                            for ta in tails_a:
+                    for i, p in voted:
+                        for tb in lb[i]:
+                            for ta in la[i]:
                                 self.implies[(r, is_head, ca, cb, p, tb)][ta] += 1
                                 self.implies_pooled[(r, is_head, ca, p, tb)][ta] += 1
 
