@@ -72,10 +72,18 @@ def table3(
     peers: Annotated[bool, typer.Option(help="Also PyKEEN's TransE, RotatE, DistMult, ComplEx (bench extra).")] = True,
     only: Annotated[int | None, typer.Option(help="Run only the first ONLY folds (of --folds).")] = None,
     sihake: Annotated[bool, typer.Option(help="Include SI-HAKE and the paper's baselines.")] = True,
+    holdout: Annotated[str, typer.Option(help="What a fold holds out: 'tasks' (the paper's: a tenth of the task "
+                                              "instances' parameters) or 'objects' (a tenth of the object instances, "
+                                              "whole: tasks on objects the graph has never seen).")] = "tasks",
 ) -> None:
     """Table 3: k-fold cross-validation of SI-HAKE and every baseline on the seed graph."""
-    from app.bench.table3 import PAPER, ROWS, baseline_methods, peer_methods, run_table3, sihake_method
+    from app.bench.table3 import HOLDOUTS, PAPER, ROWS, baseline_methods, peer_methods, run_table3, sihake_method
 
+    if holdout not in HOLDOUTS:
+        raise typer.BadParameter(f"must be one of {', '.join(HOLDOUTS)}", param_hint="--holdout")
+    if holdout == "objects" and peers:
+        err.print("the PyKEEN peers cannot answer for entities they were not trained on: left out with --holdout objects")
+        peers = False
     schema, triples, _ = _data()
     with _bar() as bar:
         task = bar.add_task("SI-HAKE training", total=steps, loss="—", visible=sihake)
@@ -92,19 +100,22 @@ def table3(
         hake, training = HakeConfig(dim=dim), TrainConfig(steps=steps, lr=lr, seed=seed)
         methods = [*([sihake_method(schema, hake, training, on_step),
                       *baseline_methods()] if sihake else []), *(peer_methods(schema, seed) if peers else [])]
-        result = run_table3(triples, methods, k=folds, seed=seed, on_fold=on_fold,
+        result = run_table3(triples, methods, k=folds, seed=seed, holdout=holdout, on_fold=on_fold,
                             only_folds=range(only) if only else None)
     if sihake:
         result["sihake_config"] = {"hake": hake.to_dict(), "train": training.to_dict()}
     title = f"Table 3: prediction success, {folds}-fold cross-validation"
+    if holdout == "objects":
+        title += " over objects held out whole (tasks on objects the graph has never seen)"
     if only:
         title += f" (first {only} folds)"
-    table = Table(title=title + " — mean ± std over folds; the paper's figure in brackets")
+    paper_figures = PAPER if holdout == "tasks" else {}  # the paper's are for held-out tasks on known objects
+    table = Table(title=title + " — mean ± std over folds" + ("; the paper's figure in brackets" if paper_figures else ""))
     table.add_column("method")
     for row in ROWS:
         table.add_column(row, justify="right")
     for name, res in result["methods"].items():
-        paper = PAPER.get(name, {})
+        paper = paper_figures.get(name, {})
         cells = [f"{res[r]:.3f} ± {res['std'][r]:.3f}" + (f" [{paper[r]:.3f}]" if r in paper else "") for r in ROWS]
         table.add_row(name, *cells)
     out.print(table)

@@ -1,6 +1,11 @@
 """Table 3 (paper §4.1): k-fold cross-validation over task instances. A fold holds out the three
 parameter triples of a k-th of the task instances; every method is trained on the rest and answers the
-held-out ones (the component among the task's object's components)."""
+held-out ones (the component among the task's object's components).
+
+The same cross-validation over objects (`holdout="objects"`) answers the product's own question — a task on an
+object nobody has shown the robot: a fold holds out a k-th of the object instances with everything about them
+(their tasks, the object, the component classes and task classes nothing else uses), and each of their tasks is
+described as a client would send it (`app.kg.describe.task_triples`) and folded in."""
 
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from app.baselines.rule import rule_parameters
 from app.baselines.statistical import DistributionRandom, NaiveBayes, RandomPrediction, TrainingSetMemory
 from app.bench.calibration import Calibration
 from app.kg import views
+from app.kg.describe import task_triples
 from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
 from app.kge.graph import Triple
@@ -33,6 +39,7 @@ PAPER = {
 }
 ROWS = ("gripper", "force", "component", "all")
 PARAMETERS = views.PARAMETER_RELATIONS
+HOLDOUTS = ("tasks", "objects")
 
 
 def folds(tasks: Sequence[str], k: int, seed: int) -> list[set[str]]:
@@ -80,9 +87,14 @@ def sihake_method(schema: GraphSchema, hake: HakeConfig, training: TrainConfig,
         state = train_initial(schema, train_triples, hake, training, progress=progress)
         seconds.append(time.perf_counter() - t0)
         predictor = Predictor(state.graph, state.model, train_triples)
+        known = state.graph.entity_id
         out = {}
         for t in sorted(test):
-            answer = predictor.predict(t, PARAMETERS)
+            if t in known:
+                answer = predictor.predict(t, PARAMETERS)
+            else:  # on an object held out whole: described from its spec, as the service describes one
+                name, _, new = task_triples(specs[t], is_known=known.__contains__, component_class_for=lambda *_: None)
+                answer = predictor.fold_in(new).predict(name, PARAMETERS)
             out[t] = Parameters(*(answer[r].names[0] if answer[r].names else "" for r in PARAMETERS))
             for r, row in zip(PARAMETERS, ROWS):  # the "all" row has no probability
                 calibration.add(row, answer[r].names, answer[r].probabilities, getattr(labels[t], row))
@@ -110,23 +122,47 @@ def baseline_methods() -> list[Method]:
     ]
 
 
+def without_objects(triples: list[Triple], objects: set[str]) -> tuple[list[Triple], set[str]]:
+    """The graph with `objects` and everything only they bring (their task instances, component classes no other
+    object has, task classes with no other instance) taken out, and the task instances taken out."""
+    on = {h: t for h, r, t in triples if r == "Include"}
+    tasks = {t for t, o in on.items() if o in objects}
+    users: dict[str, set[str]] = {}  # a component class's objects, a task class's instances
+    for h, r, t in triples:
+        if r in ("Is_Component_Of", "Instantiate_Task"):
+            users.setdefault(h, set()).add(t)
+    gone = objects | tasks | {c for c, used in users.items() if used <= objects or used <= tasks}
+    return [x for x in triples if x[0] not in gone and x[2] not in gone], tasks
+
+
 def run_table3(
     triples: list[Triple],
     methods: Sequence[Method],
     *,
     k: int = 10,
     seed: int = 0,
+    holdout: str = "tasks",
     only_folds: Sequence[int] | None = None,
     on_fold: Callable[[str, int, dict[str, float]], None] | None = None,
 ) -> dict:
+    """k-fold cross-validation of `methods`; a fold holds out a k-th of the task instances' parameters
+    (`holdout="tasks"`, the paper's) or a k-th of the object instances whole (`"objects"`, `without_objects`)."""
+    if holdout not in HOLDOUTS:
+        raise ValueError(f"holdout must be one of {HOLDOUTS}, not {holdout!r}")
     specs = views.task_specs(triples)
     labels = views.parameters(triples)
-    split = folds(list(labels), k, seed)
+    if holdout == "tasks":
+        split = folds(list(labels), k, seed)
+    else:
+        split = folds(sorted({specs[t].object.name for t in labels}), k, seed)
     per_method: dict[str, list[dict[str, float]]] = {m.name: [] for m in methods}
-    for i, test in enumerate(split):
+    for i, held in enumerate(split):
         if only_folds is not None and i not in only_folds:
             continue
-        train_triples = [x for x in triples if not (x[0] in test and x[1] in PARAMETERS)]
+        if holdout == "tasks":
+            test, train_triples = held, [x for x in triples if not (x[0] in held and x[1] in PARAMETERS)]
+        else:
+            train_triples, test = without_objects(triples, held)
         truth = {t: labels[t] for t in test}
         for m in methods:
             result = score(m.run(train_triples, specs, labels, test), truth)
@@ -143,4 +179,5 @@ def run_table3(
             summary[m.name]["calibration"] = m.calibration.summary()
         if m.train_seconds:
             summary[m.name]["train_seconds_mean"] = statistics.fmean(m.train_seconds)
-    return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "methods": summary, "paper": PAPER}
+    return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "holdout": holdout,
+            "methods": summary, "paper": PAPER}

@@ -34,6 +34,22 @@ def test_table3_reports_every_method_in_the_design_form(tmp_path):
     assert result["sihake_config"]["hake"]["dim"] == 8 and result["sihake_config"]["train"]["steps"] == 30
 
 
+def test_table3_over_objects_held_out_whole_reports_every_method_without_the_papers_figures(tmp_path):
+    result, table = bench(tmp_path, "table3", "--holdout", "objects", "--folds", "10", "--only", "1", "--dim", "8",
+                          "--steps", "30")
+    assert result["holdout"] == "objects" and result["folds_run"] == 1
+    assert {"SI-HAKE", "MLN", "RULE"} <= set(result["methods"])  # the PyKEEN peers cannot fold in: left out
+    n = result["methods"]["SI-HAKE"]["calibration"]["gripper"]["n"]
+    assert 20 <= n <= 150  # the tasks of a tenth of the 172 objects
+    assert "never seen" in table and "0.957" not in table  # the paper's figures are for held-out tasks
+
+
+def test_table3_refuses_an_unknown_holdout(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "bench", "table3", "--holdout", "planets"],
+                          env={**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "--holdout" in proc.stderr and "tasks, objects" in proc.stderr
+
+
 def test_continual_reports_the_six_metrics_for_both_methods(tmp_path):
     result, _ = bench(tmp_path, "continual", "--dim", "8", "--steps", "30")
     for method in ("SI-HAKE", "HAKE"):
