@@ -49,6 +49,7 @@ $(VENV)/.installed-bench: pyproject.toml $(VENV)/.installed
 
 bench: $(VENV)/.installed-bench
 	$(BIN)/irmkg bench table3 --json bench/table3.json
+	$(BIN)/irmkg bench table3 --holdout objects --json bench/table3_objects.json
 	$(BIN)/irmkg bench continual --json bench/continual.json
 	$(BIN)/irmkg bench foldin --json bench/foldin.json
 	$(BIN)/irmkg bench speed --json bench/speed.json
