@@ -95,6 +95,18 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
                     "evidence": {"lift_height_m": 0.12 if success else 0.01, "tilt_deg": 1.5,
                                  "peak_contact_force_N": {"Saw_Handle": 24.8, XSS: 0.0}}})
                 assert r.status_code == 201, r.text
+            # a worker's evidence as the simulator writes it for a Rotate, with long component names in it
+            r = http.post("/v1/jobs", json={"task_instance": "Rotate_Flathead_Screwdriver", "method": "rule"}, headers=client)
+            assert r.status_code == 201, r.text
+            got = http.post("/v1/jobs/claim", json={"worker": "browser-test"}, headers=worker).json()
+            r = http.post(f"/v1/jobs/{got['job']['id']}/outcome", headers=worker, json={
+                "lease_token": got["lease_token"], "success": True, "failure_reason": None, "message": "rotated 45°",
+                "evidence": {"finger_force_N": 25.0, "component": "Screwdriver_Handle_Wood", "turn_deg": 45.1,
+                             "displacement_m": 0.0006, "peak_contact_force_N": {"Screwdriver_Handle_Wood": 26.33,
+                                                                                "Screwdriver_Head": 0.0},
+                             "sim_time_s": 5.005, "steps": 5005, "wall_time_s": 0.227, "real_time_factor": 22.1,
+                             "setpoint": {"value": 25.0, "unit": "N"}}})
+            assert r.status_code == 201, r.text
             simulated = [{"task_instance": "Lift_Plier_1", "method": "irmkg"}, {"task_instance": "Lift_Plier_1", "method": "rule"},
                          {**MOTOR, "method": "irmkg"}, {**MOTOR, "method": "rule"},
                          *({**MOTOR, "method": "explicit", "parameters": {

@@ -30,6 +30,9 @@ def test_every_page_loads_clean_and_fits_the_screen(browser, dashboard, viewport
             assert page.locator(".js-plotly-plot").count() >= 1, name
             overflow = page.evaluate("() => document.documentElement.scrollWidth - window.innerWidth")
             assert overflow <= 1, f"{name} is {overflow}px wider than the {viewport} screen"
+            spilled = page.evaluate("""() => [...document.querySelectorAll('dl.evidence dd')]
+                .filter(dd => dd.scrollWidth > dd.clientWidth + 1).map(dd => dd.textContent.trim())""")
+            assert spilled == [], f"{name}: evidence runs into the next column on the {viewport} screen: {spilled}"
             screenshot(page, f"{name}-{viewport}")
         assert watch.problems == []
     finally:
