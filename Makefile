@@ -10,6 +10,11 @@ TORCH  := torch==2.13.0
 # The browser tests (tests/browser) drive Debian's Chromium through Playwright; Playwright's own browser
 # download cannot work here.
 CHROMIUM := /usr/bin/chromium
+# The suites run on two pytest-xdist workers (the machine's two cores), each test process and the services
+# they start on one torch thread: with two threads each, the workers' idle OpenMP threads spin on the other's
+# core (the suite took 9.5 min serially, 9.0 min on two workers at two threads, 5.1 min at one).
+PARALLEL := -n 2 --dist worksteal
+TESTENV  := OMP_NUM_THREADS=1
 
 .PHONY: run test bench install install-test chromium clean
 
@@ -17,8 +22,8 @@ run: $(VENV)/.installed
 	$(BIN)/irmkg serve
 
 test: $(VENV)/.installed-test chromium
-	$(BIN)/python -m pytest
-	tests/postgres.sh $(BIN)/python
+	$(TESTENV) $(BIN)/python -m pytest $(PARALLEL)
+	$(TESTENV) tests/postgres.sh $(BIN)/python $(PARALLEL)
 
 chromium:
 	@if [ -x $(CHROMIUM) ]; then :; \

@@ -19,11 +19,11 @@ from app.db.engine import Database
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
+from app.kge.hyper import HakeConfig, TrainConfig
 from app.kge.predict import Predictor
 from app.kg import repository as repo
-from app.kge.model import HakeConfig
 from app.kge.state import ModelState, continue_session, train_initial
-from app.kge.train import Progress, TrainConfig
+from app.kge.train import Progress
 from app.models import registry
 from app.sessions import service as sessions
 

@@ -5,6 +5,7 @@
 # Elsewhere it says so and skips; under CI=true a missing server fails.
 set -euo pipefail
 PY=${1:-.venv/bin/python}
+shift || true  # the rest: pytest options (make test passes its -n 2)
 SUITES="tests/app/db tests/app/jobs tests/app/kg tests/app/idempotency tests/app/webhooks tests/app/api tests/app/bench/test_load_bench.py tests/e2e"
 if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
   if ! command -v pg_ctlcluster >/dev/null; then
@@ -30,4 +31,4 @@ if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
 fi
 echo "the database-facing and end-to-end suites on PostgreSQL ($IRMKG_TEST_POSTGRES)"
 # shellcheck disable=SC2086
-"$PY" -m pytest -q $SUITES
+"$PY" -m pytest -q "$@" $SUITES

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 from typing import Annotated
 
-import torch
 import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -16,8 +15,7 @@ from rich.table import Table
 from app.config import get_settings
 from app.kg.schema import load_schema
 from app.kg.triples_io import read_triples_file
-from app.kge.model import HakeConfig
-from app.kge.train import TrainConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 
 bench_cli = typer.Typer(help="Benchmarks: the paper's Table 3 and §4.2, speed.", no_args_is_help=True)
 out = Console()
@@ -38,6 +36,8 @@ def _data():
 
 
 def _write(data: dict, path: Path | None) -> None:
+    import torch  # here, not at the top: every `irmkg` command loads this module, and most never need torch
+
     data = {**data, "machine": {"torch_threads": torch.get_num_threads(), "when": time.strftime("%Y-%m-%dT%H:%M:%S")}}
     if path:
         path.parent.mkdir(parents=True, exist_ok=True)

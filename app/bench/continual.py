@@ -14,10 +14,10 @@ from dataclasses import replace
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
-from app.kge.model import HakeConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 from app.kge.predict import Predictor
 from app.kge.state import ModelState, continue_session, train_initial
-from app.kge.train import Progress, TrainConfig
+from app.kge.train import Progress
 
 PAPER = {
     "SI-HAKE": {"ACC_S2_D2": 0.701, "ACC_S3_D3": 0.941, "ACC_S3_D2": 0.963, "FWT_S3": 0.684, "BWT_S3": 0.262, "REM_S3": 1.0},

@@ -12,10 +12,10 @@ from collections.abc import Callable
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
-from app.kge.model import HakeConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 from app.kge.predict import Predictor
 from app.kge.state import continue_session, train_initial
-from app.kge.train import Progress, TrainConfig
+from app.kge.train import Progress
 
 PARAMETERS = views.PARAMETER_RELATIONS
 

@@ -24,10 +24,10 @@ from app.kg.describe import task_triples
 from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
 from app.kge.graph import Triple
-from app.kge.model import HakeConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 from app.kge.predict import Predictor
 from app.kge.state import train_initial
-from app.kge.train import Progress, TrainConfig
+from app.kge.train import Progress
 
 PAPER = {
     "SI-HAKE": {"gripper": 0.957, "force": 0.981, "component": 0.949, "all": 0.891},

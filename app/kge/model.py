@@ -6,30 +6,12 @@ learning session brings new entities or relations.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from app.kge.functional import hake_score
-
-
-@dataclass(frozen=True)
-class HakeConfig:
-    dim: int = 100  # d per part: entity rows are 2d, relation rows 3d
-    gamma: float = 8.0  # the margin (α in the paper's Eq. 7; γ in official HAKE)
-    epsilon: float = 2.0  # official HAKE: embedding range = (γ + ε) / d
-    use_bias: bool = True  # official mixture-bias modulus; False = the paper's Eq. 2
-    phase_weight: float = 0.5  # initial, × embedding range (official)
-    modulus_weight: float = 1.0  # initial
-
-    @property
-    def embedding_range(self) -> float:
-        return (self.gamma + self.epsilon) / self.dim
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+from app.kge.hyper import HakeConfig
 
 
 class HakeModel(nn.Module):

@@ -17,9 +17,10 @@ import torch
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kge.graph import IndexedGraph, Triple
-from app.kge.model import HakeConfig, HakeModel
+from app.kge.hyper import HakeConfig, TrainConfig
+from app.kge.model import HakeModel
 from app.kge.si import SIState
-from app.kge.train import Progress, TrainConfig, train
+from app.kge.train import Progress, train
 
 FORMAT = "irmkg-sihake/1"
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
@@ -15,6 +15,7 @@ from torch import Tensor
 
 from app.errors import IrmkgError
 from app.kge.graph import IndexedGraph
+from app.kge.hyper import TrainConfig
 from app.kge.model import HakeModel
 from app.kge.predict import CandidateIndex
 from app.kge.si import SIState, SynapticIntelligence
@@ -22,24 +23,6 @@ from app.kge.si import SIState, SynapticIntelligence
 
 class DivergedError(IrmkgError):
     code = "training_diverged"
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    steps: int = 3000
-    batch_size: int = 128
-    negatives: int = 16
-    lr: float = 2e-3
-    # α in the self-adversarial softmax: 2 beat 1 and 3 on 10-fold Table 3, all three +0.014 and +0.021 for
-    # two training seeds (bench/sweep_table3.jsonl)
-    adversarial_temperature: float = 2.0
-    seed: int = 0
-    si_strength: float = 0.9  # λ in Eq. 8 (0: plain HAKE)
-    si_xi: float = 1e-3  # ξ damping of the importance
-    subsampling_start: int = 3  # frequency counts start here (official HAKE)
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 @dataclass

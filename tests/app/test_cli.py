@@ -66,3 +66,10 @@ def test_the_committed_seed_and_suite_are_what_build_seed_makes(run):
     proc = run("kg", "build-seed", "--check")
     assert "seed and suite are current" in proc.stdout
     assert "RULE vs expert" in proc.stdout
+
+
+def test_commands_that_need_no_model_start_without_loading_torch():
+    # `irmkg keys create`, `kg stats`, `db upgrade`…: loading torch took 2.5 of their 3.5 s
+    probe = "import sys, app.cli; print(sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'mujoco')))"
+    proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    assert proc.stdout.strip() == "[]"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import random
 import signal
+import socket
 import time
 
 import httpx
@@ -25,16 +26,22 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         ids = {i["job"]["id"] for i in batch["items"]}
         workers = [start_worker(service, worker_key, "--lease", "5") for _ in range(3)]
         rng = random.Random(7)
-        kills, deadline = 0, time.monotonic() + 240
+        kills, interrupted, deadline = 0, set(), time.monotonic() + 240
         while time.monotonic() < deadline:
             done = http.get("/v1/jobs", params={"tag": "faults", "state": "completed", "limit": 1}, headers=client).json()
             if done["total"] == 100:
                 break
             time.sleep(rng.uniform(0.5, 2.0))
-            if kills < 8:  # bounded: eight kills at random moments, each replaced by a fresh worker
-                victim = rng.randrange(len(workers))
+            if kills < 8:  # bounded: eight kills at random moments, each of a worker mid-job, each replaced
+                leased = http.get("/v1/jobs", params={"tag": "faults", "state": "leased", "limit": 50}, headers=client).json()
+                holding = {j["worker"]: j["id"] for j in leased["items"]}
+                busy = [i for i, w in enumerate(workers) if f"{socket.gethostname()}-{w.pid}" in holding]
+                if not busy:  # the workers are still starting (a loaded machine): try again at the next moment
+                    continue
+                victim = rng.choice(busy)
                 workers[victim].send_signal(signal.SIGKILL)
                 workers[victim].wait()
+                interrupted.add(holding[f"{socket.gethostname()}-{workers[victim].pid}"])
                 workers[victim] = start_worker(service, worker_key, "--lease", "5")
                 kills += 1
         assert kills == 8
@@ -49,4 +56,6 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         for j in jobs:
             by_force.setdefault(j["parameters"]["force"], set()).add(j["outcome"]["success"])
         assert by_force == {"Weak": {False}, "Medium": {True}, "Strong": {True}}
-        assert any(j["attempts"] > 1 for j in jobs)
+        # A job whose worker died under it ran again (unless the kill came as its outcome was being posted).
+        again = {j["id"] for j in jobs if j["attempts"] > 1}
+        assert len(again & interrupted) >= len(interrupted) - 1, (sorted(interrupted), sorted(again))

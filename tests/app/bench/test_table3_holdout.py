@@ -7,8 +7,7 @@ import pytest
 
 from app.bench.table3 import Method, _rule, run_table3, sihake_method, without_objects
 from app.kg import views
-from app.kge.model import HakeConfig
-from app.kge.train import TrainConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 from tests.app.kge.conftest import toy_triples
 
 

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.kge.model import HakeConfig
-from app.kge.train import TrainConfig
+from app.kge.hyper import HakeConfig, TrainConfig
 
 
 def toy_triples() -> list[tuple[str, str, str]]:

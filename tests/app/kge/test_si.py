@@ -6,7 +6,8 @@ import pytest
 import torch
 from torch import nn
 
-from app.kge.model import HakeConfig, HakeModel
+from app.kge.hyper import HakeConfig
+from app.kge.model import HakeModel
 from app.kge.si import SIState, SynapticIntelligence
 
 

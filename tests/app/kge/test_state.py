@@ -7,9 +7,10 @@ import torch
 
 from app.errors import IrmkgError
 from app.kge.functional import hake_distance_parts
+from app.kge.hyper import TrainConfig
 from app.kge.predict import Predictor, Query
 from app.kge.state import ModelState, continue_session, train_initial
-from app.kge.train import DivergedError, TrainConfig
+from app.kge.train import DivergedError
 
 PARAMS = ("Which_Gripper", "Which_Force", "Which_Component")
 
