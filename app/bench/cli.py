@@ -119,10 +119,23 @@ def table3(
         cells = [f"{res[r]:.3f} ± {res['std'][r]:.3f}" + (f" [{paper[r]:.3f}]" if r in paper else "") for r in ROWS]
         table.add_row(name, *cells)
     out.print(table)
+    if result["headroom"]:
+        _print_headroom(result["headroom"], ROWS)
     for name, res in result["methods"].items():
         if "calibration" in res:
             _print_calibration(res["calibration"], f"{name}'s probabilities on the held-out tasks")
     _write(result, json_path)
+
+
+def _print_headroom(headroom: dict, rows) -> None:
+    together = " · ".join(f"{row} {headroom['any_right'][row]:.3f}" for row in rows)
+    out.print(f"[bold]Right by at least one of {', '.join(headroom['methods'])}[/bold] (RD and DRD guess: left out): "
+              f"{together}")
+    for row in rows[:3]:
+        missed = headroom["none_right"][row]
+        if missed:
+            more = f" and {len(missed) - 12} more (all in the JSON)" if len(missed) > 12 else ""
+            out.print(f"  {row}: no method right on {len(missed)} tasks: {', '.join(missed[:12])}{more}")
 
 
 def _print_calibration(summary: dict, title: str) -> None:

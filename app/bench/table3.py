@@ -48,14 +48,33 @@ def folds(tasks: Sequence[str], k: int, seed: int) -> list[set[str]]:
     return [set(order[i::k]) for i in range(k)]
 
 
+def right(got: Parameters, want: Parameters) -> dict[str, bool]:
+    """Per row of Table 3, whether the answer is the expert's."""
+    ok = (got.gripper == want.gripper, got.force == want.force, got.component == want.component)
+    return dict(zip(ROWS, (*ok, all(ok))))
+
+
 def score(predicted: dict[str, Parameters], truth: dict[str, Parameters]) -> dict[str, float]:
     hits = {row: 0 for row in ROWS}
     for task, want in truth.items():
-        got = predicted[task]
-        ok = (got.gripper == want.gripper, got.force == want.force, got.component == want.component)
-        for row, v in zip(ROWS, (*ok, all(ok))):
+        for row, v in right(predicted[task], want).items():
             hits[row] += v
     return {row: hits[row] / len(truth) for row in ROWS}
+
+
+def headroom(answers: dict[str, dict[str, Parameters]], truth: dict[str, Parameters]) -> dict:
+    """What the methods reach together: per row, the share of tasks at least one of them answers right, and the
+    tasks none of them does. Where none does, the graph most likely lacks what decides the answer."""
+    any_right = {row: 0 for row in ROWS}
+    none_right: dict[str, list[str]] = {row: [] for row in ROWS}
+    for task, want in sorted(truth.items()):
+        for row in ROWS:
+            if any(right(got[task], want)[row] for got in answers.values()):
+                any_right[row] += 1
+            else:
+                none_right[row].append(task)
+    return {"methods": sorted(answers), "any_right": {row: any_right[row] / len(truth) for row in ROWS},
+            "none_right": none_right}
 
 
 @dataclass
@@ -64,6 +83,7 @@ class Method:
     run: Callable[[list[Triple], dict[str, TaskSpec], dict[str, Parameters], set[str]], dict[str, Parameters]]
     calibration: Calibration | None = None  # a method with probabilities collects its held-out answers here
     train_seconds: list[float] = field(default_factory=list)  # a trained model's wall time per fold
+    guesses: bool = False  # draws its answers at random (RD, DRD): left out of the headroom
 
 
 def _baseline(factory) -> Callable:
@@ -113,8 +133,8 @@ def peer_methods(schema: GraphSchema, seed: int = 0) -> list[Method]:
 
 def baseline_methods() -> list[Method]:
     return [
-        Method("RD", _baseline(RandomPrediction)),
-        Method("DRD", _baseline(DistributionRandom)),
+        Method("RD", _baseline(RandomPrediction), guesses=True),
+        Method("DRD", _baseline(DistributionRandom), guesses=True),
         Method("TM", _baseline(TrainingSetMemory)),
         Method("NBC", _baseline(NaiveBayes)),
         Method("MLN", _baseline(MarkovLogicNetwork)),
@@ -156,6 +176,8 @@ def run_table3(
     else:
         split = folds(sorted({specs[t].object.name for t in labels}), k, seed)
     per_method: dict[str, list[dict[str, float]]] = {m.name: [] for m in methods}
+    answers: dict[str, dict[str, Parameters]] = {m.name: {} for m in methods if not m.guesses}
+    truth: dict[str, Parameters] = {}
     for i, held in enumerate(split):
         if only_folds is not None and i not in only_folds:
             continue
@@ -163,10 +185,14 @@ def run_table3(
             test, train_triples = held, [x for x in triples if not (x[0] in held and x[1] in PARAMETERS)]
         else:
             train_triples, test = without_objects(triples, held)
-        truth = {t: labels[t] for t in test}
+        fold_truth = {t: labels[t] for t in test}
+        truth.update(fold_truth)
         for m in methods:
-            result = score(m.run(train_triples, specs, labels, test), truth)
+            predicted = m.run(train_triples, specs, labels, test)
+            result = score(predicted, fold_truth)
             per_method[m.name].append(result)
+            if m.name in answers:
+                answers[m.name].update(predicted)
             if on_fold:
                 on_fold(m.name, i, result)
     summary = {}
@@ -180,4 +206,4 @@ def run_table3(
         if m.train_seconds:
             summary[m.name]["train_seconds_mean"] = statistics.fmean(m.train_seconds)
     return {"folds": k, "folds_run": len(next(iter(per_method.values()))), "seed": seed, "holdout": holdout,
-            "methods": summary, "paper": PAPER}
+            "methods": summary, "headroom": headroom(answers, truth) if answers else None, "paper": PAPER}

@@ -32,6 +32,13 @@ def test_table3_reports_every_method_in_the_design_form(tmp_path):
     assert "log loss" in table
     assert result["methods"]["SI-HAKE"]["train_seconds_mean"] > 0
     assert result["sihake_config"]["hake"]["dim"] == 8 and result["sihake_config"]["train"]["steps"] == 30
+    headroom = result["headroom"]  # what the methods reach together, the guessing RD and DRD left out
+    assert "RD" not in headroom["methods"] and {"SI-HAKE", "MLN", "RULE"} <= set(headroom["methods"])
+    for row in ("gripper", "force", "component", "all"):
+        best = max(result["methods"][m][row] for m in headroom["methods"])
+        assert best - 0.005 <= headroom["any_right"][row] <= 1.0  # the best fold mean ≈ its pooled share
+        assert len(headroom["none_right"][row]) == round(625 * (1 - headroom["any_right"][row]))
+    assert "Right by at least one of" in table
 
 
 def test_table3_over_objects_held_out_whole_reports_every_method_without_the_papers_figures(tmp_path):
