@@ -100,6 +100,10 @@ def table3(
         hake, training = HakeConfig(dim=dim), TrainConfig(steps=steps, lr=lr, seed=seed)
         methods = [*([sihake_method(schema, hake, training, on_step),
                       *baseline_methods()] if sihake else []), *(peer_methods(schema, seed) if peers else [])]
+        if not methods:
+            err.print("nothing to run: --no-sihake leaves only the PyKEEN peers, and "
+                      + ("--no-peers leaves those out too" if not peers else "the bench extra that brings them is not installed"))
+            raise typer.Exit(2)
         result = run_table3(triples, methods, k=folds, seed=seed, holdout=holdout, on_fold=on_fold,
                             only_folds=range(only) if only else None)
     if sihake:

@@ -86,3 +86,9 @@ def test_foldin_scores_the_suite_split_by_known_and_unknown_objects(tmp_path):
 def test_foldin_dev_set_leaves_out_the_suite(tmp_path):
     result, _ = bench(tmp_path, "foldin", "--dim", "8", "--steps", "30", "--set", "dev")
     assert result["set"] == "dev" and result["total"]["n"] == result["known_object"]["n"] > 100
+
+
+def test_table3_with_no_method_left_says_so(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "bench", "table3", "--no-sihake", "--no-peers"],
+                          env={**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "nothing to run" in proc.stderr and "Traceback" not in proc.stderr
