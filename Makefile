@@ -12,7 +12,7 @@ TORCH  := torch==2.13.0
 CHROMIUM := /usr/bin/chromium
 # The suites run on two pytest-xdist workers (the machine's two cores), each test process and the services
 # they start on one torch thread: with two threads each, the workers' idle OpenMP threads spin on the other's
-# core (the suite took 9.5 min serially, 9.0 min on two workers at two threads, 5.1 min at one).
+# core (the SQLite suite took 9.5 min serially, 9.0 min on two workers at two threads, 5–7 min at one).
 PARALLEL := -n 2 --dist worksteal
 TESTENV  := OMP_NUM_THREADS=1
 
