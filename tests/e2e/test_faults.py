@@ -39,9 +39,11 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
                 if not busy:  # the workers are still starting (a loaded machine): try again at the next moment
                     continue
                 victim = rng.choice(busy)
+                job_id = holding[f"{socket.gethostname()}-{workers[victim].pid}"]
                 workers[victim].send_signal(signal.SIGKILL)
                 workers[victim].wait()
-                interrupted.add(holding[f"{socket.gethostname()}-{workers[victim].pid}"])
+                if http.get(f"/v1/jobs/{job_id}", headers=client).json()["state"] == "leased":
+                    interrupted.add(job_id)  # still its dead worker's: not finished just before the kill
                 workers[victim] = start_worker(service, worker_key, "--lease", "5")
                 kills += 1
         assert kills == 8
@@ -56,6 +58,6 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         for j in jobs:
             by_force.setdefault(j["parameters"]["force"], set()).add(j["outcome"]["success"])
         assert by_force == {"Weak": {False}, "Medium": {True}, "Strong": {True}}
-        # A job whose worker died under it ran again (unless the kill came as its outcome was being posted).
+        # Every job whose worker died under it ran again.
         again = {j["id"] for j in jobs if j["attempts"] > 1}
-        assert len(again & interrupted) >= len(interrupted) - 1, (sorted(interrupted), sorted(again))
+        assert interrupted and interrupted <= again, (sorted(interrupted), sorted(again))
