@@ -68,8 +68,9 @@ def headroom(answers: dict[str, dict[str, Parameters]], truth: dict[str, Paramet
     any_right = {row: 0 for row in ROWS}
     none_right: dict[str, list[str]] = {row: [] for row in ROWS}
     for task, want in sorted(truth.items()):
+        judged = [right(got[task], want) for got in answers.values()]
         for row in ROWS:
-            if any(right(got[task], want)[row] for got in answers.values()):
+            if any(j[row] for j in judged):
                 any_right[row] += 1
             else:
                 none_right[row].append(task)

@@ -85,28 +85,25 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
         keys = {role: service.cli("keys", "create", "--role", role).stdout.strip() for role in ("client", "admin", "worker")}
         client, worker = ({"Authorization": f"Bearer {keys[r]}"} for r in ("client", "worker"))
         with httpx.Client(base_url=service.url, timeout=60) as http:
-            written = [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, XSS, XSS)]
-            for success, reason, message in written:
-                r = http.post("/v1/jobs", json={"task_instance": "Grasp_Cross_Saw", "method": "rule"}, headers=client)
+            def write(task_instance: str, success: bool, reason, message: str, evidence: dict) -> None:
+                r = http.post("/v1/jobs", json={"task_instance": task_instance, "method": "rule"}, headers=client)
                 assert r.status_code == 201, r.text
                 got = http.post("/v1/jobs/claim", json={"worker": "browser-test"}, headers=worker).json()
                 r = http.post(f"/v1/jobs/{got['job']['id']}/outcome", headers=worker, json={
                     "lease_token": got["lease_token"], "success": success, "failure_reason": reason, "message": message,
-                    "evidence": {"lift_height_m": 0.12 if success else 0.01, "tilt_deg": 1.5,
-                                 "peak_contact_force_N": {"Saw_Handle": 24.8, XSS: 0.0}}})
+                    "evidence": evidence})
                 assert r.status_code == 201, r.text
+
+            for success, reason, message in [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, XSS, XSS)]:
+                write("Grasp_Cross_Saw", success, reason, message, {
+                    "lift_height_m": 0.12 if success else 0.01, "tilt_deg": 1.5,
+                    "peak_contact_force_N": {"Saw_Handle": 24.8, XSS: 0.0}})
             # a worker's evidence as the simulator writes it for a Rotate, with long component names in it
-            r = http.post("/v1/jobs", json={"task_instance": "Rotate_Flathead_Screwdriver", "method": "rule"}, headers=client)
-            assert r.status_code == 201, r.text
-            got = http.post("/v1/jobs/claim", json={"worker": "browser-test"}, headers=worker).json()
-            r = http.post(f"/v1/jobs/{got['job']['id']}/outcome", headers=worker, json={
-                "lease_token": got["lease_token"], "success": True, "failure_reason": None, "message": "rotated 45°",
-                "evidence": {"finger_force_N": 25.0, "component": "Screwdriver_Handle_Wood", "turn_deg": 45.1,
-                             "displacement_m": 0.0006, "peak_contact_force_N": {"Screwdriver_Handle_Wood": 26.33,
-                                                                                "Screwdriver_Head": 0.0},
-                             "sim_time_s": 5.005, "steps": 5005, "wall_time_s": 0.227, "real_time_factor": 22.1,
-                             "setpoint": {"value": 25.0, "unit": "N"}}})
-            assert r.status_code == 201, r.text
+            write("Rotate_Flathead_Screwdriver", True, None, "rotated 45°", {
+                "finger_force_N": 25.0, "component": "Screwdriver_Handle_Wood", "turn_deg": 45.1,
+                "displacement_m": 0.0006, "peak_contact_force_N": {"Screwdriver_Handle_Wood": 26.33, "Screwdriver_Head": 0.0},
+                "sim_time_s": 5.005, "steps": 5005, "wall_time_s": 0.227, "real_time_factor": 22.1,
+                "setpoint": {"value": 25.0, "unit": "N"}})
             simulated = [{"task_instance": "Lift_Plier_1", "method": "irmkg"}, {"task_instance": "Lift_Plier_1", "method": "rule"},
                          {**MOTOR, "method": "irmkg"}, {**MOTOR, "method": "rule"},
                          *({**MOTOR, "method": "explicit", "parameters": {

@@ -25,6 +25,7 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         assert batch["accepted"] == 100
         ids = {i["job"]["id"] for i in batch["items"]}
         workers = [start_worker(service, worker_key, "--lease", "5") for _ in range(3)]
+        name = lambda proc: f"{socket.gethostname()}-{proc.pid}"  # noqa: E731  the worker's default name
         rng = random.Random(7)
         kills, interrupted, deadline = 0, set(), time.monotonic() + 240
         while time.monotonic() < deadline:
@@ -35,11 +36,11 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
             if kills < 8:  # bounded: eight kills at random moments, each of a worker mid-job, each replaced
                 leased = http.get("/v1/jobs", params={"tag": "faults", "state": "leased", "limit": 50}, headers=client).json()
                 holding = {j["worker"]: j["id"] for j in leased["items"]}
-                busy = [i for i, w in enumerate(workers) if f"{socket.gethostname()}-{w.pid}" in holding]
+                busy = [i for i, w in enumerate(workers) if name(w) in holding]
                 if not busy:  # the workers are still starting (a loaded machine): try again at the next moment
                     continue
                 victim = rng.choice(busy)
-                job_id = holding[f"{socket.gethostname()}-{workers[victim].pid}"]
+                job_id = holding[name(workers[victim])]
                 workers[victim].send_signal(signal.SIGKILL)
                 workers[victim].wait()
                 if http.get(f"/v1/jobs/{job_id}", headers=client).json()["state"] == "leased":
