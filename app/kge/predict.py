@@ -19,6 +19,7 @@ from app.kg.schema import PathStep
 from app.kge.categories import CategoryExceptions, CategoryOdds, CategoryPrior
 from app.kge.graph import IndexedGraph, Triple
 from app.kge.model import HakeModel
+from app.kge.parts import PartPeers
 from app.kge.siblings import SiblingOdds
 
 
@@ -97,8 +98,9 @@ class Evidence(NamedTuple):
 
     rows: dict[int, float]  # each labelled sibling's row → its odds of sharing the task's parameters
     votes: dict[str, dict[int, float]]  # per relation, per candidate: the siblings' odds, each spread over the
-    # candidates by what its answer implies (`SiblingOdds.implied`); for a relation with `candidates_via`, the
-    # summed odds of the exceptional siblings on the task's object that took it (`CategoryExceptions`)
+    # candidates by what its answer implies (`SiblingOdds.implied`), and the odds of the part's peers that took
+    # it (`PartPeers`); for a relation with `candidates_via`, the summed odds of the exceptional siblings on the
+    # task's object that took it (`CategoryExceptions`)
     prior: float  # the category prior's mass beside them: 1, or 0 for a task its object's class-mates speak for
 
 
@@ -143,6 +145,11 @@ class Predictor:
         """Which labelled tasks took a component category their category does not usually take, and what
         that says of their object's other tasks (`app.kge.categories`)."""
         return CategoryExceptions(self.graph, self.index, self.sibling_odds.category, self.category_odds)
+
+    @cached_property
+    def part_peers(self) -> PartPeers:
+        """What the graph's labelled tasks of each category took on each component class (`app.kge.parts`)."""
+        return PartPeers(self.graph, self.index, self.sibling_odds.category)
 
     @cached_property
     def category_prior(self) -> CategoryPrior:
@@ -331,7 +338,8 @@ class Predictor:
         task instance then takes on the residuals of its labelled siblings (the task class's other instances,
         the object's other tasks), weighted by the odds that each shares its parameters (`app.kge.siblings`),
         and its answer their scores and their and its category prior's vote for the gripper and force, and the
-        category odds for the component (`rank`).
+        category odds for the component (`rank`); the labelled tasks of its category on the component class it
+        takes vote for the gripper and force too (`app.kge.parts`).
         No gradient steps: refining by the training loss from there measured worse on the §4.3 suite and on
         the held-out dev set (`irmkg bench foldin`). No existing parameter changes."""
         return FoldedIn.fit(self, triples)
@@ -359,18 +367,57 @@ class FoldedIn:
         return self.name_id[name] if name in self.name_id else self.base.graph.entity_id[name]
 
     def predict(self, task_instance: str, relations: Iterable[str]) -> dict[str, Ranked]:
+        """Like `Predictor.predict`. The component (the relation whose candidates are the task's object's own) is
+        ranked first, also when not asked for: the labelled tasks of the task's category on the component class
+        it takes then vote for the gripper and force beside its siblings (`app.kge.parts`)."""
+        relations = list(relations)
         head = self.entity_id(task_instance)
-        queries = [self.base.query(head, r, extra=self.extra) for r in relations]
+        graph = self.base.graph
+        part = self.base.part_peers.part
+        asked = relations if part is None or graph.relations[part] in relations else [*relations, graph.relations[part]]
+        queries = [self.base.query(head, r, extra=self.extra) for r in asked]
         # Only the rows this answer needs, renumbered: cheaper than a copy of the whole entity table.
         siblings = self.siblings.get(head, {})
         ids = list(dict.fromkeys([head, *(c for q in queries for c in q.candidates), *siblings]))
         local = {g: i for i, g in enumerate(ids)}
         frozen, n = self.base.model.entity.detach(), self.n_known
         table = torch.stack([frozen[g] if g < n else self.rows[g - n] for g in ids])
-        names = [self.base.graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
+        names = [graph.entities[g] if g < n else self.new_names[g - n] for g in ids]
         category = self.base.sibling_odds.category(head, self.triples if head >= n else ())
-        return self.base.rank(0, [q._replace(candidates=[local[c] for c in q.candidates]) for q in queries], table, names,
-                              self.evidence(head, queries, local, category), category)
+        evidence = self.evidence(head, queries, local, category)
+        renumbered = [q._replace(candidates=[local[c] for c in q.candidates]) for q in queries]
+        own = [bool(graph.schema.relations[q.relation].candidates_via) for q in queries]
+        out = self.base.rank(0, [q for q, o in zip(renumbered, own) if o], table, names, evidence, category)
+        if part is not None and (taken := out.get(graph.relations[part])) and taken.names:
+            evidence = self._with_part_peers(evidence, head, self.entity_id(taken.names[0]), queries, local, category)
+        out |= self.base.rank(0, [q for q, o in zip(renumbered, own) if not o], table, names, evidence, category)
+        return {r: out[r] for r in relations}
+
+    def _with_part_peers(self, evidence: Evidence, task: int, part: int, queries: list[Query], local: dict[int, int],
+                         category: int | None) -> Evidence:
+        """`evidence` with the votes of the labelled tasks of `category` that took component class `part`
+        (`PartPeers.peers`; none for a component class the model has never seen) for what they took, in the
+        relations whose candidates do not depend on the task."""
+        if part >= self.n_known:
+            return evidence
+        objects = self.base.index.out.get((task, self.base.part_peers.on_object)) \
+            or self.extra.out.get((task, self.base.part_peers.on_object), [])
+        peers = self.base.part_peers.peers(category, part, objects[0] if objects else None,
+                                           {task, *self.siblings.get(task, {})})
+        if not peers:
+            return evidence
+        out, rid = self.base.index.out, self.base.graph.relation_id
+        votes = dict(evidence.votes)
+        for q in queries:
+            if self.base.graph.schema.relations[q.relation].candidates_via:
+                continue
+            tally = votes[q.relation] = defaultdict(float, votes.get(q.relation, {}))
+            offered = set(q.candidates)
+            for t, odds in peers.items():
+                for tail in out.get((t, rid[q.relation]), []):
+                    if tail in offered:
+                        tally[local[tail]] += odds
+        return evidence._replace(votes=votes)
 
     def evidence(self, task: int, queries: list[Query], local: dict[int, int], category: int | None) -> Evidence:
         """New task `task`'s labelled siblings with their odds, what each took for the queried relations whose

@@ -97,7 +97,14 @@ def test_a_sibling_votes_for_what_its_answer_implies_not_for_its_answer(schema, 
     answer = folded.predict("Push_Anvil_3", ["Which_Force"])["Which_Force"]
     row = folded.rows[folded.new_names.index("Push_Anvil_3")]
     w = 1 / 11
-    share = {"Medium": (w * 25 / 27 + 3 / 5) / (w + 1), "Strong": (w / 27 + 1 / 5) / (w + 1), "Weak": (w / 27 + 1 / 5) / (w + 1)}
+    # beside them, the part's peers (`app.kge.parts`): the other anvils' Pushes on Anvil_Body took Medium; the one
+    # pair of Pushes on one component class agrees, odds (1 + 1) / (0 + 1) = 2 each, and their objects' Grasps
+    # were handled like Anvil_3's (a share of 1)
+    peers = 2 + 2
+    assert predictor.part_peers.peers(e["Push"], e["Anvil_Body"], e["Anvil_3"], {task}) \
+        == pytest.approx({e["Push_Anvil_1"]: 2, e["Push_Anvil_2"]: 2})
+    total = w + peers + 1
+    share = {"Medium": (w * 25 / 27 + peers + 3 / 5) / total, "Strong": (w / 27 + 1 / 5) / total, "Weak": (w / 27 + 1 / 5) / total}
     with torch.no_grad():
         def score(head, tail):
             return float(state.model.score_embeddings(head[None], state.model.relation[r["Which_Force"]][None], state.model.entity[e[tail]][None]))
@@ -164,13 +171,18 @@ def test_a_new_tasks_gripper_and_force_add_its_siblings_scores_and_vote_but_its_
         # that implies (test above): the Grasp's soft gripper 25/27 soft, 1/27 each other; the Lift's, never
         # paired, the pooled 7/9 and 1/9; the Grasp's Medium a Medium at 49/50, the Lift's at 9/10. The
         # Lift-on-ceramic prior (test_categories.py: soft 3/5, jaw 1/5, soft cup 1/5; Medium 3/4, Weak 1/4)
-        # votes with mass 1 beside their S = 37/19 + 5/3.
-        grasp, lift = 37 / 19, 5 / 3
-        total = grasp + lift + 1
+        # votes with mass 1 beside their S = 37/19 + 5/3. The task takes the mug's handle (below), where its part's
+        # one peer (`app.kge.parts`), Mug_1's Lift, took the soft gripper at Medium: the toy's 3 pairs of Lifts
+        # on one component class all agree, odds (3 + 1) / (0 + 1) = 4, and Mug_1's Grasp was handled like Mug_2's.
+        assert answer["Which_Component"].names[0] == "Mug_Handle"
+        grasp, lift, part = 37 / 19, 5 / 3, 4.0
+        assert predictor.part_peers.peers(e["Lift"], e["Mug_Handle"], e["Mug_2"], {folded.entity_id("Lift_Mug_2b"), *peers}) \
+            == pytest.approx({e["Lift_Mug_1"]: part})
+        total = grasp + lift + part + 1
         other_grip = (grasp / 27 + lift / 9 + 1 / 5) / total
-        vote = {"Which_Gripper": {"Soft_Gripper": (grasp * 25 / 27 + lift * 7 / 9 + 3 / 5) / total,
+        vote = {"Which_Gripper": {"Soft_Gripper": (grasp * 25 / 27 + lift * 7 / 9 + part + 3 / 5) / total,
                                   "Parallel_Jaw_Gripper": other_grip, "Soft_Suction_Cup": other_grip},
-                "Which_Force": {"Medium": (grasp * 49 / 50 + lift * 9 / 10 + 3 / 4) / total,
+                "Which_Force": {"Medium": (grasp * 49 / 50 + lift * 9 / 10 + part + 3 / 4) / total,
                                 "Weak": (grasp / 50 + lift / 10 + 1 / 4) / total}}
         assert sum(vote["Which_Gripper"].values()) == pytest.approx(1.0)
         for relation in ("Which_Gripper", "Which_Force"):
