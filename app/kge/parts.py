@@ -77,7 +77,7 @@ class PartPeers:
                 for t in self.index.inc.get((obj, self.on_object), []) if all(out.get((t, r)) for r in self.voted)}
         return self._handled[obj]
 
-    def peers(self, category: int | None, part: int, obj: int | None, exclude: set[int] | dict) -> dict[int, float]:
+    def peers(self, category: int | None, part: int, obj: int | None, exclude: set[int]) -> dict[int, float]:
         """The labelled tasks of `category` that took component class `part`, but those in `exclude` (the new
         task's siblings, which vote already), each with its odds of sharing a new task's parameters, scaled by
         how alike its object and the new task's object `obj` were handled (module docstring)."""
