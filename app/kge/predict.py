@@ -398,8 +398,6 @@ class FoldedIn:
         """`evidence` with the votes of the labelled tasks of `category` that took component class `part`
         (`PartPeers.peers`; none for a component class the model has never seen) for what they took, in the
         relations whose candidates do not depend on the task."""
-        if part >= self.n_known:
-            return evidence
         objects = self.base.index.out.get((task, self.base.part_peers.on_object)) \
             or self.extra.out.get((task, self.base.part_peers.on_object), [])
         peers = self.base.part_peers.peers(category, part, objects[0] if objects else None,
