@@ -102,6 +102,7 @@ class Evidence(NamedTuple):
     # it (`PartPeers`); for a relation with `candidates_via`, the summed odds of the exceptional siblings on the
     # task's object that took it (`CategoryExceptions`)
     prior: float  # the category prior's mass beside them: 1, or 0 for a task its object's class-mates speak for
+    # and no part peer does (`FoldedIn.prior_mass`, `FoldedIn._with_part_peers`)
 
 
 @dataclass
@@ -397,12 +398,18 @@ class FoldedIn:
                          category: int | None) -> Evidence:
         """`evidence` with the votes of the labelled tasks of `category` that took component class `part`
         (`PartPeers.peers`; none for a component class the model has never seen) for what they took, in the
-        relations whose candidates do not depend on the task."""
+        relations whose candidates do not depend on the task.
+
+        Where they speak (odds above 0), the category prior keeps its say beside them at its usual mass of 1, as
+        beside siblings — also for a task `prior_mass` gives none, one with no labelled sibling on an object whose
+        class-mates are labelled: there the vote was silent and the model alone placed the task near them
+        (objects held out whole: a new M6 bolt's Grasp takes the Medium of the screws' Grasps on the same
+        threaded shank, where the model alone said Strong; docs/measurements.md, "The part's peers")."""
         objects = self.base.index.out.get((task, self.base.part_peers.on_object)) \
             or self.extra.out.get((task, self.base.part_peers.on_object), [])
         peers = self.base.part_peers.peers(category, part, objects[0] if objects else None,
                                            {task, *self.siblings.get(task, {})})
-        if not peers:
+        if not sum(peers.values()):
             return evidence
         out, rid = self.base.index.out, self.base.graph.relation_id
         votes = dict(evidence.votes)
@@ -415,7 +422,7 @@ class FoldedIn:
                 for tail in out.get((t, rid[q.relation]), []):
                     if tail in offered:
                         tally[local[tail]] += odds
-        return evidence._replace(votes=votes)
+        return evidence._replace(votes=votes, prior=1.0)
 
     def evidence(self, task: int, queries: list[Query], local: dict[int, int], category: int | None) -> Evidence:
         """New task `task`'s labelled siblings with their odds, what each took for the queried relations whose
@@ -444,7 +451,8 @@ class FoldedIn:
         odds, 1 — against a Squeeze's siblings, whose odds of sharing its gripper are small, nearly alone;
         against a Pull's Push, which always shares it, hardly at all. Without a labelled sibling, 1 if no task
         on an instance of its object's class is labelled either (`CategoryPrior.CLASSMATES`), else 0: the model
-        places it near those (measured on the §4.3 suite: a new paper cup's Lift)."""
+        places it near those (measured on the §4.3 suite: a new paper cup's Lift) — unless the part's peers
+        speak (`_with_part_peers`)."""
         if self.siblings.get(task):
             return 1.0
         mates = self.base.index.walk(task, CategoryPrior.CLASSMATES, extra=self.extra)

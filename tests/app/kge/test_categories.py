@@ -127,8 +127,10 @@ def test_a_new_task_takes_the_prior_as_far_as_nothing_labelled_speaks_for_it(sch
         "Soft_Gripper": mine["Soft_Gripper"] + vote * math.log(1 / 5),
         "Soft_Suction_Cup": mine["Soft_Suction_Cup"] + vote * math.log(1 / 5)}, abs=1e-4)
     assert answer.names[0] == "Parallel_Jaw_Gripper"
-    # a new wrench in a new task class: no sibling, but its class's other wrenches are labelled — no prior
-    wrench = [("Wrench", "Instantiate_Object", "Wrench_3"), ("Wrench_Body", "Is_Component_Of", "Wrench_3"),
+    # a new wrench in a new task class, on a part nobody labelled a task on: no sibling and no part peer
+    # (test_parts.py), but its class's other wrenches are labelled — no prior
+    wrench = [("Wrench", "Instantiate_Object", "Wrench_3"), ("Body", "Specify_Component", "Big_Wrench_Body"),
+              ("Metal", "Make", "Big_Wrench_Body"), ("Big_Wrench_Body", "Is_Component_Of", "Wrench_3"),
               ("Grasp", "Specify_Task", "Grasp_Big_Wrench"), ("Grasp_Big_Wrench", "Instantiate_Task", "Grasp_Wrench_3"),
               ("Grasp_Wrench_3", "Include", "Wrench_3")]
     folded = predictor.fold_in(wrench)

@@ -97,3 +97,30 @@ def test_the_peers_vote_in_a_fold_in_only_for_a_component_class_the_model_knows(
     only = with_peers.fold_in(new_crate("Crate_Body")).predict("Push_Crate_9", ["Which_Gripper"])
     assert list(only) == ["Which_Gripper"]
     assert dict(zip(only["Which_Gripper"].names, only["Which_Gripper"].scores)) == pytest.approx(known)
+
+
+def test_the_peers_speak_for_a_task_with_no_labelled_sibling_whose_class_mates_are_labelled(schema, toy, tiny_config):
+    triples = toy + crates()
+    state = train_initial(schema, triples, *tiny_config)
+    # a new crate of the crates' own class, pushed under a task class nobody labelled: no sibling, and its
+    # class-mates labelled, so the category prior had no say (`FoldedIn.prior_mass` 0) and nothing voted
+    new = [("Crate", "Instantiate_Object", "Crate_8"), ("Crate_Body", "Is_Component_Of", "Crate_8"),
+           ("Push", "Specify_Task", "Push_Crate_Side"), ("Push_Crate_Side", "Instantiate_Task", "Push_Crate_8"),
+           ("Push_Crate_8", "Include", "Crate_8")]
+    with_peers, without = Predictor(state.graph, state.model, triples), Predictor(state.graph, state.model, triples)
+    without.part_peers.on_part.clear()
+    folded = with_peers.fold_in(new)
+    head = folded.entity_id("Push_Crate_8")
+    assert folded.siblings[head] == {} and folded.prior_mass(head) == 0.0
+
+    def gripper(predictor: Predictor) -> dict[str, float]:
+        answer = predictor.fold_in(new).predict("Push_Crate_8", ["Which_Gripper"])["Which_Gripper"]
+        return dict(zip(answer.names, answer.scores))
+
+    voted, silent = gripper(with_peers), gripper(without)
+    # without peers the scores are the model's alone; with them, Crate_1's and Crate_2's Pushes (odds 1/2 each,
+    # whole: Crate_8 has no labelled task) vote for the jaw and the cup, with the prior at mass 1 beside them
+    vote = 4.0  # Predictor.VOTE_WEIGHT
+    lift = {g: voted[g] - silent[g] for g in voted}
+    assert lift["Parallel_Jaw_Gripper"] > lift["Soft_Gripper"] + vote * 0.5
+    assert lift["Hard_Suction_Cup"] > lift["Soft_Gripper"] + vote * 0.5
