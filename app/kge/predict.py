@@ -403,8 +403,9 @@ class FoldedIn:
         Where they speak (odds above 0), the category prior keeps its say beside them at its usual mass of 1, as
         beside siblings — also for a task `prior_mass` gives none, one with no labelled sibling on an object whose
         class-mates are labelled: there the vote was silent and the model alone placed the task near them
-        (objects held out whole: a new M6 bolt's Grasp takes the Medium of the screws' Grasps on the same
-        threaded shank, where the model alone said Strong; docs/measurements.md, "The part's peers")."""
+        (objects held out whole: a new M6 bolt's Grasp takes the Medium of the machine screws' Grasps on the
+        same threaded shank, where the model alone said Strong; docs/measurements.md, "The peers where nothing
+        else votes")."""
         objects = self.base.index.out.get((task, self.base.part_peers.on_object)) \
             or self.extra.out.get((task, self.base.part_peers.on_object), [])
         peers = self.base.part_peers.peers(category, part, objects[0] if objects else None,

@@ -120,7 +120,7 @@ def test_the_peers_speak_for_a_task_with_no_labelled_sibling_whose_class_mates_a
     voted, silent = gripper(with_peers), gripper(without)
     # without peers the scores are the model's alone; with them, Crate_1's and Crate_2's Pushes (odds 1/2 each,
     # whole: Crate_8 has no labelled task) vote for the jaw and the cup, with the prior at mass 1 beside them
-    vote = 4.0  # Predictor.VOTE_WEIGHT
+    vote = Predictor.VOTE_WEIGHT
     lift = {g: voted[g] - silent[g] for g in voted}
     assert lift["Parallel_Jaw_Gripper"] > lift["Soft_Gripper"] + vote * 0.5
     assert lift["Hard_Suction_Cup"] > lift["Soft_Gripper"] + vote * 0.5
