@@ -27,7 +27,8 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         workers = [start_worker(service, worker_key, "--lease", "5") for _ in range(3)]
         name = lambda proc: f"{socket.gethostname()}-{proc.pid}"  # noqa: E731  the worker's default name
         rng = random.Random(7)
-        kills, interrupted, deadline = 0, set(), time.monotonic() + 240
+        # per kill: the job its victim held, the victim's name and the attempt it held the job under
+        kills, killed, deadline = 0, [], time.monotonic() + 240
         while time.monotonic() < deadline:
             done = http.get("/v1/jobs", params={"tag": "faults", "state": "completed", "limit": 1}, headers=client).json()
             if done["total"] == 100:
@@ -35,16 +36,14 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
             time.sleep(rng.uniform(0.5, 2.0))
             if kills < 8:  # bounded: eight kills at random moments, each of a worker mid-job, each replaced
                 leased = http.get("/v1/jobs", params={"tag": "faults", "state": "leased", "limit": 50}, headers=client).json()
-                holding = {j["worker"]: j["id"] for j in leased["items"]}
+                holding = {j["worker"]: (j["id"], j["attempts"]) for j in leased["items"]}
                 busy = [i for i, w in enumerate(workers) if name(w) in holding]
                 if not busy:  # the workers are still starting (a loaded machine): try again at the next moment
                     continue
                 victim = rng.choice(busy)
-                job_id = holding[name(workers[victim])]
+                killed.append((*holding[name(workers[victim])], name(workers[victim])))
                 workers[victim].send_signal(signal.SIGKILL)
                 workers[victim].wait()
-                if http.get(f"/v1/jobs/{job_id}", headers=client).json()["state"] == "leased":
-                    interrupted.add(job_id)  # still its dead worker's: not finished just before the kill
                 workers[victim] = start_worker(service, worker_key, "--lease", "5")
                 kills += 1
         assert kills == 8
@@ -59,6 +58,16 @@ def test_sigkilled_workers_lose_no_job_and_double_no_outcome(service):
         for j in jobs:
             by_force.setdefault(j["parameters"]["force"], set()).add(j["outcome"]["success"])
         assert by_force == {"Weak": {False}, "Medium": {True}, "Strong": {True}}
-        # Every job whose worker died under it ran again.
-        again = {j["id"] for j in jobs if j["attempts"] > 1}
-        assert interrupted and interrupted <= again, (sorted(interrupted), sorted(again))
+        # A job whose worker was killed holding it either has that worker's outcome, under the attempt it held —
+        # posted just before the kill, or in flight when it came and accepted once under its still-valid lease —
+        # or ran again on another worker once the lease expired; and the kills did interrupt jobs.
+        by_id = {j["id"]: j for j in jobs}
+        ran_again = []
+        for job_id, attempt, victim in killed:
+            outcome = by_id[job_id]["outcome"]
+            if outcome["worker"] == victim:
+                assert outcome["attempt"] == attempt, (job_id, attempt, outcome)
+            else:
+                assert outcome["attempt"] > attempt and by_id[job_id]["attempts"] > attempt, (job_id, attempt, by_id[job_id])
+                ran_again.append(job_id)
+        assert ran_again, killed
