@@ -22,9 +22,8 @@ RUN useradd --system --uid 10001 --home-dir /data irmkg && mkdir -p /data && cho
 USER irmkg
 VOLUME ["/data"]
 EXPOSE 8000
-# The API's liveness; the trainer and worker services turn it off in docker-compose.yml (they serve no HTTP).
-HEALTHCHECK --interval=15s --timeout=3s --start-period=300s \
-  CMD python -c "import urllib.request,sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz').status == 200 else 1)"
+# No HEALTHCHECK here: it would be inherited by every container of the image, and the trainer and the
+# sim worker serve no HTTP. The API's health check is in docker-compose.yml.
 
 # SIGTERM: uvicorn stops accepting, lets requests in flight finish (20 s), then the webhook dispatcher
 # finishes its attempt in flight; docker-compose.yml gives each service a longer stop_grace_period.

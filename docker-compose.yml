@@ -2,7 +2,7 @@
 # a named volume (WAL mode; sessions, jobs and webhook deliveries are claimed with atomic updates).
 #
 #   docker compose up -d api                                  # first start: migrates, seeds, trains the first
-#   docker compose logs api | grep "admin API key"            #   model; its log shows the admin key once
+#   docker compose logs api | grep -A1 "admin API key"        #   model; its log shows the admin key once
 #   docker compose exec api irmkg keys create --role worker   # → IRMKG_SIM_API_KEY=… in ./.env
 #   docker compose up -d --scale sim-worker=3                 # trainer + three workers
 #   open http://localhost:8000/docs  ·  /dashboard  ·  /metrics
@@ -30,7 +30,14 @@ services:
     build: .
     command: ["irmkg", "serve", "--host", "0.0.0.0", "--port", "8000", "--no-trainer", "--no-worker"]
     ports:
-      - "8000:8000"
+      # Loopback only by default: /docs and /metrics (see IRMKG_METRICS_ALLOW_FROM) would otherwise be open to
+      # the plant network. To serve MES clients on other hosts: IRMKG_PUBLISH=0.0.0.0 (or the NIC's address).
+      - "${IRMKG_PUBLISH:-127.0.0.1}:8000:8000"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request,sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/healthz').status == 200 else 1)"]
+      interval: 15s
+      timeout: 3s
+      start_period: 300s   # the first start trains the initial model
     depends_on:
       postgres:
         condition: service_healthy
@@ -40,8 +47,6 @@ services:
   trainer:
     <<: *irmkg
     command: ["irmkg", "trainer"]
-    healthcheck:
-      disable: true
     depends_on:
       api:
         condition: service_healthy   # the API migrates and seeds the database first
@@ -57,8 +62,6 @@ services:
       IRMKG_SIM_API_KEY: ${IRMKG_SIM_API_KEY:-}
     volumes: []   # talks HTTP only; scale it: docker compose up --scale sim-worker=3
     restart: on-failure:5
-    healthcheck:
-      disable: true
     depends_on:
       api:
         condition: service_healthy

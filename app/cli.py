@@ -245,12 +245,11 @@ def serve(
 ) -> None:
     """Migrate, seed on first start, train the first model if there is none, start the trainer and a local
     sim worker, serve."""
-    import subprocess
-
     import uvicorn
 
     from app.api.app import create_app, prepare
     from app.auth import keys
+    from app.supervisor import Child, Supervisor
     from app.trainer import ensure_initial_model
 
     _configure_logging()
@@ -265,17 +264,20 @@ def serve(
     secret = keys.load_secret(settings.secret_key, settings.data_dir)
     if keys.count_keys(db) == 0:
         _, key = keys.create_key(db, secret, "admin", "created on first start")
-        out.print(f"admin API key (shown once, stored only as a hash): [bold]{key}[/bold]")
-    children: list[subprocess.Popen] = []
+        out.print("admin API key (shown once, stored only as a hash):")
+        out.print(key, soft_wrap=True, highlight=False)  # on a line of its own, never wrapped: `grep -A1` finds it
+    children: list[Child] = []
     if with_trainer:
-        children.append(subprocess.Popen([sys.executable, "-m", "app.cli", "trainer"]))
+        children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer"]))
     host, port = host or settings.host, port or settings.port
     if with_worker:
         # The sim worker is a separate program talking HTTP; its worker key lives only in its environment.
         key = keys.replace_named_key(db, secret, "worker", "local sim worker (irmkg serve)")
         env = {**os.environ, "IRMKG_SIM_API_KEY": key}
-        children.append(subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server",
-                                          f"http://{_client_host(host)}:{port}"], env=env))
+        children.append(Child("sim worker", [sys.executable, "-m", "sim_worker", "work", "--server",
+                                             f"http://{_client_host(host)}:{port}"], env=env))
+    supervisor = Supervisor(children)
+    supervisor.start()
     out.print(f"serving on http://{host}:{port}  (docs: http://{host}:{port}/docs)")
     try:
         # uvicorn drains on SIGTERM, then raises it again under the handler it found: make that one exit
@@ -289,13 +291,7 @@ def serve(
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
                     access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
-        for proc in children:
-            proc.terminate()
-        for proc in children:
-            try:
-                proc.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+        supervisor.stop()
 
 
 def _exit_on_sigterm(*_) -> None:

@@ -1,9 +1,11 @@
 """The trainer: a process that runs queued learning sessions one at a time, in order.
 
-A session continues the active model on its uploaded triples under synaptic intelligence (some of its
-task instances' parameters held back for evaluation), stores the result as a new model version, and
-activates it only if it does not forget (REM on a held-back sample of earlier parameter triples ≥ the
-configured threshold) and does not lose accuracy on its own held-out triples."""
+A session continues the active model under synaptic intelligence on what the graph holds and that model
+lacks — its upload, and any backlog (`what_to_learn`) — with some of its upload's task instances'
+parameters held back for evaluation, and unlearns replaced parameters. It stores the result as a new model
+version and activates it only if it does not forget (REM on a held-back sample of earlier parameter triples
+≥ the configured threshold), does not lose accuracy on its own held-out triples, and its parent is still the
+active version."""
 
 from __future__ import annotations
 
@@ -78,6 +80,21 @@ def split_heldout(session_id: int, triples: list[Triple], share: float) -> tuple
     return [x for x in triples if not (x[0] in held and x[1] in PARAMETERS)], [x for x in triples if x[0] in held and x[1] in PARAMETERS]
 
 
+def what_to_learn(parent: ModelState, graph: list[Triple], uploaded: list[Triple]) -> tuple[list[Triple], list[Triple], list[Triple]]:
+    """(the session's own new triples, the backlog, the parent's triples that no longer hold).
+
+    `graph` is the graph as the sessions up to this one left it. Besides its upload, a session learns
+    every triple of that graph the parent model lacks — those of sessions whose version was not activated
+    (refused by the gate, or overtaken by an activation while it trained) and the parameters earlier
+    sessions held out for evaluation — so no accepted triple stays outside the models. It unlearns the
+    parent's triples the graph no longer holds (parameters an upload replaced)."""
+    known, present, mine = set(parent.triples), set(graph), set(uploaded)
+    own = [x for x in dict.fromkeys(uploaded) if x not in known and x in present]
+    backlog = [x for x in graph if x not in known and x not in mine]
+    removed = [x for x in parent.triples if x not in present]
+    return own, backlog, removed
+
+
 def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int) -> None:
     row = sessions.get_session(db, session_id)
     parent_version = registry.active_version(db)
@@ -85,8 +102,17 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
         sessions.finish(db, session_id, status="failed", error="no active model to continue from")
         return
     parent = registry.load(db, parent_version, schema)
-    triples = [tuple(t) for t in row.triples_json or []]
-    train_part, heldout = split_heldout(session_id, triples, settings.session_heldout_share)
+    with db.read() as session:
+        graph = [tuple(x) for x in repo.all_triples(session, up_to_session=session_id)]
+    own, backlog, removed = what_to_learn(parent, graph, [tuple(t) for t in row.triples_json or []])
+    if not (own or backlog or removed):
+        sessions.finish(db, session_id, status="succeeded",
+                        metrics={"activated": False, "nothing_new": f"model version {parent_version} already holds every triple"})
+        log.info("session %s: nothing new for model version %s", session_id, parent_version)
+        return
+    # Only the session's own upload is held out for evaluation: the backlog goes into training whole.
+    train_own, heldout = split_heldout(session_id, own, settings.session_heldout_share)
+    train_part = train_own + backlog
     curve: list[list[float]] = []
     last = [0.0]
 
@@ -98,15 +124,17 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
 
     config = replace(parent.training, steps=settings.session_steps, seed=parent.training.seed + session_id)
     try:
-        child = continue_session(parent, train_part, config, progress=on_progress)
+        child = continue_session(parent, train_part, config, removed=removed, progress=on_progress)
     except Exception as exc:  # noqa: BLE001 - a failed session must not take the trainer down
         log.exception("session %s failed", session_id)
         sessions.finish(db, session_id, status="failed", error=f"{type(exc).__name__}: {exc}", loss_curve=curve)
         return
-    earlier = [x for x in parent.triples if x[1] in PARAMETERS]
+    gone = set(removed)
+    earlier = [x for x in parent.triples if x[1] in PARAMETERS and x not in gone]
     sample = random.Random(session_id).sample(earlier, min(settings.remember_sample, len(earlier)))
-    description = [x for x in triples if x[1] not in PARAMETERS]
+    description = [x for x in own + backlog if x[1] not in PARAMETERS]
     metrics = evaluate_session(parent, child, heldout, description, sample)
+    metrics.update(trained_on_triples=len(train_part), backlog_triples=len(backlog), removed_triples=len(removed))
     child.metrics = metrics
     reasons = []
     if metrics.get("rem", 1.0) < settings.activation_min_rem:
@@ -114,13 +142,13 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     if "heldout_accuracy" in metrics and metrics["heldout_accuracy"] < metrics["heldout_accuracy_parent"]:
         reasons.append(f"held-out accuracy {metrics['heldout_accuracy']:.3f} below the parent's "
                        f"{metrics['heldout_accuracy_parent']:.3f}")
-    version = registry.save_version(db, child, parent=parent_version, session_id=session_id,
-                                    reason="; ".join(reasons), activate=not reasons)
-    metrics["activated"] = not reasons
-    if reasons:
-        metrics["not_activated_because"] = "; ".join(reasons)
+    version, activated, why_not = registry.save_session_version(db, child, parent=parent_version, session_id=session_id,
+                                                               refused="; ".join(reasons))
+    metrics["activated"] = activated
+    if why_not:
+        metrics["not_activated_because"] = why_not
     sessions.finish(db, session_id, status="succeeded", metrics=metrics, model_version=version, loss_curve=curve)
-    log.info("session %s → model version %s (%s)", session_id, version, "active" if not reasons else "; ".join(reasons))
+    log.info("session %s → model version %s (%s)", session_id, version, "active" if activated else why_not)
 
 
 def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: threading.Event | None = None) -> None:
@@ -130,7 +158,9 @@ def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: t
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: stop.set())
     while not stop.is_set():
-        sessions.requeue_stale(db, stale_after_s=settings.trainer_stale_after_s, max_attempts=settings.trainer_max_attempts)
+        for stale in sessions.requeue_stale(db, stale_after_s=settings.trainer_stale_after_s, max_attempts=settings.trainer_max_attempts):
+            log.warning("learning session %s: its trainer stopped heart-beating; requeued (or failed after %d attempts)",
+                        stale, settings.trainer_max_attempts)
         session_id = sessions.claim_next(db)
         if session_id is None:
             stop.wait(settings.trainer_poll_s)

@@ -1,5 +1,5 @@
 """The container files, checked where no Docker engine runs: docker-compose.yml parses and wires the
-services as documented; the Dockerfile builds a CPU-only, non-root image with a health check."""
+services as documented (the API's health check among them); the Dockerfile builds a CPU-only, non-root image."""
 
 from __future__ import annotations
 
@@ -29,7 +29,10 @@ def test_compose_runs_api_trainer_and_a_scalable_sim_worker_on_one_volume():
         assert "IRMKG_DATABASE_URL" in services[name]["environment"]
     assert "irmkg-data" in compose()["volumes"]
     assert trainer["depends_on"]["api"]["condition"] == worker["depends_on"]["api"]["condition"] == "service_healthy"
-    assert trainer["healthcheck"] == worker["healthcheck"] == {"disable": True}
+    # Only the API serves HTTP, so only it has a health check (the image has none to inherit).
+    assert "/healthz" in " ".join(api["healthcheck"]["test"]) and "healthcheck" not in trainer and "healthcheck" not in worker
+    # Published on loopback unless IRMKG_PUBLISH says otherwise.
+    assert api["ports"] == ["${IRMKG_PUBLISH:-127.0.0.1}:8000:8000"]
 
 
 def test_postgres_is_an_optional_profile():
@@ -40,8 +43,8 @@ def test_postgres_is_an_optional_profile():
     assert "postgresql+psycopg://" in (ROOT / "docker-compose.yml").read_text(encoding="utf-8")
 
 
-def test_the_image_is_cpu_only_non_root_with_a_health_check():
+def test_the_image_is_cpu_only_and_non_root_without_a_health_check_to_inherit():
     text = (ROOT / "Dockerfile").read_text(encoding="utf-8")
     assert "download.pytorch.org/whl/cpu" in text and "torch==" in text
-    assert "\nUSER irmkg" in text and "HEALTHCHECK" in text and "/healthz" in text
+    assert "\nUSER irmkg" in text and "\nHEALTHCHECK" not in text
     assert "psycopg" in text and '"--no-worker"' in text

@@ -45,18 +45,19 @@ def entity_ids(session: Session, names: Iterable[str]) -> dict[str, int]:
     return found
 
 
-def all_triples(session: Session) -> list[tuple[str, str, str]]:
-    """Every triple as names, in insertion order."""
-    return list(iter_triples(session))
+def all_triples(session: Session, *, up_to_session: int | None = None) -> list[tuple[str, str, str]]:
+    """Every triple as names, in insertion order — or only those that sessions up to `up_to_session` added."""
+    return list(iter_triples(session, up_to_session=up_to_session))
 
 
-def iter_triples(session: Session, *, batch: int = 2000) -> Iterator[tuple[str, str, str]]:
+def iter_triples(session: Session, *, batch: int = 2000, up_to_session: int | None = None) -> Iterator[tuple[str, str, str]]:
     h, t = aliased(Entity), aliased(Entity)
     stmt = (
         select(h.name, Triple.relation_name, t.name)
         .select_from(Triple)
         .join(h, Triple.head_id == h.id)
         .join(t, Triple.tail_id == t.id)
+        .where(*([Triple.session_id <= up_to_session] if up_to_session is not None else []))
         .order_by(Triple.id)
         .execution_options(yield_per=batch)
     )

@@ -128,17 +128,21 @@ def continue_session(
     new_triples: list[Triple],
     training: TrainConfig | None = None,
     *,
+    removed: list[Triple] = (),
     progress: Callable[[Progress], None] | None = None,
 ) -> ModelState:
     """A continual session: the previous model, grown for new entities, trained on the new triples only,
     with the SI penalty of the earlier sessions (λ = training.si_strength; 0 gives plain HAKE).
+    `removed`: triples of the previous model that no longer hold (a parameter an upload replaced): they
+    leave the new state's triples, so neither prediction nor the negatives' filter takes them as true.
     The previous state is not modified."""
     training = training or state.training
     previous = ModelState.from_bytes(state.to_bytes(), state.graph.schema)  # a private copy
     graph, model = previous.graph, previous.model
     ids = graph.add_triples(new_triples)
     model.grow(graph.num_entities, len(graph.relations), generator=torch.Generator().manual_seed(training.seed + state.sessions))
-    all_triples = list(dict.fromkeys(previous.triples + list(new_triples)))
+    gone = set(removed)
+    all_triples = list(dict.fromkeys([x for x in previous.triples if x not in gone] + list(new_triples)))
     known = graph.index(all_triples)
     result = train(model, graph, ids, training, known=known, si_prior=previous.si, progress=progress)
     return ModelState(graph, model, result.si_state, previous.hake, training, all_triples, graph_hash(all_triples),

@@ -29,16 +29,13 @@ def save_version(
     *,
     parent: int | None,
     session_id: int | None,
-    status: str = "ready",
-    reason: str = "",
     activate: bool = False,
 ) -> int:
-    """Store a trained state as a new version (and make it active if asked), in one transaction."""
+    """Store a trained state as a new, ready version (and make it active if asked), in one transaction."""
     data = state.to_bytes()
     row = ModelVersion(
-        parent_version=parent, session_id=session_id, status=status, reason=reason, metrics=state.metrics,
-        hyperparameters={"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions},
-        graph_sha256=state.graph_sha256, artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
+        parent_version=parent, session_id=session_id, status="ready", metrics=state.metrics,
+        hyperparameters=_hyperparameters(state), graph_sha256=state.graph_sha256, artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
     )
     with db.write() as session:
         session.add(row)
@@ -46,6 +43,33 @@ def save_version(
         if activate:
             _set_active(session, row.version)
         return row.version
+
+
+def save_session_version(db: Database, state: ModelState, *, parent: int, session_id: int,
+                         refused: str = "") -> tuple[int, bool, str]:
+    """Store a learning session's model and activate it unless the gate `refused` it (then it is stored as
+    rejected, with that reason) or the active version is no longer its parent — an admin activated another
+    while it trained; activating it then would drop that choice. Checked and done in one transaction.
+    Returns (version, activated, why it was not)."""
+    data = state.to_bytes()
+    with db.write() as session:
+        current = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
+        why_not = refused or ("" if current == parent else
+                              f"model version {current} was activated while it trained on version {parent}")
+        row = ModelVersion(
+            parent_version=parent, session_id=session_id, status="rejected" if refused else "ready", reason=why_not,
+            metrics=state.metrics, hyperparameters=_hyperparameters(state), graph_sha256=state.graph_sha256,
+            artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
+        )
+        session.add(row)
+        session.flush()
+        if not why_not:
+            _set_active(session, row.version)
+        return row.version, not why_not, why_not
+
+
+def _hyperparameters(state: ModelState) -> dict:
+    return {"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions}
 
 
 def _set_active(session, version: int) -> None:
@@ -59,14 +83,16 @@ def _set_active(session, version: int) -> None:
                                       "session_id": session.get(ModelVersion, version).session_id})
 
 
-def activate(db: Database, version: int) -> ModelVersion:
-    """Make `version` the one that answers queries (roll back or forward)."""
+def activate(db: Database, version: int, *, force: bool = False) -> ModelVersion:
+    """Make `version` the one that answers queries (roll back or forward). A version the activation gate
+    rejected needs `force`: the admin has read why and overrules it."""
     with db.write() as session:
         row = session.get(ModelVersion, version)
         if row is None:
             raise ModelNotFound(f"model version {version} does not exist")
-        if row.status != "ready":
-            raise ModelNotActivatable(f"model version {version} is {row.status}: {row.reason}")
+        if row.status != "ready" and not force:
+            raise ModelNotActivatable(f"model version {version} is {row.status} ({row.reason}); "
+                                      "activate it with force=true to overrule that")
         _set_active(session, version)
         session.flush()
         session.expunge(row)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from datetime import timedelta
 
-from sqlalchemy import and_, delete, func, select, update
+from sqlalchemy import and_, delete, exists, func, select, update
 from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
@@ -97,13 +97,18 @@ def list_sessions(db: Database, *, status: str | None = None, offset: int = 0, l
 
 
 def claim_next(db: Database) -> int | None:
-    """Atomically take the oldest queued session (one UPDATE … RETURNING in an immediate transaction)."""
+    """Atomically take the oldest queued session (one UPDATE … RETURNING in an immediate transaction) —
+    none while another is running: each session continues the model the one before it activated, so they
+    run one at a time, in order, also with several trainers; a dead trainer's session is requeued first
+    (`requeue_stale`) and, being older, runs next."""
     oldest = select(func.min(LearningSession.id)).where(LearningSession.status == "queued").scalar_subquery()
+    other = aliased(LearningSession)
+    busy = exists(select(other.id).where(other.status == "running"))
     now = utcnow()
     with db.write() as session:
         row = session.execute(
             update(LearningSession)
-            .where(and_(LearningSession.id == oldest, LearningSession.status == "queued"))
+            .where(and_(LearningSession.id == oldest, LearningSession.status == "queued", ~busy))
             .values(status="running", started_at=now, heartbeat_at=now, attempts=LearningSession.attempts + 1, error=None)
             .returning(LearningSession.id)
         ).first()

@@ -1,10 +1,12 @@
 """End to end through real processes: serve → upload → trainer → new version → predictions change,
 predictions keep answering while the trainer trains, rollback; an accepted upload survives a killed server
-and a killed trainer."""
+and a killed trainer; `irmkg serve` restarts a trainer that dies."""
 
 from __future__ import annotations
 
+import os
 import re
+import signal
 import threading
 import time
 
@@ -103,3 +105,39 @@ def test_an_accepted_upload_survives_a_killed_server_and_a_killed_trainer(servic
         service.start("trainer")
         done = poll_session(http, sid, admin)
         assert done["status"] == "succeeded" and done["attempts"] == 2
+
+
+def children_of(pid: int) -> dict[int, str]:
+    """The live child processes of `pid` and their command lines (Linux /proc)."""
+    found = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    cmd = f.read().replace(b"\0", b" ").decode()
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid == pid:
+                found[int(entry)] = cmd
+    return found
+
+
+def test_serve_restarts_its_killed_trainer_and_the_session_completes(service):
+    service.env.update(IRMKG_SESSION_STEPS="1500", IRMKG_TRAINER_STALE_AFTER_S="2")
+    server = service.start("serve", "--no-worker", "--port", str(service.port))
+    service.wait_ready()
+    admin = {"Authorization": f"Bearer {admin_key(service)}"}
+    with httpx.Client(base_url=service.url, timeout=30) as http:
+        sid = http.post("/v1/sessions", content=UPLOAD, headers={**admin, "Content-Type": "text/tab-separated-values"}).json()["id"]
+        poll_session(http, sid, admin, until=("running",))
+        [victim] = [pid for pid, cmd in children_of(server.pid).items() if "app.cli trainer" in cmd]
+        os.kill(victim, signal.SIGKILL)
+        done = poll_session(http, sid, admin)
+        assert done["status"] == "succeeded" and done["attempts"] == 2
+        [successor] = [pid for pid, cmd in children_of(server.pid).items() if "app.cli trainer" in cmd]
+        assert successor != victim
+    service.log.seek(0)
+    log = service.log.read()
+    assert f"trainer (pid {victim}) exited with code -9" in log and "trainer restarted" in log

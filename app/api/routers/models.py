@@ -18,7 +18,8 @@ class ModelOut(BaseModel):
     version: int
     parent_version: int | None
     session_id: int | None
-    status: str = Field(description="ready (can be activated) or rejected.")
+    status: str = Field(description="ready (can be activated), or rejected: the activation gate refused it "
+                                    "(`reason` says why); activating it then needs force=true.")
     active: bool
     reason: str = Field(description="Why it was not activated automatically, if it was not.")
     metrics: dict
@@ -56,9 +57,12 @@ def get_model(version: int, db: DbDep, _: ClientKey):
 
 
 @router.post("/{version}/activate", response_model=ModelOut, summary="Activate a model version")
-def activate(version: int, request: Request, db: DbDep, _: AdminKey):
+def activate(version: int, request: Request, db: DbDep, _: AdminKey,
+             force: Annotated[bool, Query(description="Activate a version the activation gate rejected.")] = False):
     """Make this version answer all queries (roll back or forward). Every API process switches within
-    about a second, without a restart; requests in flight finish on the version they started with."""
-    row = registry.activate(db, version)
+    about a second, without a restart; requests in flight finish on the version they started with. A
+    rejected version (it forgot, or lost held-out accuracy) answers 409 model_not_activatable unless
+    force=true."""
+    row = registry.activate(db, version, force=force)
     request.app.state.models.refresh()
     return out(row, version)

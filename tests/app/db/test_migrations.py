@@ -31,6 +31,23 @@ def test_upgrade_creates_every_table_and_downgrade_removes_them(settings):
     assert TABLES <= set(inspect(db.engine).get_table_names())
 
 
+def test_a_seeded_database_goes_down_to_base_and_up_again(settings, schema):
+    """Batch mode copies and drops tables that others refer to: on SQLite that needs the foreign keys off
+    during the migration, and back on after it for every connection."""
+    from app.kg.service import load_seed
+
+    db = Database.from_settings(settings)
+    migrate.upgrade(db)
+    load_seed(db, schema, settings.seed_path)
+    migrate.downgrade(db, "base")
+    assert migrate.current_revision(db) is None and set(inspect(db.engine).get_table_names()) <= {"alembic_version"}
+    migrate.upgrade(db)
+    assert load_seed(db, schema, settings.seed_path).added > 0
+    if not pg.SERVER:
+        with db.engine.connect() as conn:
+            assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
+
+
 def test_migrations_create_exactly_the_orm_tables(db):
     with db.engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)

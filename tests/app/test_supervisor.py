@@ -1,0 +1,49 @@
+"""`irmkg serve`'s helper processes are restarted when they die, and stopped with the service."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+from app.supervisor import Child, Supervisor
+
+SLEEPER = [sys.executable, "-c", "import time; time.sleep(120)"]
+
+
+def wait_for(check, timeout_s=20.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if check():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_a_killed_child_is_restarted_and_stop_ends_every_child(caplog):
+    trainer, worker = Child("trainer", SLEEPER), Child("sim worker", SLEEPER)
+    supervisor = Supervisor([trainer, worker], poll_s=0.05)
+    supervisor.start()
+    try:
+        first, other = trainer.proc.pid, worker.proc.pid
+        os.kill(first, signal.SIGKILL)
+        assert wait_for(lambda: trainer.restarts == 1 and trainer.proc.poll() is None)
+        assert trainer.proc.pid != first and worker.proc.pid == other and worker.restarts == 0
+        assert any("trainer (pid %d) exited with code -9" % first in r.getMessage() for r in caplog.records)
+    finally:
+        supervisor.stop(timeout_s=5)
+    assert trainer.proc.poll() is not None and worker.proc.poll() is not None
+    time.sleep(0.2)
+    assert trainer.restarts == 1  # nothing is restarted once stopping
+
+
+def test_a_child_that_keeps_dying_is_restarted_with_a_growing_back_off():
+    crasher = Child("trainer", [sys.executable, "-c", "raise SystemExit(3)"])
+    supervisor = Supervisor([crasher], poll_s=0.05)
+    supervisor.start()
+    try:
+        assert wait_for(lambda: crasher.restarts >= 2, timeout_s=15)
+        assert crasher.backoff_s >= 4.0  # 1 s, then 2 s, then 4 s
+    finally:
+        supervisor.stop(timeout_s=5)
