@@ -4,7 +4,6 @@ executes the service's jobs, and the evaluations (Table 4, the seed check)."""
 from __future__ import annotations
 
 import json
-import logging
 import os
 import sys
 from collections import Counter
@@ -100,15 +99,15 @@ def work(
     idle_exit: Annotated[float | None, typer.Option(help="Stop after this many seconds with an empty queue.")] = None,
 ) -> None:
     """Poll the service for task jobs, execute them in MuJoCo and post the outcomes (until SIGTERM)."""
-    from sim_worker.worker import WorkerConfig, run_workers
+    from sim_worker.worker import WorkerConfig, configure_logging, run_workers
 
     key = api_key or os.environ.get(KEY_ENV)
     if not key:
         raise typer.BadParameter(f"give --api-key or set {KEY_ENV}", param_hint="--api-key")
-    logging.basicConfig(level=logging.INFO, format='{"t": "%(asctime)s", "level": "%(levelname)s", '
-                        '"logger": "%(name)s", "msg": "%(message)s"}')
-    run_workers(WorkerConfig(server=server.rstrip("/"), api_key=key, name=name, lease_s=lease, max_jobs=max_jobs,
-                             idle_exit_s=idle_exit), concurrency)
+    configure_logging()
+    code = run_workers(WorkerConfig(server=server.rstrip("/"), api_key=key, name=name, lease_s=lease,
+                                    max_jobs=max_jobs, idle_exit_s=idle_exit), concurrency)
+    raise typer.Exit(code)
 
 
 def _bar(label: str) -> Progress:

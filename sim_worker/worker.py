@@ -10,11 +10,13 @@ post it to a service that is down too (the job's lease then expires and it runs 
 
 from __future__ import annotations
 
+import json
 import logging
 import multiprocessing as mp
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -28,6 +30,37 @@ from sim_worker.world.catalog import WORLD_PATH, ObjectWorld, load_world
 log = logging.getLogger("irmkg.sim.worker")
 MAX_BACKOFF_S = 30.0
 STOP_GRACE_S = 10.0  # how long a stopping worker still tries to post an outcome the service does not take
+EXIT_REFUSED = 3  # the process exit status when the service refuses the worker's key
+
+
+class ClaimRefused(Exception):
+    """The service will not give this worker jobs (a bad key, a key without the worker role, a bad request):
+    retrying cannot help, so the worker stops with this one-line reason."""
+
+
+class JsonLogFormatter(logging.Formatter):
+    """One JSON object per line: t (UTC, ISO 8601), level, logger, msg, and exc (a traceback) when there is one."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        line = {"t": self.formatTime(record), "level": record.levelname, "logger": record.name,
+                "msg": record.getMessage()}
+        if record.exc_info:
+            line["exc"] = self.formatException(record.exc_info)
+        return json.dumps(line, ensure_ascii=False)
+
+    def formatTime(self, record: logging.LogRecord, datefmt: str | None = None) -> str:  # noqa: N802
+        return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(record.created)) + f".{int(record.msecs):03d}Z"
+
+
+def configure_logging() -> None:
+    """JSON lines on stderr; httpx's and httpcore's per-request INFO lines (one per 1 s claim poll) are hidden."""
+    handler = logging.StreamHandler()
+    handler.setFormatter(JsonLogFormatter())
+    root = logging.getLogger()
+    root.handlers[:] = [handler]
+    root.setLevel(logging.INFO)
+    for name in ("httpx", "httpcore"):
+        logging.getLogger(name).setLevel(logging.WARNING)
 
 
 @dataclass
@@ -69,8 +102,9 @@ class Worker:
 
     # ------------------------------------------------------------------ HTTP with backoff
     def _call(self, method: str, path: str, *, stop_grace_s: float = 0.0, deadline: float | None = None,
-              **kw) -> httpx.Response | None:
-        """One request, retried with backoff while the service is unreachable or answers 5xx/429. None when
+              expect_json: bool = False, **kw) -> httpx.Response | None:
+        """One request, retried with backoff while the service is unreachable or answers 5xx/429 (or, with
+        `expect_json`, a 200 whose body is not a JSON object: a proxy's page, a truncated answer). None when
         the deadline (monotonic seconds) has passed, or once the worker is stopping and `stop_grace_s` more
         seconds went by without an answer."""
         delay, give_up_at = 1.0, None
@@ -78,8 +112,11 @@ class Worker:
             try:
                 r = self.client.request(method, path, **kw)
                 if r.status_code < 500 and r.status_code != 429:
-                    return r
-                reason = f"HTTP {r.status_code}"
+                    if not (expect_json and r.status_code == 200) or _json_object(r) is not None:
+                        return r
+                    reason = f"HTTP 200 with a body that is not a JSON object ({r.text[:80]!r})"
+                else:
+                    reason = f"HTTP {r.status_code}"
             except httpx.TransportError as exc:
                 reason = type(exc).__name__
             now = time.monotonic()
@@ -95,13 +132,24 @@ class Worker:
             delay = min(delay * 2, MAX_BACKOFF_S)
 
     def claim(self) -> tuple[dict, str] | None:
-        r = self._call("POST", "/v1/jobs/claim",
+        """The next job and its lease token; None when the queue is empty (or the worker is stopping).
+        Raises ClaimRefused when the service refuses this worker (401, 403, another 4xx)."""
+        r = self._call("POST", "/v1/jobs/claim", expect_json=True,
                        json={"worker": self.name, "lease_seconds": self.config.lease_s})
         if r is None or r.status_code == 204:
             return None
         if r.status_code != 200:
-            raise RuntimeError(f"claim refused: HTTP {r.status_code} {r.text[:300]}")
+            body = _json_object(r) or {}
+            detail = body.get("detail") or r.text[:300] or r.reason_phrase
+            if r.status_code == 401:
+                raise ClaimRefused(f"API key rejected (401): {detail}")
+            if r.status_code == 403:
+                raise ClaimRefused(f"this key's role cannot claim jobs (403): {detail} (give a worker-role key)")
+            raise ClaimRefused(f"the service refused the claim (HTTP {r.status_code}): {detail}")
         body = r.json()
+        if not isinstance(body.get("job"), dict) or not isinstance(body.get("lease_token"), str):
+            log.warning("claim answer without a job and lease token (%s); ignored", r.text[:200])
+            return None
         return body["job"], body["lease_token"]
 
     def _heartbeat(self, job_id: int, token: str, finished: threading.Event) -> None:
@@ -110,7 +158,7 @@ class Worker:
                 r = self.client.post(f"/v1/jobs/{job_id}/heartbeat",
                                      json={"lease_token": token, "lease_seconds": self.config.lease_s})
                 if r.status_code == 409:
-                    log.warning("job %s: lease lost (%s)", job_id, r.json().get("detail"))
+                    log.warning("job %s: lease lost (%s)", job_id, (_json_object(r) or {}).get("detail", r.text[:200]))
                     return
             except httpx.TransportError:
                 pass  # the next beat or the outcome post will retry
@@ -164,20 +212,37 @@ class Worker:
         return self.done
 
 
-def _process_main(config: WorkerConfig, index: int) -> None:
-    logging.basicConfig(level=logging.INFO, format='{"t": "%(asctime)s", "level": "%(levelname)s", '
-                        '"logger": "%(name)s", "msg": "%(message)s"}')
+def _json_object(r: httpx.Response) -> dict | None:
+    try:
+        body = r.json()
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    return body if isinstance(body, dict) else None
+
+
+def _serve(config: WorkerConfig, index: int) -> int:
+    """One worker process's life; its exit status: 0, or EXIT_REFUSED when the service refused its key."""
+    configure_logging()
     worker = Worker(WorkerConfig(**{**config.__dict__, "name": config.name and f"{config.name}-{index}"}))
     signal.signal(signal.SIGTERM, lambda *_: worker.stopping.set())
     signal.signal(signal.SIGINT, lambda *_: worker.stopping.set())
-    worker.serve_forever()
+    try:
+        worker.serve_forever()
+    except ClaimRefused as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return EXIT_REFUSED
+    return 0
 
 
-def run_workers(config: WorkerConfig, concurrency: int) -> None:
-    """Run `concurrency` worker processes (one episode at a time each) until they stop."""
+def _process_main(config: WorkerConfig, index: int) -> None:
+    sys.exit(_serve(config, index))
+
+
+def run_workers(config: WorkerConfig, concurrency: int) -> int:
+    """Run `concurrency` worker processes (one episode at a time each) until they stop. Returns 0 when all
+    stopped cleanly, else the first failed process's exit status (1 for a crash)."""
     if concurrency == 1:
-        _process_main(config, 0)
-        return
+        return _serve(config, 0)
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_process_main, args=(config, i), daemon=False) for i in range(concurrency)]
     for p in procs:
@@ -192,3 +257,11 @@ def run_workers(config: WorkerConfig, concurrency: int) -> None:
     signal.signal(signal.SIGINT, _stop)
     for p in procs:
         p.join()
+    failed = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode != 0]
+    for i, code in failed:
+        if code != EXIT_REFUSED:  # a refused process has said why itself
+            log.error("worker process %d exited with status %s", i, code)
+    if not failed:
+        return 0
+    code = failed[0][1]
+    return code if isinstance(code, int) and code > 0 else 1  # a negative code: killed by a signal

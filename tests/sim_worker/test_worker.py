@@ -2,8 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import logging
+import os
 import socket
+import subprocess
+import sys
 import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+import pytest
 
 from sim_worker import worker as worker_module
 from sim_worker.sim.episode import Result
@@ -58,3 +66,104 @@ def test_a_worker_told_to_stop_gives_up_an_outcome_the_downed_service_cannot_tak
     w.stopping.set()
     poster.join(60)
     assert posted == [False]
+
+
+# ---------------------------------------------------------------------- the worker against a scripted service
+class Scripted:
+    """A stand-in service on loopback that answers claims from a script of (status, content type, body);
+    the last answer repeats. Every request is recorded."""
+
+    def __init__(self, *answers: tuple[int, str, str]) -> None:
+        self.answers, self.requests = list(answers), []
+        scripted = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_POST(self):  # noqa: N802
+                self.rfile.read(int(self.headers.get("Content-Length", 0)))
+                scripted.requests.append(self.path)
+                status, kind, body = scripted.answers[0] if len(scripted.answers) == 1 else scripted.answers.pop(0)
+                data = body.encode()
+                self.send_response(status)
+                if status != 204:
+                    self.send_header("Content-Type", kind)
+                    self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                if status != 204:
+                    self.wfile.write(data)
+
+            def log_message(self, *args):
+                pass
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}"
+        threading.Thread(target=self.server.serve_forever, daemon=True).start()
+
+    def close(self) -> None:
+        self.server.shutdown()
+        self.server.server_close()
+
+
+def problem(status: int, code: str, detail: str) -> tuple[int, str, str]:
+    return status, "application/problem+json", json.dumps({"type": "about:blank", "title": code.replace("_", " "),
+                                                          "status": status, "code": code, "detail": detail})
+
+
+EMPTY = (204, "", "")
+NOT_JSON = (200, "text/html", '<html><p class="proxy">"upstream" is warming up</p></html>')
+
+
+def sim_work(url: str, *extra: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    env.pop("IRMKG_SIM_API_KEY", None)
+    return subprocess.run([sys.executable, "-m", "sim_worker", "work", "--server", url, *extra], env=env,
+                          capture_output=True, text=True, timeout=240)
+
+
+@pytest.mark.parametrize(("answer", "line"), [
+    (problem(401, "unauthorized", "the API key is not valid"), "error: API key rejected (401): the API key is not valid"),
+    (problem(403, "forbidden", "this needs a worker key"), "error: this key's role cannot claim jobs (403): this needs a worker key (give a worker-role key)"),
+])
+def test_a_refused_key_stops_the_worker_with_one_line_and_a_failing_exit(answer, line):
+    service = Scripted(answer)
+    try:
+        done = sim_work(service.url, "--api-key", "irmkg_w_bad")
+    finally:
+        service.close()
+    assert done.returncode == worker_module.EXIT_REFUSED
+    assert line in done.stderr.splitlines() and "Traceback" not in done.stderr, done.stderr
+    assert service.requests == ["/v1/jobs/claim"]  # a refusal is not retried
+
+
+def test_the_parent_fails_when_its_worker_processes_are_refused():
+    service = Scripted(problem(401, "unauthorized", "the API key is not valid"))
+    try:
+        done = sim_work(service.url, "--api-key", "irmkg_w_bad", "--concurrency", "2")
+    finally:
+        service.close()
+    assert done.returncode != 0, done.stderr
+    assert done.stderr.count("error: API key rejected (401)") == 2 and "Traceback" not in done.stderr, done.stderr
+
+
+def test_a_claim_answered_with_a_page_that_is_not_json_is_retried_like_a_server_error(caplog):
+    service = Scripted(NOT_JSON, EMPTY)
+    try:
+        w = Worker(WorkerConfig(server=service.url, api_key="irmkg_w_x"))
+        with caplog.at_level(logging.WARNING, logger="irmkg.sim.worker"):
+            assert w.claim() is None  # the retry found the queue empty
+    finally:
+        service.close()
+    assert service.requests == ["/v1/jobs/claim", "/v1/jobs/claim"]
+    assert any("not a JSON object" in r.getMessage() and "retrying" in r.getMessage() for r in caplog.records)
+
+
+def test_the_worker_logs_one_valid_json_object_per_line_and_no_per_poll_http_lines():
+    service = Scripted(NOT_JSON, EMPTY)
+    try:
+        done = sim_work(service.url, "--api-key", "irmkg_w_x", "--idle-exit", "2.5")
+    finally:
+        service.close()
+    assert done.returncode == 0, done.stderr
+    lines = [json.loads(line) for line in done.stderr.splitlines()]  # each line parses
+    assert len(service.requests) >= 3  # the retry, then ≥ 1 s polls of an empty queue
+    assert [line["logger"] for line in lines] == ["irmkg.sim.worker"], lines  # httpx's INFO per poll is quiet
+    assert '"upstream" is warming up' in lines[0]["msg"] and lines[0]["level"] == "WARNING"
