@@ -16,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from sim_worker.labelling.expert import applicable_tasks
 from sim_worker.world.catalog import WORLD_PATH, WorldFileError, load_world
+from sim_worker.world.physics import TASKS
 
 cli = typer.Typer(help="The simulated factory: object world, hybrid robot in MuJoCo, sim worker, evaluations.",
                   no_args_is_help=True, pretty_exceptions_enable=False)
@@ -53,6 +54,9 @@ def run(
     from sim_worker.sim.episode import Episode
 
     task, _, name = task_instance.partition("_")
+    if task not in TASKS:
+        raise typer.BadParameter(f"{task_instance!r} does not start with a task category ({', '.join(TASKS)})",
+                                 param_hint="--task-instance")
     w = load_world()
     if name not in w.instances:
         raise typer.BadParameter(f"no object {name!r} in {w.source}", param_hint="--task-instance")

@@ -43,6 +43,7 @@ from sim_worker.world.physics import (
     SOFT_CUP,
     SOFT_GRIPPER,
     SQUEEZE_MIN_M,
+    TASKS,
     suction_force_N,
 )
 
@@ -156,6 +157,9 @@ class Episode:
         return self.gripper in TOOL_BY_NAME
 
     def _run(self) -> Result:
+        if self.task not in TASKS:
+            return Result(False, "unknown_task", f"no task category {self.task!r} (the cell executes "
+                          f"{', '.join(TASKS)})")
         if not self._known_tool():
             return Result(False, "unknown_tool", f"the tool changer has no {self.gripper}")
         if self.force not in LEVELS:
@@ -391,7 +395,9 @@ class Episode:
         if task == "Squeeze":
             cell.run(0.4)
             return self._judge_squeeze()
-        return self._screw(k)
+        if task == "Screw":
+            return self._screw(k)
+        raise AssertionError(f"no motion for task {task!r}")  # _run refuses tasks outside TASKS
 
     def _straight(self, start: Pose, delta: np.ndarray, seconds: float) -> None:
         n = max(2, int(np.linalg.norm(delta) / 0.01))

@@ -167,3 +167,18 @@ def test_the_worker_logs_one_valid_json_object_per_line_and_no_per_poll_http_lin
     assert len(service.requests) >= 3  # the retry, then ≥ 1 s polls of an empty queue
     assert [line["logger"] for line in lines] == ["irmkg.sim.worker"], lines  # httpx's INFO per poll is quiet
     assert '"upstream" is warming up' in lines[0]["msg"] and lines[0]["level"] == "WARNING"
+
+
+def test_a_job_of_an_unknown_task_category_is_a_failed_outcome_naming_it():
+    r = execute(job(task_category="Fly", task_instance="Fly_Stepper_Motor_NEMA23_76"), WORLD)
+    assert not r.success and r.failure_reason == "unknown_task" and "'Fly'" in r.message
+
+
+@pytest.mark.parametrize("task_instance", ["Fly_Stepper_Motor_NEMA23_76", "lift_Stepper_Motor_NEMA23_76"])
+def test_run_refuses_a_task_instance_without_a_known_task_category(task_instance):
+    done = subprocess.run([sys.executable, "-m", "sim_worker", "run", "--task-instance", task_instance,
+                           "--gripper", "Parallel_Jaw_Gripper", "--force", "Strong", "--component", "Stepper_Motor_Body"],
+                          env={**os.environ, "OMP_NUM_THREADS": "1", "COLUMNS": "300"},  # the usage panel unwrapped
+                          capture_output=True, text=True, timeout=240)
+    assert done.returncode == 2 and done.stdout == "", done.stdout
+    assert task_instance in done.stderr and "Grasp, Lift, Open" in done.stderr, done.stderr

@@ -116,3 +116,10 @@ def test_evidence_reports_time_and_units():
     ev = r.evidence
     assert ev["setpoint"] == {"value": 25.0, "unit": "N"}
     assert ev["sim_time_s"] > 1.0 and ev["steps"] > 1000 and ev["wall_time_s"] > 0
+
+
+@pytest.mark.parametrize("task", ["Fly", "lift", ""])
+def test_a_task_category_the_cell_does_not_know_fails_as_unknown_task_without_simulating(task):
+    r = episode("M6_Screw", task, "Electric_Screwdriver", "Medium", "Screw_Head")  # not executed as a Screw
+    assert not r.success and r.failure_reason == "unknown_task"
+    assert repr(task) in r.message and "Grasp, Lift" in r.message and r.evidence["steps"] == 0
