@@ -180,7 +180,8 @@ def evaluate_cmd(
             result = ev.run(doc, wanted)
     typer.echo(evaluate.render(result, wanted))
     for f in result.get("failures", []):
-        typer.echo(f"FAIL {f.get('method', 'expert')} {f.get('task_category', f.get('task'))}: "
+        job = f" (job {f['job_id']})" if f.get("job_id") is not None else ""
+        typer.echo(f"FAIL {f.get('method', 'expert')} {f.get('task_instance') or f.get('task_category')}{job}: "
                    f"{f['failure_reason']} — {f['message']}")
     typer.echo(f"wall time {result['wall_seconds']} s")
     if json_path:

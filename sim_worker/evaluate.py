@@ -82,7 +82,7 @@ class ServiceEvaluation:
         headers = {"Authorization": f"Bearer {self.api_key}"}
         started = time.monotonic()
         with httpx.Client(base_url=self.server, headers=headers, timeout=120.0) as client:
-            submitted = 0
+            submitted, instances = 0, {}  # job id → task instance, for the failures' report
             for method in methods:
                 items = [job_request(t, method, tag) for t in suite["tasks"]]
                 r = client.post("/v1/jobs:batch", json={"items": items})
@@ -93,6 +93,7 @@ class ServiceEvaluation:
                 if failed:
                     raise SystemExit(f"error: {len(failed)} {method} jobs were refused, first: {failed[0]['error']}")
                 submitted += body["accepted"]
+                instances.update({i["job"]["id"]: i["job"].get("task_instance") for i in body["items"] if i.get("job")})
             params = {"tag": tag, "group_by": "method,task_category"}
             while True:
                 summary = client.get("/v1/outcomes/summary", params=params).json()
@@ -117,6 +118,7 @@ class ServiceEvaluation:
         result["dead_jobs"] = dead
         result["wall_seconds"] = round(time.monotonic() - started, 1)
         result["failures"] = [{"method": o["method"], "task_category": o["task_category"], "job_id": o["job_id"],
+                               "task_instance": instances.get(o["job_id"]),
                                "failure_reason": o["failure_reason"], "message": o["message"]}
                               for o in failures["items"]]
         return result
@@ -126,7 +128,8 @@ def _episode(args: tuple[str, str, str, str, str]) -> dict:
     name, task, gripper, force, component = args
     world = _world()
     r = run_episode(world.instances[name], task, gripper, force, component)
-    return {"object": name, "task": task, "gripper": gripper, "force": force, "component": component, **r.as_dict()}
+    return {"object": name, "task": task, "task_instance": f"{task}_{name}", "gripper": gripper, "force": force,
+            "component": component, **r.as_dict()}
 
 
 _WORLD = None

@@ -70,18 +70,21 @@ def test_a_worker_told_to_stop_gives_up_an_outcome_the_downed_service_cannot_tak
 
 # ---------------------------------------------------------------------- the worker against a scripted service
 class Scripted:
-    """A stand-in service on loopback that answers claims from a script of (status, content type, body);
-    the last answer repeats. Every request is recorded."""
+    """A stand-in service on loopback that answers each path (without its query) from a script of (status,
+    content type, body); a path's last answer repeats. Every request's method and path is recorded."""
 
-    def __init__(self, *answers: tuple[int, str, str]) -> None:
-        self.answers, self.requests = list(answers), []
+    def __init__(self, *claims: tuple[int, str, str], routes: dict[str, list[tuple[int, str, str]]] | None = None):
+        self.routes = {"/v1/jobs/claim": list(claims), **(routes or {})}
+        self.requests: list[str] = []
         scripted = self
 
         class Handler(BaseHTTPRequestHandler):
-            def do_POST(self):  # noqa: N802
+            def answer(self):
                 self.rfile.read(int(self.headers.get("Content-Length", 0)))
-                scripted.requests.append(self.path)
-                status, kind, body = scripted.answers[0] if len(scripted.answers) == 1 else scripted.answers.pop(0)
+                path = self.path.partition("?")[0]
+                scripted.requests.append(path if self.command == "POST" else f"GET {path}")
+                answers = scripted.routes.get(path) or [(404, "text/plain", "no such path")]
+                status, kind, body = answers[0] if len(answers) == 1 else answers.pop(0)
                 data = body.encode()
                 self.send_response(status)
                 if status != 204:
@@ -90,6 +93,8 @@ class Scripted:
                 self.end_headers()
                 if status != 204:
                     self.wfile.write(data)
+
+            do_GET = do_POST = answer  # noqa: N815
 
             def log_message(self, *args):
                 pass

@@ -1,0 +1,57 @@
+"""`irmkg-sim evaluate`: each failure's line names the method, the task instance and (through the service) the job."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from tests.sim_worker.test_worker import Scripted
+
+MOTOR = {"category": "Body", "class": "Stepper_Motor_Body", "material": "Metal"}
+
+
+def suite_task(force: str) -> dict:
+    return {"task_instance": "Lift_Stepper_Motor_NEMA23_76", "task": "Lift", "object_instance": "Stepper_Motor_NEMA23_76",
+            "object_class": "Stepper_Motor", "components": [MOTOR],
+            "expert": {"gripper": "Parallel_Jaw_Gripper", "force": force, "component": "Stepper_Motor_Body"}}
+
+
+def evaluate(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "sim_worker", "evaluate", *args], env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_an_offline_failure_line_names_the_task_instance(tmp_path):
+    suite = tmp_path / "motor.json"
+    suite.write_text(json.dumps({"name": "motor", "tasks": [suite_task("Weak"), suite_task("Strong")]}))
+    done = evaluate("--suite", str(suite), "--methods", "expert", "--workers", "1")
+    assert done.returncode == 0, done.stderr
+    fails = [line for line in done.stdout.splitlines() if line.startswith("FAIL")]
+    assert fails == [fails[0]] and fails[0].startswith("FAIL expert Lift_Stepper_Motor_NEMA23_76: slip — "), done.stdout
+
+
+def _ok(body: dict) -> list[tuple[int, str, str]]:
+    return [(200, "application/json", json.dumps(body))]
+
+
+def test_a_service_failure_line_names_the_task_instance_and_the_job(tmp_path):
+    job = {"id": 41, "task_instance": "Lift_Stepper_Motor_NEMA23_76", "method": "rule", "task_category": "Lift"}
+    group = {"key": {"method": "rule", "task_category": "Lift"}, "success": 0, "total": 1, "rate": 0.0}
+    outcome = {"job_id": 41, "method": "rule", "task_category": "Lift", "failure_reason": "slip",
+               "message": "the object slipped in the grip"}
+    service = Scripted(routes={
+        "/v1/jobs:batch": _ok({"items": [{"index": 0, "ok": True, "job": job, "error": None}], "accepted": 1, "failed": 0}),
+        "/v1/outcomes/summary": _ok({"groups": [group], "overall": {"success": 0, "total": 1, "rate": 0.0}}),
+        "/v1/jobs": _ok({"items": [], "total": 0}),
+        "/v1/outcomes": _ok({"items": [outcome], "total": 1})})
+    suite = tmp_path / "motor.json"
+    suite.write_text(json.dumps({"name": "motor", "tasks": [suite_task("Weak")]}))
+    try:
+        done = evaluate("--suite", str(suite), "--methods", "rule", "--server", service.url, "--api-key", "irmkg_c_x")
+    finally:
+        service.close()
+    assert done.returncode == 0, done.stderr
+    assert "FAIL rule Lift_Stepper_Motor_NEMA23_76 (job 41): slip — the object slipped in the grip" in done.stdout.splitlines()
