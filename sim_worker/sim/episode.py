@@ -368,13 +368,13 @@ class Episode:
         start_tcp = cell.tcp_pose()
         if task in ("Grasp", "Lift", "Pour"):
             h = 0.03 if task == "Grasp" else 0.13
+            in_tool = self._in_tool_frame()
             self._straight(start_tcp, np.array([0, 0, h]), 0.35 + 3 * h)
             if task == "Pour":
                 self._tilt(cell.tcp_pose(), 45.0, 0.8)
-            self.hold_start = cell.tcp_pose().pos
             obj_hold = self._part_world(self.part)
             cell.run(0.5)
-            return self._judge_lifting(h, obj_hold)
+            return self._judge_lifting(h, obj_hold, in_tool)
         if task == "Open":
             return self._open(start_tcp)
         if task in ("Push", "Pull"):
@@ -453,14 +453,23 @@ class Episode:
             return "wrong_tool"
         return "slip"
 
-    def _judge_lifting(self, h: float, obj_hold: np.ndarray) -> Result:
+    def _in_tool_frame(self) -> np.ndarray:
+        """The taken part's centre in the tool centre point's frame, m."""
+        tcp = self.cell.tcp_pose()
+        return tcp.rot.T @ (self._part_world(self.part) - tcp.pos)
+
+    def _judge_lifting(self, h: float, obj_hold: np.ndarray, in_tool: np.ndarray) -> Result:
+        """Evidence: slip_m, how far the part moved relative to the tool from the grip to the end of the hold
+        (raise, tilt and hold); hold_drift_m, how far it moved in the world during the 0.5 s hold."""
         pos, rot = self._obj_state()
         raised = float(pos[2] - self.obj_start[2])
         part_now = self._part_world(self.part)
-        slip = float(np.linalg.norm(part_now - obj_hold))
+        slip = float(np.linalg.norm(part_now - obj_hold))  # the hold's drift: what the success check bounds
+        in_grip = float(np.linalg.norm(self._in_tool_frame() - in_tool))
         up = float(np.dot(rot[:, 2], self.rot_start[:, 2]))  # the object's vertical axis, then and now
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, up))))
-        self.ev.update(lift_height_m=round(raised, 4), slip_m=round(slip, 4), tilt_deg=round(tilt, 1))
+        self.ev.update(lift_height_m=round(raised, 4), slip_m=round(in_grip, 4), hold_drift_m=round(slip, 4),
+                       tilt_deg=round(tilt, 1))
         bad = self._damage() or self._shape_check()
         if bad:
             return bad
@@ -470,7 +479,8 @@ class Episode:
             what = {"no_seal": f"no suction seal ({self.ev.get('seal')})",
                     "wrong_tool": f"a {self.gripper} cannot hold an object",
                     "suction_lost": "the object came off the cup", "slip": "the object slipped in the grip"}[reason]
-            return Result(False, reason, f"{what}: raised {raised * 100:.1f} cm, slip {slip * 100:.1f} cm")
+            return Result(False, reason, f"{what}: raised {raised * 100:.1f} cm of the tool's {h * 100:.0f} cm, "
+                          f"moved {in_grip * 100:.1f} cm against the tool, drifted {slip * 100:.1f} cm in the hold")
         if self.task == "Pour" and tilt < TILT_DEG:
             return Result(False, "not_tilted", f"tilted only {tilt:.0f}°")
         msg = {"Grasp": f"held {self.part.comp.component_class}", "Lift": f"lifted {raised * 100:.1f} cm",

@@ -24,6 +24,17 @@ def test_a_weak_jaw_lets_a_heavy_motor_slip_that_a_strong_jaw_holds():
     assert strong.evidence["lift_height_m"] >= 0.10 and strong.evidence["slip_m"] < 0.01
 
 
+def test_slip_is_reported_against_the_tool_over_the_raise_and_the_hold():
+    """The weak jaw's motor stays on the table while the jaw rises 13 cm: it slipped 13 cm in the grip even
+    though it did not move during the hold afterwards (hold_drift_m)."""
+    weak = episode("Stepper_Motor_NEMA23_76", "Lift", "Parallel_Jaw_Gripper", "Weak", "Stepper_Motor_Body")
+    assert weak.failure_reason == "slip"
+    assert weak.evidence["slip_m"] > 0.12 and weak.evidence["hold_drift_m"] < 0.01
+    assert "moved 13.0 cm against the tool" in weak.message
+    poured = episode("Water_Bottle", "Pour", "Parallel_Jaw_Gripper", "Medium", "Bottle_Body_Plastic")
+    assert poured.success and poured.evidence["slip_m"] < 0.005  # measured in the tool's frame: the tilt is no slip
+
+
 def test_a_suction_cup_does_not_seal_on_fabric():
     r = episode("Canvas_Tool_Bag", "Lift", "Hard_Suction_Cup", "Strong", "Bag_Body")
     assert not r.success and r.failure_reason == "no_seal"
