@@ -16,7 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from sim_worker.labelling.expert import applicable_tasks
 from sim_worker.world.catalog import WORLD_PATH, WorldFileError, load_world
-from sim_worker.world.physics import TASKS
+from sim_worker.world.physics import PLACEMENT_JITTER_M, TASKS
 
 cli = typer.Typer(help="The simulated factory: object world, hybrid robot in MuJoCo, sim worker, evaluations.",
                   no_args_is_help=True, pretty_exceptions_enable=False)
@@ -48,6 +48,8 @@ def run(
     gripper: Annotated[str, typer.Option(help="End effector, e.g. Parallel_Jaw_Gripper.")],
     force: Annotated[str, typer.Option(help="Weak, Medium or Strong.")],
     component: Annotated[str, typer.Option(help="Component class (or category) to take.")],
+    seed: Annotated[int, typer.Option(min=0, help="The job's seed: 0 places the object at the table centre, others "
+                                                  f"up to {PLACEMENT_JITTER_M * 1000:g} mm off in x and y.")] = 0,
     image: Annotated[Path | None, typer.Option(help="Save a rendered PNG of the final state (needs OpenGL).")] = None,
 ) -> None:
     """Run one episode in MuJoCo and print its outcome and evidence as JSON."""
@@ -60,7 +62,7 @@ def run(
     w = load_world()
     if name not in w.instances:
         raise typer.BadParameter(f"no object {name!r} in {w.source}", param_hint="--task-instance")
-    episode = Episode(w.instances[name], task, gripper, force, component)
+    episode = Episode(w.instances[name], task, gripper, force, component, seed)
     result = episode.run()
     typer.echo(json.dumps({"task_instance": task_instance, **result.as_dict()}, indent=1))
     if image is not None:

@@ -87,7 +87,8 @@ def execute(job: dict, world: ObjectWorld) -> Result:
     classes = {c.component_class for c in obj.components}
     if component not in classes and params.get("component_category"):
         component = params["component_category"]
-    return run_episode(obj, job["task_category"], params.get("gripper", ""), params.get("force", ""), component)
+    return run_episode(obj, job["task_category"], params.get("gripper", ""), params.get("force", ""), component,
+                       seed=int(job.get("seed") or 0))
 
 
 class Worker:

@@ -38,6 +38,7 @@ from sim_worker.world.physics import (
     HARD_CUP,
     LEVELS,
     PARALLEL_JAW,
+    PLACEMENT_JITTER_M,
     PRESSURE_MPA,
     SCREWDRIVER,
     SOFT_CUP,
@@ -66,6 +67,17 @@ class Result:
                 "evidence": self.evidence}
 
 
+def placement(seed: int) -> tuple[float, float]:
+    """Where the job's seed puts the object, as an (x, y) offset from the table centre in m. The physics has
+    no noise of its own; the seed is its one source of variation. Seed 0 (the service's default, used by the
+    Table 4 suite and the seed check) is the nominal placement; any other seed draws each axis uniformly
+    within ±PLACEMENT_JITTER_M, the same for the same seed."""
+    if seed == 0:
+        return 0.0, 0.0
+    dx, dy = np.random.default_rng(seed).uniform(-PLACEMENT_JITTER_M, PLACEMENT_JITTER_M, size=2)
+    return float(dx), float(dy)
+
+
 def setpoint(gripper: str, level: str) -> tuple[float, str]:
     if gripper in FINGERS and gripper == PARALLEL_JAW.name:
         return PARALLEL_JAW.finger_force_N[level], "N"
@@ -75,9 +87,10 @@ def setpoint(gripper: str, level: str) -> tuple[float, str]:
 
 
 class Episode:
-    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str):
-        self.obj, self.task, self.gripper, self.force = obj, task, gripper, force
-        self.cell = Cell(obj, task)
+    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0):
+        self.obj, self.task, self.gripper, self.force, self.seed = obj, task, gripper, force, seed
+        self.placement = placement(seed)
+        self.cell = Cell(obj, task, self.placement)
         self.part = self._resolve(component)
         self.ev: dict = {}
         self.peak: dict[int, float] = {}  # component index → filtered peak tool contact force, N
@@ -151,6 +164,7 @@ class Episode:
                                real_time_factor=round(sim_t / wall, 1) if wall > 0 else None)
         value, unit = setpoint(self.gripper, self.force) if self.force in LEVELS and self._known_tool() else (None, None)
         result.evidence["setpoint"] = {"value": value, "unit": unit}
+        result.evidence.update(seed=self.seed, placement_offset_m=[round(v, 5) for v in self.placement])
         return result
 
     def _known_tool(self) -> bool:
@@ -613,5 +627,6 @@ class Episode:
         return Result(True, None, f"screwed {math.degrees(turned):.0f}° and seated at {clamp:.1f} Nm")
 
 
-def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str) -> Result:
-    return Episode(obj, task, gripper, force, component).run()
+def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0) -> Result:
+    """One episode; `seed` places the object (see `placement`)."""
+    return Episode(obj, task, gripper, force, component, seed).run()

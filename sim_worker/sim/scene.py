@@ -84,8 +84,10 @@ class Pose:
 class Cell:
     """The compiled world plus handles; `run()` advances physics while the servos follow a plan."""
 
-    def __init__(self, obj: ObjectInstance, task: str):
-        self.obj_model = build_object(obj, task, TABLE_CENTRE, TABLE_TOP_Z)
+    def __init__(self, obj: ObjectInstance, task: str, placement: tuple[float, float] = (0.0, 0.0)):
+        """`placement`: the object's offset from the table centre in x and y, m."""
+        tx, ty = TABLE_CENTRE
+        self.obj_model = build_object(obj, task, (tx + placement[0], ty + placement[1]), TABLE_TOP_Z)
         self.model = mujoco.MjModel.from_xml_string(scene_xml(self.obj_model))
         self.data = mujoco.MjData(self.model)
         self.kin = mujoco.MjData(self.model)  # scratch data for inverse kinematics

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 G = 9.81  # m/s²
 TABLE_FRICTION = 0.4  # object on the steel worktable
+PLACEMENT_JITTER_M = 0.003  # a seeded job's object lies up to this far off the table centre in x and in y (m)
 LEVELS = ("Weak", "Medium", "Strong")
 MATERIALS_ORDER = ("Ceramic", "Fabric", "Food", "Glass", "Leather", "Metal", "Paper", "Plastic", "Rubber", "Stone", "Wood")
 CATEGORIES = ("Body", "Head", "Blade", "Handle", "Lid")

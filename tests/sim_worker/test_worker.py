@@ -187,3 +187,9 @@ def test_run_refuses_a_task_instance_without_a_known_task_category(task_instance
                           capture_output=True, text=True, timeout=240)
     assert done.returncode == 2 and done.stdout == "", done.stdout
     assert task_instance in done.stderr and "Grasp, Lift, Open" in done.stderr, done.stderr
+
+
+def test_the_job_seed_reaches_the_simulation():
+    assert execute(job(), WORLD).evidence["placement_offset_m"] == [0.0, 0.0]
+    seeded = execute(job(seed=12345), WORLD)
+    assert seeded.success and seeded.evidence["seed"] == 12345 and seeded.evidence["placement_offset_m"] != [0.0, 0.0]

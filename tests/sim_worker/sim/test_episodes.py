@@ -134,3 +134,16 @@ def test_a_task_category_the_cell_does_not_know_fails_as_unknown_task_without_si
     r = episode("M6_Screw", task, "Electric_Screwdriver", "Medium", "Screw_Head")  # not executed as a Screw
     assert not r.success and r.failure_reason == "unknown_task"
     assert repr(task) in r.message and "Grasp, Lift" in r.message and r.evidence["steps"] == 0
+
+
+def test_the_seed_places_the_object_within_3_mm_and_the_same_seed_repeats_the_episode():
+    def run(seed: int):
+        r = run_episode(WORLD.instances["Claw_Hammer"], "Rotate", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle", seed)
+        return r, {k: v for k, v in r.evidence.items() if k not in ("wall_time_s", "real_time_factor")}
+
+    (nominal, a), (seeded, b), (_, again) = run(0), run(12345), run(12345)
+    assert a["placement_offset_m"] == [0.0, 0.0] and a["seed"] == 0
+    assert b["placement_offset_m"] != [0.0, 0.0] and all(abs(v) <= 0.003 for v in b["placement_offset_m"])
+    assert b == again  # deterministic under a seed
+    assert {k: v for k, v in a.items() if k not in ("seed", "placement_offset_m")} != \
+        {k: v for k, v in b.items() if k not in ("seed", "placement_offset_m")}  # the physics saw the difference
