@@ -1,6 +1,8 @@
 """The dashboard's filters: parsed from and written back to the URL query, so a view can be shared.
 
-A value that does not parse is dropped with a note the page shows, rather than failing the whole page."""
+A value that does not parse is dropped with a note the page shows, rather than failing the whole page; so is a
+value the page does not use. A value that parses but that nothing in the graph or the history has stays (it
+matches nothing) and gets a note too."""
 
 from __future__ import annotations
 
@@ -15,17 +17,30 @@ from app.jobs.service import METHODS, OutcomeFilter, as_utc
 NAME = re.compile(r"^[A-Za-z0-9_\-]{1,200}$")
 FORM_TIME = "%Y-%m-%dT%H:%M"  # what <input type="datetime-local"> shows and sends
 PRESETS = {"24 h": timedelta(hours=24), "7 d": timedelta(days=7), "30 d": timedelta(days=30)}
+VERSION = re.compile(r"^v?([1-9][0-9]{0,8})$")  # a model version as the charts label it (v3) or bare (3)
+# The filter fields with the form's labels and the words for what an unknown value is not.
+FIELDS = {"since": "From (UTC)", "until": "Until (UTC)", "method": "Method", "task_category": "Task category",
+          "object_class": "Object class", "model_version": "Model version", "failure_reason": "Failure reason"}
+KNOWN_AS = {"task_category": "a task category", "object_class": "an object class", "model_version": "a model version",
+            "failure_reason": "a failure reason of any outcome"}
+# The filters each page applies (the outcomes page: all of them).
+PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
+                "/dashboard/graph": ("since", "until", "task_category", "object_class")}
 
 
 @dataclass(frozen=True)
 class DashboardFilter:
-    """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class."""
+    """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class,
+    model version (outcomes and jobs of the answers that version gave) and failure reason (failed outcomes
+    with that reason, and their jobs)."""
 
     since: datetime | None = None
     until: datetime | None = None
     method: str | None = None
     task_category: str | None = None
     object_class: str | None = None
+    model_version: int | None = None
+    failure_reason: str | None = None
     problems: tuple[str, ...] = field(default=(), compare=False)
 
     @classmethod
@@ -47,17 +62,50 @@ class DashboardFilter:
         if method is not None and method not in METHODS:
             problems.append(f"method: {method!r} is not one of {', '.join(METHODS)}; ignored")
             method = None
-        return cls(since, until, method, name("task_category"), name("object_class"), tuple(problems))
+        version = None
+        raw = (query.get("model_version") or "").strip()
+        if raw:
+            match = VERSION.match(raw)
+            if match:
+                version = int(match.group(1))
+            else:
+                problems.append(f"model_version: {raw!r} is not a model version (1, 2, … or v1, v2, …); ignored")
+        return cls(since, until, method, name("task_category"), name("object_class"), version, name("failure_reason"),
+                   tuple(problems))
 
     def outcomes(self, **extra) -> OutcomeFilter:
+        """The filter as the outcome service's (the one /v1/outcomes and /v1/outcomes/summary use)."""
         return OutcomeFilter(method=self.method, task_category=self.task_category, object_class=self.object_class,
+                             model_version=self.model_version, failure_reason=self.failure_reason,
                              since=self.since, until=self.until, **extra)
 
     def form(self) -> dict[str, str]:
         """The values the filter form shows (and the query a link carries)."""
         values = {"since": _form_time(self.since), "until": _form_time(self.until), "method": self.method,
-                  "task_category": self.task_category, "object_class": self.object_class}
+                  "task_category": self.task_category, "object_class": self.object_class,
+                  "model_version": str(self.model_version) if self.model_version is not None else None,
+                  "failure_reason": self.failure_reason}
         return {k: v for k, v in values.items() if v}
+
+    def notes(self, options: Mapping[str, list[str]], path: str) -> list[str]:
+        """What the page tells about this filter: the values dropped while parsing, the values the page at
+        `path` does not apply, and the values that none of `options` (what the graph and history know) has."""
+        notes = list(self.problems)
+        used = PAGE_FILTERS.get(path, tuple(FIELDS))
+        values = self.form()
+        ignored = [k for k in values if k not in used]
+        if ignored:
+            notes.append(f"{', '.join(f'{k} {values[k]!r}' for k in ignored)}: not used on this page; "
+                         "the outcomes page applies it")
+        for key, what in KNOWN_AS.items():
+            value = values.get(key)
+            if key in used and value and value not in options.get(key, ()):
+                notes.append(f"{key}: {value!r} is not {what} the graph or the job history knows; nothing matches")
+        return notes
+
+    def cleared(self, **keep) -> str:
+        """`?…` for this view without any filter, keeping the page's own values."""
+        return self.query(**dict.fromkeys(FIELDS), **keep)
 
     def query(self, **changes) -> str:
         """`?…` for a link to this view, with `changes` applied (None clears a field); '' for no filter."""

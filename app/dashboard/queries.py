@@ -59,7 +59,10 @@ def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, boo
 
 def _job_where(f: DashboardFilter) -> list:
     where = [getattr(Job, k) == v for k, v in
-             (("method", f.method), ("task_category", f.task_category), ("object_class", f.object_class)) if v]
+             (("method", f.method), ("task_category", f.task_category), ("object_class", f.object_class),
+              ("model_version", f.model_version)) if v is not None]
+    if f.failure_reason is not None:  # jobs whose outcome failed for that reason
+        where.append(Job.id.in_(select(Outcome.job_id).where(Outcome.failure_reason == f.failure_reason)))
     if f.since:
         where.append(Job.created_at >= f.since)
     if f.until:
@@ -121,13 +124,18 @@ def graph_growth(db: Database, f: DashboardFilter) -> dict[str, dict[str, int]] 
 
 
 def filter_options(db: Database) -> dict[str, list[str]]:
-    """The values the filter form offers: methods, and the task categories and object classes that the
-    graph or the job history knows."""
+    """The values the filter form offers: methods; the task categories and object classes that the graph or
+    the job history knows; the model versions (registered or in outcomes, oldest first); the failure reasons
+    of the outcomes."""
     with db.read() as session:
         def names(type_name: str, column) -> list[str]:
             graph = session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all()
             history = session.scalars(select(column).distinct()).all()
             return sorted({*graph, *history})
 
+        versions = {*session.scalars(select(ModelVersion.version)).all(),
+                    *session.scalars(select(Outcome.model_version).distinct().where(Outcome.model_version.is_not(None))).all()}
+        reasons = session.scalars(select(Outcome.failure_reason).distinct().where(Outcome.failure_reason.is_not(None))).all()
         return {"method": list(METHODS), "task_category": names("Task_Category", Job.task_category),
-                "object_class": names("Object_Class", Job.object_class)}
+                "object_class": names("Object_Class", Job.object_class),
+                "model_version": [str(v) for v in sorted(versions)], "failure_reason": sorted(reasons)}

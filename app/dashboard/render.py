@@ -9,6 +9,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 from plotly.utils import PlotlyJSONEncoder
 
+from app.dashboard.filters import FIELDS
+
 TEMPLATES = Path(__file__).with_name("templates")
 STATIC = Path(__file__).with_name("static")
 
@@ -33,6 +35,7 @@ env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=True, undefined
                   trim_blocks=True, lstrip_blocks=True)
 env.filters["script_json"] = script_json
 env.filters["tally"] = _percent
+env.globals["FIELDS"] = FIELDS
 
 
 def render(template: str, **context) -> str:

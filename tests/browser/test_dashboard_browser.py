@@ -154,3 +154,31 @@ def test_the_embeddings_are_drawn_in_polar_coordinates_for_the_chosen_object_cla
     assert entities["Object_Class"] == page.evaluate("""() => +[...document.querySelectorAll('#entities tr')]
         .find(r => r.cells[0].innerText === 'Object_Class').cells[2].innerText""")
     assert watch.problems == []
+
+
+def test_the_failure_reason_and_model_version_filters_go_through_the_form_and_unknown_values_are_noted(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+    versions = page.eval_on_selector("select[name=model_version]", "s => [...s.options].map(o => o.textContent)")
+    assert versions[0] == "all" and "v1" in versions  # the tiny model the irmkg jobs were answered by
+    page.select_option("select[name=failure_reason]", "slip")
+    page.click("text=Apply")
+    page.wait_for_url("**/dashboard?failure_reason=slip")
+    draw(page)
+    slips = dashboard.api("/v1/outcomes/summary", group_by="task_category,method", failure_reason="slip")
+    expected: dict = {}
+    for g in slips["groups"]:
+        expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
+    drawn = {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in figure_data(page, "table4")}
+    assert {m: {k: v for k, v in cells.items() if k != "Total"} for m, cells in drawn.items()} == expected
+    assert {r for t in figure_data(page, "failures") for r in t["y"]} == {"slip"}
+    assert page.locator(".notes").count() == 0
+    page.goto(dashboard.url + "/dashboard?object_class=Nope&model_version=latest")
+    notes = page.inner_text(".notes")
+    assert "object_class: 'Nope' is not an object class the graph or the job history knows; nothing matches" in notes
+    assert "model_version: 'latest' is not a model version" in notes
+    assert page.eval_on_selector("select[name=object_class]", "s => s.selectedOptions[0].textContent") == "Nope (unknown)"
+    assert page.locator("#panel-table4 .empty").inner_text() == "No outcomes match the filters yet."
+    assert watch.problems == []

@@ -49,3 +49,20 @@ def test_changes_apply_to_a_link_without_changing_the_filter():
     f = DashboardFilter(method="rule")
     assert f.query(view="dimensions") == "?method=rule&view=dimensions"
     assert f.query(method=None) == "" and f.method == "rule"
+
+
+def test_model_version_and_failure_reason_round_trip_and_reach_the_outcome_service():
+    f = DashboardFilter.parse({"model_version": "v3", "failure_reason": "slip", "method": "irmkg"})
+    assert (f.model_version, f.failure_reason, f.problems) == (3, "slip", ())
+    assert f.query() == "?method=irmkg&model_version=3&failure_reason=slip"
+    assert DashboardFilter.parse(dict(parse_qsl(f.query()[1:]))) == f
+    o = f.outcomes()
+    assert (o.model_version, o.failure_reason, o.method) == (3, "slip", "irmkg")
+    assert f.cleared(view="dimensions") == "?view=dimensions"
+
+
+def test_a_model_version_that_is_not_a_positive_number_is_dropped_with_a_note():
+    for raw in ("0", "-1", "latest", "v"):
+        f = DashboardFilter.parse({"model_version": raw})
+        assert f.model_version is None and f.problems == (
+            f"model_version: {raw!r} is not a model version (1, 2, … or v1, v2, …); ignored",)
