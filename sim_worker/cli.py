@@ -154,6 +154,9 @@ def evaluate_cmd(
     workers: Annotated[int, typer.Option(min=1, max=32, help="Offline: local processes.")] = 2,
     timeout: Annotated[float, typer.Option(help="Give up waiting for outcomes after this many seconds.")] = 900.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write Table 4 as JSON.")] = None,
+    seed: Annotated[int, typer.Option(min=0, max=2**31 - 1, help="Every episode's seed: 0 (the default) places "
+                                      "each object at the table centre, others up to "
+                                      f"{PLACEMENT_JITTER_M * 1000:g} mm off.")] = 0,
 ) -> None:
     """Reproduce the paper's Table 4: submit the suite as jobs per method, wait for the outcomes, compare."""
     from sim_worker import evaluate
@@ -166,7 +169,7 @@ def evaluate_cmd(
                                      "parameters come from the service", param_hint="--methods")
         with _bar("episodes") as bar:
             t = bar.add_task("suite", total=len(doc["tasks"]))
-            result = evaluate.offline_expert(doc, workers, lambda i, n: bar.update(t, completed=i))
+            result = evaluate.offline_expert(doc, workers, lambda i, n: bar.update(t, completed=i), seed)
     else:
         bad = [m for m in wanted if m not in ("irmkg", "rule")]
         if bad:
@@ -178,7 +181,7 @@ def evaluate_cmd(
         with _bar("outcomes") as bar:
             t = bar.add_task("jobs", total=None)
             ev = evaluate.ServiceEvaluation(server.rstrip("/"), key, timeout,
-                                            progress=lambda i, n: bar.update(t, completed=i, total=n))
+                                            progress=lambda i, n: bar.update(t, completed=i, total=n), seed=seed)
             result = ev.run(doc, wanted)
     typer.echo(evaluate.render(result, wanted))
     for f in result.get("failures", []):

@@ -37,9 +37,9 @@ def load_suite(name: str) -> dict:
         raise SystemExit(f"error: unknown suite {name!r} (known: {', '.join(SUITES)}, or a path)") from None
 
 
-def job_request(task: dict, method: str, tag: str) -> dict:
+def job_request(task: dict, method: str, tag: str, seed: int = 0) -> dict:
     """A suite task as a job submission: the task on the object as the Recognition step describes it."""
-    return {"task": task["task"], "method": method, "tag": tag, "object": {
+    return {"task": task["task"], "method": method, "tag": tag, "seed": seed, "object": {
         "class": task["object_class"], "name": task["object_instance"],
         "components": [{"category": c["category"], "material": c["material"], "component_class": c["class"]}
                        for c in task["components"]]}}
@@ -76,6 +76,7 @@ class ServiceEvaluation:
     api_key: str
     timeout_s: float = 900.0
     progress: Callable[[int, int], None] | None = None
+    seed: int = 0  # every job's seed (0: the objects at their nominal placement)
 
     def run(self, suite: dict, methods: list[str]) -> dict:
         tag = f"{suite['name']}-{uuid.uuid4().hex[:8]}"
@@ -84,7 +85,7 @@ class ServiceEvaluation:
         with httpx.Client(base_url=self.server, headers=headers, timeout=120.0) as client:
             submitted, instances = 0, {}  # job id → task instance, for the failures' report
             for method in methods:
-                items = [job_request(t, method, tag) for t in suite["tasks"]]
+                items = [job_request(t, method, tag, self.seed) for t in suite["tasks"]]
                 r = client.post("/v1/jobs:batch", json={"items": items})
                 if r.status_code != 200:
                     raise SystemExit(f"error: the service refused the jobs: HTTP {r.status_code} {r.text[:400]}")
@@ -124,10 +125,10 @@ class ServiceEvaluation:
         return result
 
 
-def _episode(args: tuple[str, str, str, str, str]) -> dict:
-    name, task, gripper, force, component = args
+def _episode(args: tuple) -> dict:
+    name, task, gripper, force, component, *seed = args
     world = _world()
-    r = run_episode(world.instances[name], task, gripper, force, component)
+    r = run_episode(world.instances[name], task, gripper, force, component, *seed)
     return {"object": name, "task": task, "task_instance": f"{task}_{name}", "gripper": gripper, "force": force,
             "component": component, **r.as_dict()}
 
@@ -142,9 +143,10 @@ def _world():
     return _WORLD
 
 
-def run_local(episodes: list[tuple[str, str, str, str, str]], workers: int,
+def run_local(episodes: list[tuple], workers: int,
               progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """Run episodes in `workers` local processes (in order of submission in the result)."""
+    """Run episodes (object, task, gripper, force, component[, seed]) in `workers` local processes (in order
+    of submission in the result)."""
     out: list[dict] = []
     if workers <= 1:
         for i, e in enumerate(episodes):
@@ -160,9 +162,9 @@ def run_local(episodes: list[tuple[str, str, str, str, str]], workers: int,
     return out
 
 
-def offline_expert(suite: dict, workers: int, progress=None) -> dict:
-    episodes = [(t["object_instance"], t["task"], t["expert"]["gripper"], t["expert"]["force"], t["expert"]["component"])
-                for t in suite["tasks"]]
+def offline_expert(suite: dict, workers: int, progress=None, seed: int = 0) -> dict:
+    episodes = [(t["object_instance"], t["task"], t["expert"]["gripper"], t["expert"]["force"], t["expert"]["component"],
+                 seed) for t in suite["tasks"]]
     started = time.monotonic()
     results = run_local(episodes, workers, progress)
     counts, totals = {"expert": Counter()}, {"expert": Counter()}

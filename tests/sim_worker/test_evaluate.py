@@ -33,6 +33,16 @@ def test_an_offline_failure_line_names_the_task_instance(tmp_path):
     assert fails == [fails[0]] and fails[0].startswith("FAIL expert Lift_Stepper_Motor_NEMA23_76: slip — "), done.stdout
 
 
+def test_an_offline_evaluation_runs_every_episode_under_the_given_seed(tmp_path):
+    suite = tmp_path / "motor.json"
+    suite.write_text(json.dumps({"name": "motor", "tasks": [suite_task("Weak")]}))
+    done = evaluate("--suite", str(suite), "--methods", "expert", "--workers", "1", "--seed", "12345",
+                    "--json", str(tmp_path / "out.json"))
+    assert done.returncode == 0, done.stderr
+    (failure,) = json.loads((tmp_path / "out.json").read_text())["failures"]
+    assert failure["evidence"]["seed"] == 12345 and failure["evidence"]["placement_offset_m"] != [0.0, 0.0]
+
+
 def _ok(body: dict) -> list[tuple[int, str, str]]:
     return [(200, "application/json", json.dumps(body))]
 
@@ -50,8 +60,11 @@ def test_a_service_failure_line_names_the_task_instance_and_the_job(tmp_path):
     suite = tmp_path / "motor.json"
     suite.write_text(json.dumps({"name": "motor", "tasks": [suite_task("Weak")]}))
     try:
-        done = evaluate("--suite", str(suite), "--methods", "rule", "--server", service.url, "--api-key", "irmkg_c_x")
+        done = evaluate("--suite", str(suite), "--methods", "rule", "--server", service.url, "--api-key", "irmkg_c_x",
+                        "--seed", "7")
     finally:
         service.close()
     assert done.returncode == 0, done.stderr
+    (batch,) = service.bodies["/v1/jobs:batch"]
+    assert [i["seed"] for i in json.loads(batch)["items"]] == [7]
     assert "FAIL rule Lift_Stepper_Motor_NEMA23_76 (job 41): slip — the object slipped in the grip" in done.stdout.splitlines()

@@ -76,16 +76,18 @@ class Scripted:
     def __init__(self, *claims: tuple[int, str, str], routes: dict[str, list[tuple[int, str, str]]] | None = None):
         self.routes = {"/v1/jobs/claim": list(claims), **(routes or {})}
         self.requests: list[str] = []
+        self.bodies: dict[str, list[bytes]] = {}  # path → the bodies posted to it
         scripted = self
 
         class Handler(BaseHTTPRequestHandler):
             def answer(self):
-                self.rfile.read(int(self.headers.get("Content-Length", 0)))
+                body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
                 path = self.path.partition("?")[0]
+                scripted.bodies.setdefault(path, []).append(body)
                 scripted.requests.append(path if self.command == "POST" else f"GET {path}")
                 answers = scripted.routes.get(path) or [(404, "text/plain", "no such path")]
-                status, kind, body = answers[0] if len(answers) == 1 else answers.pop(0)
-                data = body.encode()
+                status, kind, text = answers[0] if len(answers) == 1 else answers.pop(0)
+                data = text.encode()
                 self.send_response(status)
                 if status != 204:
                     self.send_header("Content-Type", kind)
