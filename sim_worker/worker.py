@@ -5,7 +5,9 @@ expires and the service hands the job to another worker. Posting an outcome is r
 replay under the same lease token as harmless) until it lands or the lease is known to be stale. When the
 service is down the worker backs off (1 s doubling to 30 s) and carries on when it returns. SIGTERM or
 SIGINT stop the worker after the current episode's outcome is posted, or after STOP_GRACE_S of trying to
-post it to a service that is down too (the job's lease then expires and it runs again).
+post it to a service that is down too (the job's lease then expires and it runs again). A claim the service
+refuses (401: the key is not valid; 403: not a worker key) stops the worker with one line and exit status
+EXIT_REFUSED: retrying cannot help. Logs are JSON lines on stderr.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from sim_worker.world.catalog import WORLD_PATH, ObjectWorld, load_world
 log = logging.getLogger("irmkg.sim.worker")
 MAX_BACKOFF_S = 30.0
 STOP_GRACE_S = 10.0  # how long a stopping worker still tries to post an outcome the service does not take
-EXIT_REFUSED = 3  # the process exit status when the service refuses the worker's key
+EXIT_REFUSED = 3  # the process exit status when the service refuses the worker's claims (its key)
 
 
 class ClaimRefused(Exception):
@@ -222,7 +224,7 @@ def _json_object(r: httpx.Response) -> dict | None:
 
 
 def _serve(config: WorkerConfig, index: int) -> int:
-    """One worker process's life; its exit status: 0, or EXIT_REFUSED when the service refused its key."""
+    """One worker process's life; its exit status: 0, or EXIT_REFUSED when the service refused its claims."""
     configure_logging()
     worker = Worker(WorkerConfig(**{**config.__dict__, "name": config.name and f"{config.name}-{index}"}))
     signal.signal(signal.SIGTERM, lambda *_: worker.stopping.set())
