@@ -4,7 +4,6 @@ executes the service's jobs, and the evaluations (Table 4, the seed check)."""
 from __future__ import annotations
 
 import json
-import logging
 import os
 import sys
 from collections import Counter
@@ -17,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from sim_worker.labelling.expert import applicable_tasks
 from sim_worker.world.catalog import WORLD_PATH, WorldFileError, load_world
+from sim_worker.world.physics import PLACEMENT_JITTER_M, TASKS
 
 cli = typer.Typer(help="The simulated factory: object world, hybrid robot in MuJoCo, sim worker, evaluations.",
                   no_args_is_help=True, pretty_exceptions_enable=False)
@@ -48,16 +48,21 @@ def run(
     gripper: Annotated[str, typer.Option(help="End effector, e.g. Parallel_Jaw_Gripper.")],
     force: Annotated[str, typer.Option(help="Weak, Medium or Strong.")],
     component: Annotated[str, typer.Option(help="Component class (or category) to take.")],
+    seed: Annotated[int, typer.Option(min=0, help="The job's seed: 0 places the object at the table centre, others "
+                                                  f"up to {PLACEMENT_JITTER_M * 1000:g} mm off in x and y.")] = 0,
     image: Annotated[Path | None, typer.Option(help="Save a rendered PNG of the final state (needs OpenGL).")] = None,
 ) -> None:
     """Run one episode in MuJoCo and print its outcome and evidence as JSON."""
     from sim_worker.sim.episode import Episode
 
     task, _, name = task_instance.partition("_")
+    if task not in TASKS:
+        raise typer.BadParameter(f"{task_instance!r} does not start with a task category ({', '.join(TASKS)})",
+                                 param_hint="--task-instance")
     w = load_world()
     if name not in w.instances:
         raise typer.BadParameter(f"no object {name!r} in {w.source}", param_hint="--task-instance")
-    episode = Episode(w.instances[name], task, gripper, force, component)
+    episode = Episode(w.instances[name], task, gripper, force, component, seed)
     result = episode.run()
     typer.echo(json.dumps({"task_instance": task_instance, **result.as_dict()}, indent=1))
     if image is not None:
@@ -100,15 +105,15 @@ def work(
     idle_exit: Annotated[float | None, typer.Option(help="Stop after this many seconds with an empty queue.")] = None,
 ) -> None:
     """Poll the service for task jobs, execute them in MuJoCo and post the outcomes (until SIGTERM)."""
-    from sim_worker.worker import WorkerConfig, run_workers
+    from sim_worker.worker import WorkerConfig, configure_logging, run_workers
 
     key = api_key or os.environ.get(KEY_ENV)
     if not key:
         raise typer.BadParameter(f"give --api-key or set {KEY_ENV}", param_hint="--api-key")
-    logging.basicConfig(level=logging.INFO, format='{"t": "%(asctime)s", "level": "%(levelname)s", '
-                        '"logger": "%(name)s", "msg": "%(message)s"}')
-    run_workers(WorkerConfig(server=server.rstrip("/"), api_key=key, name=name, lease_s=lease, max_jobs=max_jobs,
-                             idle_exit_s=idle_exit), concurrency)
+    configure_logging()
+    code = run_workers(WorkerConfig(server=server.rstrip("/"), api_key=key, name=name, lease_s=lease,
+                                    max_jobs=max_jobs, idle_exit_s=idle_exit), concurrency)
+    raise typer.Exit(code)
 
 
 def _bar(label: str) -> Progress:
@@ -149,6 +154,9 @@ def evaluate_cmd(
     workers: Annotated[int, typer.Option(min=1, max=32, help="Offline: local processes.")] = 2,
     timeout: Annotated[float, typer.Option(help="Give up waiting for outcomes after this many seconds.")] = 900.0,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write Table 4 as JSON.")] = None,
+    seed: Annotated[int, typer.Option(min=0, max=2**31 - 1, help="Every episode's seed: 0 (the default) places "
+                                      "each object at the table centre, others up to "
+                                      f"{PLACEMENT_JITTER_M * 1000:g} mm off.")] = 0,
 ) -> None:
     """Reproduce the paper's Table 4: submit the suite as jobs per method, wait for the outcomes, compare."""
     from sim_worker import evaluate
@@ -161,7 +169,7 @@ def evaluate_cmd(
                                      "parameters come from the service", param_hint="--methods")
         with _bar("episodes") as bar:
             t = bar.add_task("suite", total=len(doc["tasks"]))
-            result = evaluate.offline_expert(doc, workers, lambda i, n: bar.update(t, completed=i))
+            result = evaluate.offline_expert(doc, workers, lambda i, n: bar.update(t, completed=i), seed)
     else:
         bad = [m for m in wanted if m not in ("irmkg", "rule")]
         if bad:
@@ -173,11 +181,12 @@ def evaluate_cmd(
         with _bar("outcomes") as bar:
             t = bar.add_task("jobs", total=None)
             ev = evaluate.ServiceEvaluation(server.rstrip("/"), key, timeout,
-                                            progress=lambda i, n: bar.update(t, completed=i, total=n))
+                                            progress=lambda i, n: bar.update(t, completed=i, total=n), seed=seed)
             result = ev.run(doc, wanted)
     typer.echo(evaluate.render(result, wanted))
     for f in result.get("failures", []):
-        typer.echo(f"FAIL {f.get('method', 'expert')} {f.get('task_category', f.get('task'))}: "
+        job = f" (job {f['job_id']})" if f.get("job_id") is not None else ""
+        typer.echo(f"FAIL {f.get('method', 'expert')} {f.get('task_instance') or f.get('task_category')}{job}: "
                    f"{f['failure_reason']} — {f['message']}")
     typer.echo(f"wall time {result['wall_seconds']} s")
     if json_path:

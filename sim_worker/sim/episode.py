@@ -38,11 +38,13 @@ from sim_worker.world.physics import (
     HARD_CUP,
     LEVELS,
     PARALLEL_JAW,
+    PLACEMENT_JITTER_M,
     PRESSURE_MPA,
     SCREWDRIVER,
     SOFT_CUP,
     SOFT_GRIPPER,
     SQUEEZE_MIN_M,
+    TASKS,
     suction_force_N,
 )
 
@@ -65,6 +67,17 @@ class Result:
                 "evidence": self.evidence}
 
 
+def placement(seed: int) -> tuple[float, float]:
+    """Where the job's seed puts the object, as an (x, y) offset from the table centre in m. The physics has
+    no noise of its own; the seed is its one source of variation. Seed 0 (the service's default, used by the
+    Table 4 suite and the seed check) is the nominal placement; any other seed draws each axis uniformly
+    within ±PLACEMENT_JITTER_M, the same for the same seed."""
+    if seed == 0:
+        return 0.0, 0.0
+    dx, dy = np.random.default_rng(seed).uniform(-PLACEMENT_JITTER_M, PLACEMENT_JITTER_M, size=2)
+    return float(dx), float(dy)
+
+
 def setpoint(gripper: str, level: str) -> tuple[float, str]:
     if gripper in FINGERS and gripper == PARALLEL_JAW.name:
         return PARALLEL_JAW.finger_force_N[level], "N"
@@ -74,9 +87,10 @@ def setpoint(gripper: str, level: str) -> tuple[float, str]:
 
 
 class Episode:
-    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str):
-        self.obj, self.task, self.gripper, self.force = obj, task, gripper, force
-        self.cell = Cell(obj, task)
+    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0):
+        self.obj, self.task, self.gripper, self.force, self.seed = obj, task, gripper, force, seed
+        self.placement = placement(seed)
+        self.cell = Cell(obj, task, self.placement)
         self.part = self._resolve(component)
         self.ev: dict = {}
         self.peak: dict[int, float] = {}  # component index → filtered peak tool contact force, N
@@ -150,12 +164,16 @@ class Episode:
                                real_time_factor=round(sim_t / wall, 1) if wall > 0 else None)
         value, unit = setpoint(self.gripper, self.force) if self.force in LEVELS and self._known_tool() else (None, None)
         result.evidence["setpoint"] = {"value": value, "unit": unit}
+        result.evidence.update(seed=self.seed, placement_offset_m=[round(v, 5) for v in self.placement])
         return result
 
     def _known_tool(self) -> bool:
         return self.gripper in TOOL_BY_NAME
 
     def _run(self) -> Result:
+        if self.task not in TASKS:
+            return Result(False, "unknown_task", f"no task category {self.task!r} (the cell executes "
+                          f"{', '.join(TASKS)})")
         if not self._known_tool():
             return Result(False, "unknown_tool", f"the tool changer has no {self.gripper}")
         if self.force not in LEVELS:
@@ -364,13 +382,13 @@ class Episode:
         start_tcp = cell.tcp_pose()
         if task in ("Grasp", "Lift", "Pour"):
             h = 0.03 if task == "Grasp" else 0.13
+            in_tool = self._in_tool_frame()
             self._straight(start_tcp, np.array([0, 0, h]), 0.35 + 3 * h)
             if task == "Pour":
                 self._tilt(cell.tcp_pose(), 45.0, 0.8)
-            self.hold_start = cell.tcp_pose().pos
             obj_hold = self._part_world(self.part)
             cell.run(0.5)
-            return self._judge_lifting(h, obj_hold)
+            return self._judge_lifting(h, obj_hold, in_tool)
         if task == "Open":
             return self._open(start_tcp)
         if task in ("Push", "Pull"):
@@ -391,7 +409,9 @@ class Episode:
         if task == "Squeeze":
             cell.run(0.4)
             return self._judge_squeeze()
-        return self._screw(k)
+        if task == "Screw":
+            return self._screw(k)
+        raise AssertionError(f"no motion for task {task!r}")  # _run refuses tasks outside TASKS
 
     def _straight(self, start: Pose, delta: np.ndarray, seconds: float) -> None:
         n = max(2, int(np.linalg.norm(delta) / 0.01))
@@ -447,14 +467,23 @@ class Episode:
             return "wrong_tool"
         return "slip"
 
-    def _judge_lifting(self, h: float, obj_hold: np.ndarray) -> Result:
+    def _in_tool_frame(self) -> np.ndarray:
+        """The taken part's centre in the tool centre point's frame, m."""
+        tcp = self.cell.tcp_pose()
+        return tcp.rot.T @ (self._part_world(self.part) - tcp.pos)
+
+    def _judge_lifting(self, h: float, obj_hold: np.ndarray, in_tool: np.ndarray) -> Result:
+        """Evidence: slip_m, how far the part moved relative to the tool from the grip to the end of the hold
+        (raise, tilt and hold); hold_drift_m, how far it moved in the world during the 0.5 s hold."""
         pos, rot = self._obj_state()
         raised = float(pos[2] - self.obj_start[2])
         part_now = self._part_world(self.part)
-        slip = float(np.linalg.norm(part_now - obj_hold))
+        slip = float(np.linalg.norm(part_now - obj_hold))  # the hold's drift: what the success check bounds
+        in_grip = float(np.linalg.norm(self._in_tool_frame() - in_tool))
         up = float(np.dot(rot[:, 2], self.rot_start[:, 2]))  # the object's vertical axis, then and now
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, up))))
-        self.ev.update(lift_height_m=round(raised, 4), slip_m=round(slip, 4), tilt_deg=round(tilt, 1))
+        self.ev.update(lift_height_m=round(raised, 4), slip_m=round(in_grip, 4), hold_drift_m=round(slip, 4),
+                       tilt_deg=round(tilt, 1))
         bad = self._damage() or self._shape_check()
         if bad:
             return bad
@@ -464,7 +493,8 @@ class Episode:
             what = {"no_seal": f"no suction seal ({self.ev.get('seal')})",
                     "wrong_tool": f"a {self.gripper} cannot hold an object",
                     "suction_lost": "the object came off the cup", "slip": "the object slipped in the grip"}[reason]
-            return Result(False, reason, f"{what}: raised {raised * 100:.1f} cm, slip {slip * 100:.1f} cm")
+            return Result(False, reason, f"{what}: raised {raised * 100:.1f} cm of the tool's {h * 100:.0f} cm, "
+                          f"moved {in_grip * 100:.1f} cm against the tool, drifted {slip * 100:.1f} cm in the hold")
         if self.task == "Pour" and tilt < TILT_DEG:
             return Result(False, "not_tilted", f"tilted only {tilt:.0f}°")
         msg = {"Grasp": f"held {self.part.comp.component_class}", "Lift": f"lifted {raised * 100:.1f} cm",
@@ -597,5 +627,6 @@ class Episode:
         return Result(True, None, f"screwed {math.degrees(turned):.0f}° and seated at {clamp:.1f} Nm")
 
 
-def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str) -> Result:
-    return Episode(obj, task, gripper, force, component).run()
+def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0) -> Result:
+    """One episode; `seed` places the object (see `placement`)."""
+    return Episode(obj, task, gripper, force, component, seed).run()

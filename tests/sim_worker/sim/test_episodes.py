@@ -24,6 +24,17 @@ def test_a_weak_jaw_lets_a_heavy_motor_slip_that_a_strong_jaw_holds():
     assert strong.evidence["lift_height_m"] >= 0.10 and strong.evidence["slip_m"] < 0.01
 
 
+def test_slip_is_reported_against_the_tool_over_the_raise_and_the_hold():
+    """The weak jaw's motor stays on the table while the jaw rises 13 cm: it slipped 13 cm in the grip even
+    though it did not move during the hold afterwards (hold_drift_m)."""
+    weak = episode("Stepper_Motor_NEMA23_76", "Lift", "Parallel_Jaw_Gripper", "Weak", "Stepper_Motor_Body")
+    assert weak.failure_reason == "slip"
+    assert weak.evidence["slip_m"] > 0.12 and weak.evidence["hold_drift_m"] < 0.01
+    assert "moved 13.0 cm against the tool" in weak.message
+    poured = episode("Water_Bottle", "Pour", "Parallel_Jaw_Gripper", "Medium", "Bottle_Body_Plastic")
+    assert poured.success and poured.evidence["slip_m"] < 0.005  # measured in the tool's frame: the tilt is no slip
+
+
 def test_a_suction_cup_does_not_seal_on_fabric():
     r = episode("Canvas_Tool_Bag", "Lift", "Hard_Suction_Cup", "Strong", "Bag_Body")
     assert not r.success and r.failure_reason == "no_seal"
@@ -116,3 +127,23 @@ def test_evidence_reports_time_and_units():
     ev = r.evidence
     assert ev["setpoint"] == {"value": 25.0, "unit": "N"}
     assert ev["sim_time_s"] > 1.0 and ev["steps"] > 1000 and ev["wall_time_s"] > 0
+
+
+@pytest.mark.parametrize("task", ["Fly", "lift", ""])
+def test_a_task_category_the_cell_does_not_know_fails_as_unknown_task_without_simulating(task):
+    r = episode("M6_Screw", task, "Electric_Screwdriver", "Medium", "Screw_Head")  # not executed as a Screw
+    assert not r.success and r.failure_reason == "unknown_task"
+    assert repr(task) in r.message and "Grasp, Lift" in r.message and r.evidence["steps"] == 0
+
+
+def test_the_seed_places_the_object_within_3_mm_and_the_same_seed_repeats_the_episode():
+    def run(seed: int):
+        r = run_episode(WORLD.instances["Claw_Hammer"], "Rotate", "Parallel_Jaw_Gripper", "Medium", "Hammer_Handle", seed)
+        return r, {k: v for k, v in r.evidence.items() if k not in ("wall_time_s", "real_time_factor")}
+
+    (nominal, a), (seeded, b), (_, again) = run(0), run(12345), run(12345)
+    assert a["placement_offset_m"] == [0.0, 0.0] and a["seed"] == 0
+    assert b["placement_offset_m"] != [0.0, 0.0] and all(abs(v) <= 0.003 for v in b["placement_offset_m"])
+    assert b == again  # deterministic under a seed
+    assert {k: v for k, v in a.items() if k not in ("seed", "placement_offset_m")} != \
+        {k: v for k, v in b.items() if k not in ("seed", "placement_offset_m")}  # the physics saw the difference
