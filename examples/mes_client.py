@@ -47,8 +47,9 @@ except ImportError:  # run from a checkout without the package installed
     from app.webhooks import signing
 
 DEFAULT_TASKS = ["Grasp_Cross_Saw", "Lift_Plier_1", "Open_Biscuit_Tin_1", "Pour_Oil_Can_1"]
-# A task on an object the graph has never seen, described by its components (folded in by the model).
-NEW_MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_WO", "components": [
+# A task on an object the graph has never seen, described by its components (folded in by the model): a
+# NEMA 34 motor that stands in the simulated cell (sim_worker/world/objects.yaml) but not in the seed graph.
+NEW_MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_NEMA34", "components": [
     {"category": "Body", "material": "Metal", "component_class": "Stepper_Motor_Body"},
     {"category": "Head", "material": "Metal", "component_class": "Motor_Shaft"}]}}
 

@@ -71,6 +71,7 @@ def test_the_example_mes_client_runs_a_work_order(mes):
     assert run.returncode == 0, run.stdout + run.stderr
     assert "the retry was replayed" in run.stdout and "work order WO-E2E:" in run.stdout
     assert run.stdout.count("job.completed: job") == 5 and "rejected" not in run.stderr
+    assert "object_not_in_cell" not in run.stdout  # the new motor is in the simulated cell, only not in the graph
     with httpx.Client(base_url=service.url, timeout=60) as http:
         jobs = http.get("/v1/jobs", params={"tag": "WO-E2E"}, headers={"Authorization": f"Bearer {client}"}).json()
         assert jobs["total"] == 5  # the retried submission did not queue the work order twice
