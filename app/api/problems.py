@@ -21,7 +21,7 @@ PROBLEM = "application/problem+json"
 
 STATUS = {
     "invalid_file": 422, "schema_violation": 422, "invalid_description": 422, "invalid_request": 422,
-    "conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
+    "conflicts_with_graph": 409, "description_conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
     "model_not_found": 404, "key_not_found": 404, "model_not_activatable": 409, "no_active_model": 503,
     "unauthorized": 401, "forbidden": 403, "payload_too_large": 413, "training_diverged": 422,
     "invalid_parameters": 422, "job_not_found": 404, "stale_lease": 409,

@@ -30,7 +30,8 @@ from app.kg.queries import description_from_db
 from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
 from app.models.serving import Loaded, NoActiveModel
-from app.predictions.service import PredictionService, UnknownTaskInstance, check_description
+from app.predictions.service import (GraphFacts, PredictionService, UnknownTaskInstance, check_against_graph,
+                                     check_description, shown)
 from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
@@ -92,12 +93,12 @@ def _task(db: Database, schema: GraphSchema, request: JobRequest) -> TaskSpec:
     if request.task_instance is not None:
         spec = views.task_specs(description_from_db(db, request.task_instance)).get(request.task_instance)
         if spec is None:
-            raise UnknownTaskInstance(f"unknown task instance {request.task_instance!r}")
+            raise UnknownTaskInstance(f"unknown task instance {shown(request.task_instance)}")
         return spec
     if request.spec is None:
         raise InvalidQuery("give a task instance, or a task and an object")
     check_description(schema, request.spec)
-    return request.spec
+    return check_against_graph(request.spec, GraphFacts.from_db(db, request.spec))
 
 
 def _category_of(spec: TaskSpec, component: str) -> str | None:

@@ -6,17 +6,21 @@ against the frozen model; the model itself never changes at query time)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import torch
+from sqlalchemy import select
+from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
+from app.db.models import Entity, Triple as TripleRow
 from app.errors import IrmkgError
 from app.kg import views
 from app.kg.describe import task_triples
 from app.kg.queries import description_from_db
 from app.kg.schema import GraphSchema
-from app.kg.semantics import TaskSpec
+from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
 from app.kge.predict import FoldedIn, Ranked
 from app.models.serving import Loaded
 
@@ -29,6 +33,20 @@ class UnknownTaskInstance(IrmkgError):
 
 class InvalidDescription(IrmkgError):
     code = "invalid_description"
+
+
+class DescriptionConflict(IrmkgError):
+    """A description of an object the graph knows that contradicts what the graph holds about it."""
+
+    code = "description_conflicts_with_graph"
+
+
+ECHO_CHARS = 80
+
+
+def shown(value: str) -> str:
+    """`value` quoted for an error message, cut to ECHO_CHARS characters: errors never echo a long input whole."""
+    return repr(value if len(value) <= ECHO_CHARS else value[:ECHO_CHARS] + "…")
 
 
 @dataclass
@@ -51,11 +69,136 @@ def check_description(schema: GraphSchema, spec: TaskSpec) -> None:
     ] + [(f"object.components[{i}].material", "Material_Class", c.material) for i, c in enumerate(spec.object.components)]:
         msg = schema.check_member(type_name, value)
         if msg:
-            problems.append(f"{field}: {msg}")
+            problems.append(f"{field}: {msg.replace(repr(value), shown(value), 1)}")
     if not spec.object.components:
         problems.append("object.components: at least one component is needed")
     if problems:
         raise InvalidDescription("the task description does not fit the schema", details=problems)
+
+
+Triple = tuple[str, str, str]
+EXPECTED_TYPES = (("object.class", "Object_Class"), ("object.name", "Object_Instance"))
+
+
+@dataclass(frozen=True)
+class GraphFacts:
+    """What the graph holds about the names a description uses: their entity types and, for a known object
+    instance, its class and its components' categories and materials."""
+
+    types: dict[str, str]
+    triples: list[Triple]
+
+    @classmethod
+    def about(cls, spec: TaskSpec, types_of: Callable[[set[str]], dict[str, str]],
+              heads_into: Callable[[set[str], tuple[str, ...]], Iterable[Triple]]) -> GraphFacts:
+        """`types_of(names)` gives the known names' types; `heads_into(tails, relations)` the triples of those
+        relations that end in those tails (from the database, or from a model version's triples)."""
+        obj = spec.object
+        named = {c.component_class for c in obj.components if c.component_class}
+        types = types_of({obj.object_class, *([obj.name] if obj.name else []), *named})
+        triples = list(heads_into({obj.name}, ("Instantiate_Object", "Is_Component_Of"))) \
+            if obj.name and types.get(obj.name) == "Object_Instance" else []
+        parts = {h for h, r, _ in triples if r == "Is_Component_Of"} | {n for n in named if types.get(n) == "Component_Class"}
+        if parts:
+            triples += heads_into(parts, ("Specify_Component", "Make"))
+        return cls(types, triples)
+
+    @classmethod
+    def from_model(cls, loaded: Loaded, spec: TaskSpec) -> GraphFacts:
+        """What the model version was trained on (no database read: fold-in answers on the event loop)."""
+        graph, inc = loaded.state.graph, loaded.predictor.index.inc
+        ids, rid = graph.entity_id, graph.relation_id
+        return cls.about(
+            spec, lambda names: {n: graph.entity_types[ids[n]] for n in names if n in ids},
+            lambda tails, rels: [(graph.entities[h], r, t) for t in tails for r in rels
+                                 for h in inc.get((ids[t], rid[r]), [])])
+
+    @classmethod
+    def from_db(cls, db: Database, spec: TaskSpec) -> GraphFacts:
+        """What the graph in the database holds (it may know more than the active model)."""
+        def types_of(names: set[str]) -> dict[str, str]:
+            with db.read() as session:
+                return dict(session.execute(select(Entity.name, Entity.type_name).where(Entity.name.in_(names))).all())
+
+        def heads_into(tails: set[str], relations: tuple[str, ...]) -> list[Triple]:
+            h, t = aliased(Entity), aliased(Entity)
+            with db.read() as session:
+                rows = session.execute(select(h.name, TripleRow.relation_name, t.name).select_from(TripleRow)
+                                       .join(h, TripleRow.head_id == h.id).join(t, TripleRow.tail_id == t.id)
+                                       .where(t.name.in_(tails), TripleRow.relation_name.in_(relations))).all()
+            return [tuple(row) for row in rows]
+
+        return cls.about(spec, types_of, heads_into)
+
+    def part(self, component_class: str) -> tuple[str | None, str | None]:
+        """(category, material) the graph gives a component class."""
+        cat = next((h for h, r, t in self.triples if r == "Specify_Component" and t == component_class), None)
+        mat = next((h for h, r, t in self.triples if r == "Make" and t == component_class), None)
+        return cat, mat
+
+    def known_object(self, name: str | None) -> ObjectSpec | None:
+        """The graph's own description of a known object instance."""
+        if name is None or self.types.get(name) != "Object_Instance":
+            return None
+        cls_ = next((h for h, r, t in self.triples if r == "Instantiate_Object" and t == name), "")
+        comps = tuple(ComponentSpec(*self.part(h), h) for h, r, t in self.triples if r == "Is_Component_Of" and t == name)
+        return ObjectSpec(cls_, comps, name)
+
+
+def _article(type_name: str) -> str:
+    return "an" if type_name[0] in "AEIOU" else "a"
+
+
+def check_against_graph(spec: TaskSpec, facts: GraphFacts) -> TaskSpec:
+    """The task to answer for a checked description: the graph's own object when the description names a
+    known object instance and agrees with it (every stated component is one of the object's), else `spec`.
+    Names of another entity type are refused (422), a description that contradicts the graph too (409)."""
+    obj = spec.object
+    expected = [(field, name, type_name) for (field, type_name), name in zip(EXPECTED_TYPES, (obj.object_class, obj.name))]
+    expected += [(f"object.components[{i}].component_class", c.component_class, "Component_Class")
+                 for i, c in enumerate(obj.components)]
+    wrong = [f"{field}: {shown(name)} is {_article(found)} {found} in the graph, not {_article(type_name)} {type_name}"
+             for field, name, type_name in expected
+             if name is not None and (found := facts.types.get(name)) not in (None, type_name)]
+    if wrong:
+        raise InvalidDescription("the description names entities of the wrong type", details=wrong)
+    conflicts = []
+    for i, c in enumerate(obj.components):
+        if c.component_class and facts.types.get(c.component_class):
+            category, material = facts.part(c.component_class)
+            if category and c.category != category:
+                conflicts.append(f"object.components[{i}].category: {shown(c.category)}, but the graph's "
+                                 f"{c.component_class} is a {category}")
+            if material and c.material != material:
+                conflicts.append(f"object.components[{i}].material: {shown(c.material)}, but the graph's "
+                                 f"{c.component_class} is made of {material}")
+    known = facts.known_object(obj.name)
+    if known is not None:
+        if obj.object_class != known.object_class:
+            conflicts.append(f"object.class: {shown(obj.object_class)}, but the graph's {known.name} is "
+                             f"{_article(known.object_class)} {known.object_class}")
+        left, matched = list(known.components), {}
+        listing = ", ".join(f"{k.component_class} ({k.category}, {k.material})" for k in known.components)
+        # Components named by class are matched first, so a class-less one cannot take a named one's place.
+        for i, c in sorted(enumerate(obj.components), key=lambda ic: ic[1].component_class is None):
+            same = (lambda k: k.component_class == c.component_class) if c.component_class else \
+                (lambda k: (k.category, k.material) == (c.category, c.material))
+            match = next((k for k in left if same(k)), None)
+            if match is None:
+                stated = f"{shown(c.component_class)} " if c.component_class else ""
+                conflicts.append(f"object.components[{i}]: {stated}({shown(c.category)}, {shown(c.material)}) is none of "
+                                 f"the graph's {known.name}'s components: {listing}")
+            else:
+                left.remove(match)
+                matched[i] = match
+    if conflicts:
+        raise DescriptionConflict(f"the description contradicts the graph{f' about {known.name}' if known else ''}",
+                                  details=conflicts)
+    if known is None:
+        return spec
+    # The described components in their order (each now with its class), then those the description left out.
+    comps = tuple(matched[i] for i in range(len(obj.components))) + tuple(sorted(left, key=lambda k: k.component_class or ""))
+    return TaskSpec(spec.task, ObjectSpec(known.object_class, comps, known.name), spec.task_instance)
 
 
 class PredictionService:
@@ -68,12 +211,13 @@ class PredictionService:
             return self._answer(loaded, name, None, [])
         described = description_from_db(self.db, name)  # the graph may know it though the model predates it
         if not described:
-            raise UnknownTaskInstance(f"unknown task instance {name!r}")
+            raise UnknownTaskInstance(f"unknown task instance {shown(name)}")
         new = [x for x in described if x[0] not in graph.entity_id or x[2] not in graph.entity_id]
         return self._answer(loaded, name, loaded.predictor.fold_in(new), new)
 
     def for_description(self, loaded: Loaded, spec: TaskSpec) -> Prediction:
         check_description(self.schema, spec)
+        spec = check_against_graph(spec, GraphFacts.from_model(loaded, spec))
         known = loaded.state.graph.entity_id
         components = loaded.facts.components
         name, _, new = task_triples(spec, is_known=lambda n: n in known,
@@ -124,7 +268,7 @@ def rank_links(loaded: Loaded, schema: GraphSchema, relation: str, *, head: str 
     graph, model = loaded.state.graph, loaded.state.model
     anchor = head if head is not None else tail
     if anchor not in graph.entity_id:
-        raise UnknownEntity(f"the model does not know {anchor!r}")
+        raise UnknownEntity(f"the model does not know {shown(anchor)}")
     aid, rid = graph.entity_id[anchor], graph.relation_id[relation]
     entity = model.entity.detach()
     cands = loaded.predictor.index.candidates(aid, relation) if head is not None else graph.ids_of_type(rel.domain).tolist()

@@ -24,16 +24,22 @@ NAME = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$"
 
 class ComponentIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    category: str = Field(description="Body, Head, Blade, Handle or Lid.", examples=["Body"])
-    material: str = Field(description="One of the 11 materials, e.g. Metal, Plastic, Glass.", examples=["Metal"])
-    component_class: str | None = Field(default=None, pattern=NAME, description="A known component class, if any.")
+    category: str = Field(max_length=200, description="Body, Head, Blade, Handle or Lid.", examples=["Body"])
+    material: str = Field(max_length=200, description="One of the 11 materials, e.g. Metal, Plastic, Glass.",
+                          examples=["Metal"])
+    component_class: str | None = Field(default=None, pattern=NAME, description=(
+        "A component class, if known; one the graph knows must have the category and material the graph gives it "
+        "(409 otherwise)."))
 
 
 class ObjectIn(BaseModel):
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
     object_class: str = Field(alias="class", pattern=NAME, description="The object's class; a new one is folded in.",
                               examples=["Stepper_Motor"])
-    name: str | None = Field(default=None, pattern=NAME, description="The object instance's name, if it has one.")
+    name: str | None = Field(default=None, pattern=NAME, description=(
+        "The object instance's name, if it has one. For an instance the graph knows, the description must agree "
+        "with the graph (its class; every component one of the instance's, by class or by category and material) "
+        "and the graph's own description is used; a contradiction is refused (409)."))
     components: list[ComponentIn] = Field(min_length=1, max_length=8)
 
 
@@ -46,12 +52,14 @@ class PredictionRequest(BaseModel):
             {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}},
     ]})
     task_instance: str | None = Field(default=None, pattern=NAME, examples=["Grasp_Cross_Saw"])
-    task: str | None = Field(default=None, description="A task category: Grasp, Lift, Open, Pour, Push, Pull, Rotate, Squeeze, Screw.")
+    task: str | None = Field(default=None, max_length=200,
+                             description="A task category: Grasp, Lift, Open, Pour, Push, Pull, Rotate, Squeeze, Screw.")
     object: ObjectIn | None = None
 
     @model_validator(mode="after")
     def _one_form(self):
-        if (self.task_instance is None) == (self.task is None or self.object is None):
+        described = (self.task is not None, self.object is not None)
+        if described != ((self.task_instance is None),) * 2:
             raise ValueError("give either task_instance, or task and object")
         return self
 

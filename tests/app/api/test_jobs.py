@@ -222,3 +222,30 @@ def test_outcomes_are_listed_with_filters_and_summarised_by_group(api):
     assert none == {"group_by": [], "groups": [], "overall": {"success": 0, "total": 0, "rate": None}}
     completed = api.get("/v1/jobs", params={"state": "completed", "method": "rule"}, headers=api.key("client")).json()
     assert completed["total"] == 3 and all(j["outcome"] for j in completed["items"])
+
+
+def test_a_described_known_object_is_checked_against_the_graph_and_executed_as_the_graph_has_it(api):
+    agreeing = {"task": "Lift", "object": {"class": "Plier", "name": "Plier_1", "components": [
+        {"category": "Handle", "material": "Plastic"}]}}
+    for method in ("irmkg", "rule"):
+        job = submit(api, {**agreeing, "method": method})
+        assert job["task_instance"] == "Lift_Plier_1" and job["object_class"] == "Plier"
+        assert sorted(c["class"] for c in job["components"]) == ["Plier_Handle", "Plier_Head"]
+        assert job["parameters"]["component"] in ("Plier_Handle", "Plier_Head", "Handle", "Head")
+    contradicting = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Plier_1", "components": [
+        {"category": "Body", "material": "Glass"}]}}
+    for method in ("irmkg", "rule"):
+        r = api.post("/v1/jobs", json={**contradicting, "method": method}, headers=api.key("client"))
+        assert r.status_code == 409 and r.json()["code"] == "description_conflicts_with_graph"
+        assert [e.split(":")[0] for e in r.json()["errors"]] == ["object.class", "object.components[0]"]
+    assert api.get("/v1/jobs", headers=api.key("client")).json()["total"] == 2
+
+
+def test_names_of_another_entity_type_are_refused_before_a_job_is_stored(api):
+    for method in ("irmkg", "rule"):
+        r = api.post("/v1/jobs", json={"task": "Lift", "method": method, "object": {
+            "class": "Plier", "name": "Metal", "components": [{"category": "Body", "material": "Metal"}]}},
+            headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_description", r.text
+        assert r.json()["errors"] == ["object.name: 'Metal' is a Material_Class in the graph, not an Object_Instance"]
+    assert api.get("/v1/jobs", headers=api.key("client")).json()["total"] == 0

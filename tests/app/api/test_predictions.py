@@ -88,3 +88,62 @@ def test_generic_link_prediction_both_directions(api):
     assert r.status_code == 404
     r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Holds"}, headers=api.key("client"))
     assert r.status_code == 422 and "unknown relation 'Holds'" in r.json()["detail"]
+
+
+PLIER_1 = {"class": "Plier", "name": "Plier_1", "components": [{"category": "Handle", "material": "Plastic"}]}
+
+
+def test_a_description_of_a_known_object_that_agrees_with_the_graph_is_answered_for_it(api):
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": PLIER_1}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    known = api.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=api.key("client")).json()
+    assert r.json() == known and not r.json()["unseen"]["folded_in"]
+
+
+def test_a_description_that_contradicts_the_graphs_object_is_refused_naming_what_differs(api):
+    motor = {"class": "Stepper_Motor", "name": "Plier_1", "components": [{"category": "Body", "material": "Glass"}]}
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": motor}, headers=api.key("client"))
+    assert r.status_code == 409 and r.headers["content-type"] == "application/problem+json"
+    body = r.json()
+    assert body["code"] == "description_conflicts_with_graph" and "Plier_1" in body["detail"]
+    assert [e.split(":")[0] for e in body["errors"]] == ["object.class", "object.components[0]"]
+    assert "is a Plier" in body["errors"][0]
+    assert "Plier_Handle (Handle, Plastic), Plier_Head (Head, Metal)" in body["errors"][1]
+    twice = {**PLIER_1, "components": PLIER_1["components"] * 2}  # Plier_1 has one plastic handle, not two
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": twice}, headers=api.key("client"))
+    assert r.status_code == 409 and [e.split(":")[0] for e in r.json()["errors"]] == ["object.components[1]"]
+
+
+def test_a_known_component_class_must_keep_the_graphs_category_and_material(api):
+    plier = {"class": "Plier", "name": "Plier_Q", "components": [
+        {"category": "Handle", "material": "Wood", "component_class": "Stepper_Motor_Body"}]}
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": plier}, headers=api.key("client"))
+    assert r.status_code == 409 and r.json()["code"] == "description_conflicts_with_graph"
+    assert r.json()["errors"] == [
+        "object.components[0].category: 'Handle', but the graph's Stepper_Motor_Body is a Body",
+        "object.components[0].material: 'Wood', but the graph's Stepper_Motor_Body is made of Metal"]
+    plier["components"][0].update(category="Body", material="Metal")  # the same part on another object: fine
+    assert api.post("/v1/predictions", json={"task": "Lift", "object": plier}, headers=api.key("client")).status_code == 200
+
+
+def test_names_of_another_entity_type_are_refused_naming_the_field_and_the_type(api):
+    for obj, field, found in [
+            ({"class": "Plier", "name": "Metal"}, "object.name", "a Material_Class"),
+            ({"class": "Plier", "name": "Lift_Plier_1"}, "object.name", "a Task_Instance"),
+            ({"class": "Parallel_Jaw_Gripper"}, "object.class", "a Gripper_Type"),
+            ({"class": "Metal"}, "object.class", "a Material_Class"),
+            ({"class": "Lift_Plier_1"}, "object.class", "a Task_Instance"),
+            ({"class": "Plier", "components": [{"category": "Body", "material": "Metal"},
+                                               {"category": "Body", "material": "Metal", "component_class": "Metal"}]},
+             "object.components[1].component_class", "a Material_Class")]:
+        body = {"task": "Lift", "object": {"components": [{"category": "Body", "material": "Metal"}], **obj}}
+        r = api.post("/v1/predictions", json=body, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_description", (obj, r.text)
+        assert r.json()["errors"][0].startswith(f"{field}: ") and f"is {found} in the graph" in r.json()["errors"][0]
+
+
+def test_a_task_instance_comes_alone(api):
+    for extra in ({"task": "Screw"}, {"object": LIFT_MOTOR["object"]}, LIFT_MOTOR):
+        r = api.post("/v1/predictions", json={"task_instance": "Lift_Plier_1", **extra}, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_request", extra
+        assert "give either task_instance, or task and object" in r.json()["errors"][0]
