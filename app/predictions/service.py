@@ -15,7 +15,7 @@ from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
 from app.db.models import Entity, Triple as TripleRow
-from app.errors import IrmkgError
+from app.errors import IrmkgError, SchemaViolation
 from app.kg import views
 from app.kg.describe import task_triples
 from app.kg.queries import description_from_db
@@ -264,12 +264,18 @@ def rank_links(loaded: Loaded, schema: GraphSchema, relation: str, *, head: str 
                k: int) -> list[tuple[str, float, float]]:
     """(entity, score, probability) best first: tails of (head, relation, ?) among the relation's range
     type (narrowed like parameter candidates), or heads of (?, relation, tail) among its domain type."""
+    if relation not in schema.relations:
+        raise SchemaViolation(f"unknown relation {shown(relation)}; known: {', '.join(schema.relations)}")
     rel = schema.relation(relation)
     graph, model = loaded.state.graph, loaded.state.model
     anchor = head if head is not None else tail
     if anchor not in graph.entity_id:
         raise UnknownEntity(f"the model does not know {shown(anchor)}")
     aid, rid = graph.entity_id[anchor], graph.relation_id[relation]
+    side, wanted = ("head", rel.domain) if head is not None else ("tail", rel.range)
+    if (found := graph.entity_types[aid]) != wanted:
+        raise SchemaViolation(f"{relation} links {_article(rel.domain)} {rel.domain} to {_article(rel.range)} {rel.range}",
+                              details=[f"{side}: {shown(anchor)} is {_article(found)} {found}, not {_article(wanted)} {wanted}"])
     entity = model.entity.detach()
     cands = loaded.predictor.index.candidates(aid, relation) if head is not None else graph.ids_of_type(rel.domain).tolist()
     if not cands:

@@ -261,11 +261,14 @@ class LinksResponse(BaseModel):
 
 
 @router.get("/links", response_model=LinksResponse, summary="Generic link prediction")
-def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey, relation: Annotated[str, Query(examples=["Which_Gripper"])],
-          head: Annotated[str | None, Query(examples=["Grasp_Cross_Saw"])] = None,
-          tail: Annotated[str | None, Query()] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
+def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey,
+          relation: Annotated[str, Query(max_length=200, examples=["Which_Gripper"])],
+          head: Annotated[str | None, Query(max_length=200, examples=["Grasp_Cross_Saw"])] = None,
+          tail: Annotated[str | None, Query(max_length=200)] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
     """Rank tails for (`head`, `relation`, ?) or heads for (?, `relation`, `tail`) among entities of the
-    relation's range or domain type (for Which_Component: the components of the task's object)."""
+    relation's range or domain type (for Which_Component: the components of the task's object). A head
+    outside the relation's domain type, or a tail outside its range type, is refused (422
+    `schema_violation`, naming the types)."""
     if (head is None) == (tail is None):
         raise ApiError(422, "invalid_request", "give exactly one of head and tail")
     ranked = rank_links(loaded, schema, relation, head=head, tail=tail, k=k)

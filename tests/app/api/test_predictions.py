@@ -147,3 +147,12 @@ def test_a_task_instance_comes_alone(api):
         r = api.post("/v1/predictions", json={"task_instance": "Lift_Plier_1", **extra}, headers=api.key("client"))
         assert r.status_code == 422 and r.json()["code"] == "invalid_request", extra
         assert "give either task_instance, or task and object" in r.json()["errors"][0]
+
+
+def test_links_refuse_a_head_or_tail_outside_the_relations_domain_or_range(api):
+    r = api.get("/v1/links", params={"head": "Metal", "relation": "Which_Gripper"}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["code"] == "schema_violation"
+    assert r.json()["detail"] == "Which_Gripper links a Task_Instance to a Gripper_Type"
+    assert r.json()["errors"] == ["head: 'Metal' is a Material_Class, not a Task_Instance"]
+    r = api.get("/v1/links", params={"tail": "Grasp_Cross_Saw", "relation": "Instantiate_Object"}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["errors"] == ["tail: 'Grasp_Cross_Saw' is a Task_Instance, not an Object_Instance"]
