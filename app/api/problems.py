@@ -6,11 +6,12 @@ error responses by hand."""
 from __future__ import annotations
 
 import logging
+from typing import TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 from sqlalchemy.exc import DataError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -18,6 +19,7 @@ from app.errors import IrmkgError
 
 log = logging.getLogger("irmkg.api")
 PROBLEM = "application/problem+json"
+M = TypeVar("M", bound=BaseModel)
 
 STATUS = {
     "invalid_file": 422, "schema_violation": 422, "invalid_description": 422, "invalid_request": 422,
@@ -69,6 +71,26 @@ def problem_of(exc: IrmkgError, request: Request | None = None) -> Problem:
                    request_id=getattr(request.state, "request_id", None) if request else None)
 
 
+def _field_errors(errors, prefix: tuple = ()) -> list[str]:
+    return [f"{'.'.join(str(p) for p in (*prefix, *e['loc']))}: {e['msg']}" for e in errors]
+
+
+def invalid_request(request: Request | None, errors, prefix: tuple = ()) -> Problem:
+    """The problem of input that does not match the API's schema (pydantic's errors, each naming its field)."""
+    return Problem(title="invalid request", status=422, code="invalid_request",
+                   detail="the request does not match the API's schema", errors=_field_errors(errors, prefix),
+                   request_id=getattr(request.state, "request_id", None) if request else None)
+
+
+def parse_item(model: type[M], raw: object, index: int, request: Request) -> M | Problem:
+    """One item of a batch (`body.items.<index>`) as `model`, or the problem it would get on its own: a batch's
+    items are validated one by one, so one bad item does not fail the others."""
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        return invalid_request(request, exc.errors(), ("body", "items", index))
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api(request: Request, exc: ApiError):
@@ -80,8 +102,14 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        errors = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()]
-        return problem_response(request, 422, "invalid_request", "the request does not match the API's schema", errors)
+        errors = exc.errors()
+        bad_json = next((e for e in errors if e["type"] == "json_invalid"), None)
+        if bad_json is not None:  # FastAPI reports a body that does not parse as a validation error
+            where = f" at character {bad_json['loc'][-1]}" if isinstance(bad_json["loc"][-1], int) else ""
+            reason = (bad_json.get("ctx") or {}).get("error") or bad_json["msg"]
+            return problem_response(request, 400, "malformed_body", f"the body is not valid JSON: {reason}{where}")
+        return problem_response(request, 422, "invalid_request", "the request does not match the API's schema",
+                                _field_errors(errors))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):

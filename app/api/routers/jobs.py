@@ -8,11 +8,11 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.responses import StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SkipValidation, model_validator
 
 from app.api.deps import ClientKey, DbDep, MaybeModelDep, SchemaDep, WorkerKey
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
-from app.api.problems import ApiError, Problem, problem_of
+from app.api.problems import ApiError, Problem, parse_item, problem_of
 from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
 from app.db.models import Job, Outcome
 from app.jobs import service
@@ -205,7 +205,8 @@ class JobBatchIn(BaseModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"items": [
         {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "tag": "eval-1"},
         {"task_instance": "Grasp_Cross_Saw", "method": "rule", "tag": "eval-1"}]}]})
-    items: list[JobIn] = Field(min_length=1, description="Up to 500 jobs.")
+    # Items are validated one by one in the route: an invalid one fails alone (the envelope is checked here).
+    items: list[SkipValidation[JobIn]] = Field(min_length=1, description="Up to 500 jobs.")
 
 
 class JobBatchItem(BaseModel):
@@ -232,16 +233,21 @@ class JobBatchOut(BaseModel):
              dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep, _: ClientKey):
     """Up to 500 jobs in one call, e.g. a whole evaluation suite for one method. Each item is accepted or
-    fails on its own (`ok`, and `error` with the problem a single submission would get); the accepted
-    ones are queued together in one transaction, their irmkg parameters all from the same model version."""
+    fails on its own (`ok`, and `error` with the problem a single submission would get, an item that does
+    not match the schema included); only the envelope (a list of 1 to 500 items) fails the whole request.
+    The accepted ones are queued together in one transaction, their irmkg parameters all from the same
+    model version."""
     settings = request.app.state.settings
     if len(body.items) > settings.batch_max_items:
         raise ApiError(413, "payload_too_large",
                        f"a batch holds at most {settings.batch_max_items} items, this one {len(body.items)}")
-    results = service.submit_many(db, schema, loaded, [item.request() for item in body.items],
-                                  max_attempts=settings.job_max_attempts)
+    parsed = [parse_item(JobIn, raw, i, request) for i, raw in enumerate(body.items)]
+    submitted = iter(service.submit_many(db, schema, loaded, [p.request() for p in parsed if isinstance(p, JobIn)],
+                                         max_attempts=settings.job_max_attempts))
+    results = [p if isinstance(p, Problem) else next(submitted) for p in parsed]
     items = [JobBatchItem(index=i, ok=True, job=job_out(r)) if isinstance(r, Job) else
-             JobBatchItem(index=i, ok=False, error=problem_of(r, request)) for i, r in enumerate(results)]
+             JobBatchItem(index=i, ok=False, error=r if isinstance(r, Problem) else problem_of(r, request))
+             for i, r in enumerate(results)]
     accepted = sum(i.ok for i in items)
     return JobBatchOut(items=items, accepted=accepted, failed=len(items) - accepted)
 

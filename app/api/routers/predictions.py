@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SkipValidation, model_validator
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ClientKey, DbDep, ModelDep, SchemaDep
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.metrics import count_prediction
-from app.api.problems import ApiError
+from app.api.problems import ApiError, Problem, parse_item, problem_of
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
@@ -213,14 +213,15 @@ async def predict(body: PredictionRequest, request: Request, loaded: ModelDep, _
 
 class BatchRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    items: list[PredictionRequest] = Field(min_length=1, description="Up to 500 prediction requests.")
+    # Items are validated one by one in the route: an invalid one fails alone (the envelope is checked here).
+    items: list[SkipValidation[PredictionRequest]] = Field(min_length=1, description="Up to 500 prediction requests.")
 
 
 class BatchItem(BaseModel):
     index: int
     ok: bool
     prediction: PredictionResponse | None = None
-    error: dict | None = Field(default=None, description="A problem object (code, detail, errors) for a failed item.")
+    error: Problem | None = Field(default=None, description="The problem a single prediction would answer with.")
 
 
 class BatchResponse(BaseModel):
@@ -232,16 +233,22 @@ class BatchResponse(BaseModel):
              dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def predict_batch(body: BatchRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
     """Up to 500 prediction requests in one call, all answered by the same model version. Each item is
-    answered or fails on its own (`ok`, `error` with the same codes as single predictions)."""
+    answered or fails on its own (`ok`, and `error` with the problem a single prediction would get, an
+    item that does not match the schema included); only the envelope (a list of 1 to 500 items) fails the
+    whole request."""
     limit = request.app.state.settings.batch_max_items
     if len(body.items) > limit:
         raise ApiError(413, "payload_too_large", f"a batch holds at most {limit} items, this one {len(body.items)}")
     out = []
-    for i, item in enumerate(body.items):
+    for i, raw in enumerate(body.items):
+        item = parse_item(PredictionRequest, raw, i, request)
+        if isinstance(item, Problem):
+            out.append(BatchItem(index=i, ok=False, error=item))
+            continue
         try:
             out.append(BatchItem(index=i, ok=True, prediction=predict_one(request, db, schema, loaded, item)))
         except IrmkgError as exc:
-            out.append(BatchItem(index=i, ok=False, error={"code": exc.code, "detail": exc.message, "errors": exc.details}))
+            out.append(BatchItem(index=i, ok=False, error=problem_of(exc, request)))
     count_prediction(request, "batch", sum(item.ok for item in out))
     return BatchResponse(model_version=loaded.version, items=out)
 

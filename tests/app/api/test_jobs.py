@@ -249,3 +249,19 @@ def test_names_of_another_entity_type_are_refused_before_a_job_is_stored(api):
         assert r.status_code == 422 and r.json()["code"] == "invalid_description", r.text
         assert r.json()["errors"] == ["object.name: 'Metal' is a Material_Class in the graph, not an Object_Instance"]
     assert api.get("/v1/jobs", headers=api.key("client")).json()["total"] == 0
+
+
+def test_an_invalid_batch_item_fails_alone_with_the_problem_a_single_submission_gets(api):
+    items = [{"task_instance": "Grasp_Cross_Saw", "tag": "v"}, {"task_instance": "", "tag": "v"},
+             {**LIFT_SCREWDRIVER, "method": "telepathy"}, {**LIFT_SCREWDRIVER, "tag": "v"}]
+    r = api.post("/v1/jobs:batch", json={"items": items}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert [i["ok"] for i in body["items"]] == [True, False, False, True] and (body["accepted"], body["failed"]) == (2, 2)
+    single = api.post("/v1/jobs", json=items[1], headers=api.key("client")).json()
+    error = body["items"][1]["error"]
+    assert {k: error[k] for k in ("type", "title", "status", "code", "detail")} == \
+        {k: single[k] for k in ("type", "title", "status", "code", "detail")}
+    assert error["errors"] == [e.replace("body.", "body.items.1.", 1) for e in single["errors"]]
+    assert body["items"][2]["error"]["errors"][0].startswith("body.items.2.method: ")
+    assert api.get("/v1/jobs", params={"tag": "v"}, headers=api.key("client")).json()["total"] == 2

@@ -156,3 +156,28 @@ def test_links_refuse_a_head_or_tail_outside_the_relations_domain_or_range(api):
     assert r.json()["errors"] == ["head: 'Metal' is a Material_Class, not a Task_Instance"]
     r = api.get("/v1/links", params={"tail": "Grasp_Cross_Saw", "relation": "Instantiate_Object"}, headers=api.key("client"))
     assert r.status_code == 422 and r.json()["errors"] == ["tail: 'Grasp_Cross_Saw' is a Task_Instance, not an Object_Instance"]
+
+
+def test_each_batch_item_is_validated_on_its_own_with_a_problem_per_failed_item(api):
+    items = [{"task_instance": "Grasp_Cross_Saw"}, {"task_instance": ""}, {"task_instance": "Lift_Plier_1", "task": "Screw"},
+             "Lift_Plier_1", {"task_instance": "Grasp_Unicorn"}]
+    r = api.post("/v1/predictions:batch", json={"items": items}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    got = r.json()["items"]
+    assert [i["ok"] for i in got] == [True, False, False, False, False]
+    for item, code, status in zip(got[1:], ["invalid_request"] * 3 + ["unknown_task_instance"], [422] * 3 + [404]):
+        assert item["error"]["code"] == code and item["error"]["status"] == status
+        assert set(item["error"]) == {"type", "title", "status", "code", "detail", "errors", "request_id"}
+    assert got[1]["error"]["errors"][0].startswith("body.items.1.task_instance: ")
+    assert "give either task_instance, or task and object" in got[2]["error"]["errors"][0]
+    for envelope in ({"items": []}, {"items": {"task_instance": "Grasp_Cross_Saw"}}, {"items": [{}], "extra": 1}):
+        r = api.post("/v1/predictions:batch", json=envelope, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_request", envelope
+
+
+def test_a_body_that_is_not_json_is_a_malformed_body(api):
+    for path in ("/v1/predictions", "/v1/predictions:batch", "/v1/jobs"):
+        r = api.post(path, content=b"{nope", headers={**api.key("client"), "Content-Type": "application/json"})
+        assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
+        assert r.json()["code"] == "malformed_body" and r.json()["detail"].startswith("the body is not valid JSON: ")
+        assert "character 1" in r.json()["detail"]
