@@ -100,3 +100,15 @@ def test_error_bodies_do_not_echo_markup_unescaped_as_html(api):
     r = api.post("/v1/predictions", json={"task_instance": "<img src=x onerror=alert(1)>"}, headers=api.key("client"))
     assert r.headers["content-type"].startswith("application/problem+json")
     json.loads(r.text)  # JSON, never an HTML page that a browser would render
+
+
+def test_errors_echo_at_most_80_characters_of_a_long_input(api):
+    long = "A" * 150
+    for r in (api.post("/v1/predictions", json={"task": long, "object": MOTOR["object"]}, headers=api.key("client")),
+              api.post("/v1/jobs", json={"task": "Lift", "method": "rule", "object": {**MOTOR["object"], "components": [
+                  {"category": "Body", "material": long}]}}, headers=api.key("client")),
+              api.get("/v1/links", params={"relation": long, "head": "Grasp_Cross_Saw"}, headers=api.key("client")),
+              api.get("/v1/links", params={"relation": "Which_Gripper", "head": long}, headers=api.key("client"))):
+        body = problem(r, r.status_code)
+        text = body["detail"] + " ".join(body["errors"])
+        assert "A" * 80 + "…" in text and "A" * 81 not in text, text
