@@ -118,7 +118,7 @@ def install(app: FastAPI) -> None:
         detail = str(exc.detail)
         if exc.status_code == 400 and "parsing the body" in detail:
             detail = "the body is not valid JSON (or is nested too deeply to parse)"
-        return problem_response(request, exc.status_code, code, detail)
+        return problem_response(request, exc.status_code, code, detail, headers=exc.headers)  # e.g. 405's Allow
 
     @app.exception_handler(OverflowError)
     async def _overflow(request: Request, exc: OverflowError):

@@ -20,7 +20,7 @@ class Ready(BaseModel):
     model_version: int | None
 
 
-@router.get("/healthz", response_model=Health, summary="Liveness")
+@router.api_route("/healthz", methods=["GET", "HEAD"], response_model=Health, summary="Liveness")
 async def healthz():
     """The process is up and answering (no database check: use /readyz for that)."""
     return Health(status="ok")

@@ -112,3 +112,9 @@ def test_errors_echo_at_most_80_characters_of_a_long_input(api):
         body = problem(r, r.status_code)
         text = body["detail"] + " ".join(body["errors"])
         assert "A" * 80 + "…" in text and "A" * 81 not in text, text
+
+
+def test_a_method_a_path_does_not_take_is_405_with_allow_and_healthz_answers_head(api):
+    r = api.delete("/v1/predictions", headers=api.key("client"))
+    assert r.status_code == 405 and r.json()["code"] == "method_not_allowed" and r.headers["allow"] == "POST"
+    assert api.head("/healthz").status_code == 200
