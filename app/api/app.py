@@ -8,8 +8,10 @@ from contextlib import asynccontextmanager
 
 import torch
 from fastapi import FastAPI
+from fastapi.routing import APIRoute
 
 from app.api import problems
+from app.api.deps import get_loaded
 from app.api.idempotency import Idempotency
 from app.api.metrics import Metrics, RequestMetrics
 from app.api.middleware import BodyLimit, RequestContext
@@ -48,6 +50,39 @@ def prepare(settings: Settings) -> tuple[Database, object]:
     return db, schema
 
 
+# Routes that take bodies of other media types than JSON (the upload: JSON, TSV or CSV).
+OTHER_MEDIA_TYPES = {("POST", "/v1/sessions")}
+
+
+def _calls(dependant):
+    for dep in dependant.dependencies:
+        yield dep.call
+        yield from _calls(dep)
+
+
+def document_problems(router) -> None:
+    """Add to each of the router's routes the problem answers it can give beyond the ones every keyed route
+    can: 400 where a JSON body is parsed, 503 where the active model is needed, 415 where the media type is
+    checked. An entry a route has already without the problem schema (e.g. 409 for Idempotency-Key) keeps
+    its text and gains the general one. Before `include_router`, which builds the routes' response models."""
+    for route in router.routes:
+        if not isinstance(route, APIRoute) or not route.include_in_schema:
+            continue
+        statuses = [400] if route.body_field is not None else []
+        statuses += [503] if get_loaded in set(_calls(route.dependant)) else []
+        statuses += [415] if any((m, route.path) in OTHER_MEDIA_TYPES for m in route.methods) else []
+        route.responses = dict(route.responses)  # often a dict shared by several routes (IDEMPOTENT)
+        for status in statuses:
+            route.responses.setdefault(status, {})
+        for status, entry in list(route.responses.items()):
+            if status not in problems.MEANINGS or "model" in entry:
+                continue
+            general = problems.documented(status)[status]
+            own = entry.get("description")
+            route.responses[status] = {**general, "description": f"{own}; {general['description']}" if own else
+                                       general["description"]}
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or get_settings()
 
@@ -72,15 +107,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
     problems.install(app)
     app.state.metrics = Metrics(app)
-    errors = {code: {"model": problems.Problem, "content": {problems.PROBLEM: {}}, "description": text}
-              for code, text in ((401, "No or bad API key"), (403, "The key's role may not do this"),
-                                 (404, "Unknown name"), (409, "Conflicts with the graph or the service state, or a stale lease"),
-                                 (413, "Body or batch over the limit"), (422, "Malformed or schema-violating input"))}
+    errors = problems.documented(401, 403, 404, 409, 413, 422, 429)
     # Routes are matched in order: the hot ones (health probes, predictions) first.
     app.include_router(health.router)
-    app.include_router(predictions.router, responses=errors)
-    for router in (jobs.router, jobs.outcomes_router, kg.router, sessions.router, models.router, keys.router,
-                   webhooks.router):
+    for router in (predictions.router, jobs.router, jobs.outcomes_router, kg.router, sessions.router, models.router,
+                   keys.router, webhooks.router):
+        document_problems(router)
         app.include_router(router, responses=errors)
     app.include_router(dashboard.router)  # HTML pages, not in the OpenAPI document
     if settings.metrics_enabled:

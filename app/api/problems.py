@@ -49,6 +49,30 @@ class Problem(BaseModel):
     request_id: str | None = None
 
 
+# What each status means, for the OpenAPI document (`documented`): the codes an integrator can branch on.
+MEANINGS = {
+    400: "`malformed_body`: the body is not valid JSON (or is nested too deeply to parse).",
+    401: "`unauthorized`: no API key, or not a valid one.",
+    403: "`forbidden`: the key's role may not do this.",
+    404: "An unknown name: `unknown_task_instance`, `unknown_entity`, `job_not_found`, `session_not_found`, …",
+    409: "Conflicts with the graph or the service state: `description_conflicts_with_graph`, `conflicts_with_graph`, "
+         "`stale_lease`, `model_not_activatable`, …",
+    413: "`payload_too_large`: the body or the batch is over its limit.",
+    415: "`unsupported_media_type`: a body of a media type the route does not take.",
+    422: "Input that does not fit the API's schema or the graph's: `invalid_request`, `invalid_description`, "
+         "`schema_violation`, `invalid_parameters`, `out_of_range`, …",
+    429: "`rate_limited`: the key is over its request rate; retry after `Retry-After` seconds.",
+    503: "`no_active_model`: no model version is active yet (the first one is still training).",
+}
+HEADERS = {429: {"Retry-After": {"description": "Seconds to wait before retrying.", "schema": {"type": "integer"}}}}
+
+
+def documented(*statuses: int) -> dict[int, dict]:
+    """OpenAPI `responses` entries for problem answers: the problem schema and what each status means."""
+    return {s: {"model": Problem, "content": {PROBLEM: {}}, "description": MEANINGS[s],
+                **({"headers": HEADERS[s]} if s in HEADERS else {})} for s in statuses}
+
+
 class ApiError(IrmkgError):
     """An HTTP-level problem raised from the API layer (auth, limits, parameters)."""
 

@@ -20,7 +20,8 @@ class Ready(BaseModel):
     model_version: int | None
 
 
-@router.api_route("/healthz", methods=["GET", "HEAD"], response_model=Health, summary="Liveness")
+@router.get("/healthz", response_model=Health, summary="Liveness")
+@router.head("/healthz", response_model=Health, include_in_schema=False)  # load balancers probe with HEAD
 async def healthz():
     """The process is up and answering (no database check: use /readyz for that)."""
     return Health(status="ok")

@@ -26,6 +26,7 @@ outcomes_router = APIRouter(prefix="/v1/outcomes", tags=["outcomes"])
 Method = Literal["irmkg", "rule", "explicit"]
 State = Literal["queued", "leased", "completed", "dead"]
 TOKEN = "pV3m2xQ0c5kz7b1rTn8YwLhA4uJ9sE6d"
+NEEDS_MODEL = {503: {"description": "Method irmkg (a batch: any irmkg item) while no model version is active"}}
 
 
 class ExplicitParameters(BaseModel):
@@ -185,7 +186,7 @@ def job_out(row: Job) -> JobOut:
 
 
 @router.post("", status_code=201, response_model=JobOut, summary="Submit a simulation job",
-             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
+             dependencies=[Depends(idempotency_key)], responses={**IDEMPOTENT, **NEEDS_MODEL})
 def submit(body: JobIn, request: Request, response: Response, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep,
            _: ClientKey):
     """Queue a task on an object for a simulation worker. Name a known `task_instance` (its object comes
@@ -230,7 +231,7 @@ class JobBatchOut(BaseModel):
 
 
 @router.post(":batch", response_model=JobBatchOut, summary="Submit many simulation jobs",
-             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
+             dependencies=[Depends(idempotency_key)], responses={**IDEMPOTENT, **NEEDS_MODEL})
 def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep, _: ClientKey):
     """Up to 500 jobs in one call, e.g. a whole evaluation suite for one method. Each item is accepted or
     fails on its own (`ok`, and `error` with the problem a single submission would get, an item that does

@@ -127,11 +127,12 @@ PREDICTION_EXAMPLE = {
     "force": {"name": "Strong", "probability": 0.64, "setpoint": {"value": 35.0, "unit": "N"}, "category": None,
               "alternatives": [{"name": "Strong", "probability": 0.64, "score": 4.9, "setpoint": {"value": 35.0, "unit": "N"}},
                                {"name": "Medium", "probability": 0.30, "score": 4.1, "setpoint": {"value": 25.0, "unit": "N"}}]},
-    "component": {"name": "Motor_Body_NEMA23", "probability": 0.83, "setpoint": None, "category": "Body",
-                  "alternatives": [{"name": "Motor_Body_NEMA23", "probability": 0.83, "score": 6.0, "setpoint": None}]},
+    "component": {"name": "Stepper_Motor_Body", "probability": 0.83, "setpoint": None, "category": "Body",
+                  "alternatives": [{"name": "Stepper_Motor_Body", "probability": 0.83, "score": 6.0, "setpoint": None},
+                                   {"name": "Motor_Shaft", "probability": 0.17, "score": 4.4, "setpoint": None}]},
     "unseen": {"object": True, "task": True, "folded_in": ["Stepper_Motor_BodyMetal_HeadMetal", "Lift_Stepper_Motor_BodyMetal_HeadMetal"]},
     "evidence": [{"task_instance": "Lift_Stepper_Motor_NEMA23_76", "similarity": 0.93, "gripper": "Parallel_Jaw_Gripper",
-                  "force": "Strong", "component": "Motor_Body_NEMA23"}],
+                  "force": "Strong", "component": "Stepper_Motor_Body"}],
 }
 
 

@@ -181,3 +181,21 @@ def test_a_body_that_is_not_json_is_a_malformed_body(api):
         assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
         assert r.json()["code"] == "malformed_body" and r.json()["detail"].startswith("the body is not valid JSON: ")
         assert "character 1" in r.json()["detail"]
+
+
+def test_the_openapi_examples_are_real_requests_and_name_what_the_graph_holds(api):
+    schemas = api.get("/openapi.json").json()["components"]["schemas"]
+    for example in schemas["PredictionRequest"]["examples"]:
+        assert api.post("/v1/predictions", json=example, headers=api.key("client")).status_code == 200, example
+    for example in schemas["JobIn"]["examples"]:
+        assert api.post("/v1/jobs", json=example, headers=api.key("client")).status_code == 201, example
+    [answer] = schemas["PredictionResponse"]["examples"]
+    named = {a["name"] for key in ("gripper", "force", "component") for a in answer[key]["alternatives"]}
+    named |= {e[key] for e in answer["evidence"] for key in ("task_instance", "gripper", "force", "component")}
+    for name in named:
+        assert api.get(f"/v1/entities/{name}", headers=api.key("client")).status_code == 200, name
+    for e in answer["evidence"]:  # what the graph labels it with
+        labels = {t["relation"]: t["tail"] for t in api.get(f"/v1/entities/{e['task_instance']}",
+                                                               headers=api.key("client")).json()["outgoing"]}
+        assert (labels["Which_Gripper"], labels["Which_Force"], labels["Which_Component"]) == \
+            (e["gripper"], e["force"], e["component"])
