@@ -265,3 +265,10 @@ def test_an_invalid_batch_item_fails_alone_with_the_problem_a_single_submission_
     assert error["errors"] == [e.replace("body.", "body.items.1.", 1) for e in single["errors"]]
     assert body["items"][2]["error"]["errors"][0].startswith("body.items.2.method: ")
     assert api.get("/v1/jobs", params={"tag": "v"}, headers=api.key("client")).json()["total"] == 2
+
+
+def test_a_job_names_a_task_instance_alone_or_a_task_and_an_object(api):
+    for extra in ({"task": "Lift"}, {"task": "Lift", "object": SCREWDRIVER}):
+        r = api.post("/v1/jobs", json={"task_instance": "Grasp_Cross_Saw", "method": "rule", **extra}, headers=api.key("client"))
+        assert r.status_code == 422 and "give either task_instance, or task and object" in r.json()["errors"][0]
+    assert api.get("/v1/jobs", headers=api.key("client")).json()["total"] == 0
