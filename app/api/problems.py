@@ -6,11 +6,12 @@ error responses by hand."""
 from __future__ import annotations
 
 import logging
+from typing import TypeVar
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, ValidationError
 from sqlalchemy.exc import DataError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -18,10 +19,11 @@ from app.errors import IrmkgError
 
 log = logging.getLogger("irmkg.api")
 PROBLEM = "application/problem+json"
+M = TypeVar("M", bound=BaseModel)
 
 STATUS = {
     "invalid_file": 422, "schema_violation": 422, "invalid_description": 422, "invalid_request": 422,
-    "conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
+    "conflicts_with_graph": 409, "description_conflicts_with_graph": 409, "unknown_task_instance": 404, "unknown_entity": 404, "session_not_found": 404,
     "model_not_found": 404, "key_not_found": 404, "model_not_activatable": 409, "no_active_model": 503,
     "unauthorized": 401, "forbidden": 403, "payload_too_large": 413, "training_diverged": 422,
     "invalid_parameters": 422, "job_not_found": 404, "stale_lease": 409,
@@ -47,6 +49,30 @@ class Problem(BaseModel):
     request_id: str | None = None
 
 
+# What each status means, for the OpenAPI document (`documented`): the codes an integrator can branch on.
+MEANINGS = {
+    400: "`malformed_body`: the body is not valid JSON (or is nested too deeply to parse).",
+    401: "`unauthorized`: no API key, or not a valid one.",
+    403: "`forbidden`: the key's role may not do this.",
+    404: "An unknown name: `unknown_task_instance`, `unknown_entity`, `job_not_found`, `session_not_found`, …",
+    409: "Conflicts with the graph or the service state: `description_conflicts_with_graph`, `conflicts_with_graph`, "
+         "`stale_lease`, `model_not_activatable`, …",
+    413: "`payload_too_large`: the body or the batch is over its limit.",
+    415: "`unsupported_media_type`: a body of a media type the route does not take.",
+    422: "Input that does not fit the API's schema or the graph's: `invalid_request`, `invalid_description`, "
+         "`schema_violation`, `invalid_parameters`, `out_of_range`, …",
+    429: "`rate_limited`: the key is over its request rate; retry after `Retry-After` seconds.",
+    503: "`no_active_model`: no model version is active yet (the first one is still training).",
+}
+HEADERS = {429: {"Retry-After": {"description": "Seconds to wait before retrying.", "schema": {"type": "integer"}}}}
+
+
+def documented(*statuses: int) -> dict[int, dict]:
+    """OpenAPI `responses` entries for problem answers: the problem schema and what each status means."""
+    return {s: {"model": Problem, "content": {PROBLEM: {}}, "description": MEANINGS[s],
+                **({"headers": HEADERS[s]} if s in HEADERS else {})} for s in statuses}
+
+
 class ApiError(IrmkgError):
     """An HTTP-level problem raised from the API layer (auth, limits, parameters)."""
 
@@ -69,6 +95,26 @@ def problem_of(exc: IrmkgError, request: Request | None = None) -> Problem:
                    request_id=getattr(request.state, "request_id", None) if request else None)
 
 
+def _field_errors(errors, prefix: tuple = ()) -> list[str]:
+    return [f"{'.'.join(str(p) for p in (*prefix, *e['loc']))}: {e['msg']}" for e in errors]
+
+
+def invalid_request(request: Request | None, errors, prefix: tuple = ()) -> Problem:
+    """The problem of input that does not match the API's schema (pydantic's errors, each naming its field)."""
+    return Problem(title="invalid request", status=422, code="invalid_request",
+                   detail="the request does not match the API's schema", errors=_field_errors(errors, prefix),
+                   request_id=getattr(request.state, "request_id", None) if request else None)
+
+
+def parse_item(model: type[M], raw: object, index: int, request: Request) -> M | Problem:
+    """One item of a batch (`body.items.<index>`) as `model`, or the problem it would get on its own: a batch's
+    items are validated one by one, so one bad item does not fail the others."""
+    try:
+        return model.model_validate(raw)
+    except ValidationError as exc:
+        return invalid_request(request, exc.errors(), ("body", "items", index))
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api(request: Request, exc: ApiError):
@@ -80,8 +126,14 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        errors = [f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()]
-        return problem_response(request, 422, "invalid_request", "the request does not match the API's schema", errors)
+        errors = exc.errors()
+        bad_json = next((e for e in errors if e["type"] == "json_invalid"), None)
+        if bad_json is not None:  # FastAPI reports a body that does not parse as a validation error
+            where = f" at character {bad_json['loc'][-1]}" if isinstance(bad_json["loc"][-1], int) else ""
+            reason = (bad_json.get("ctx") or {}).get("error") or bad_json["msg"]
+            return problem_response(request, 400, "malformed_body", f"the body is not valid JSON: {reason}{where}")
+        return problem_response(request, 422, "invalid_request", "the request does not match the API's schema",
+                                _field_errors(errors))
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
@@ -90,7 +142,7 @@ def install(app: FastAPI) -> None:
         detail = str(exc.detail)
         if exc.status_code == 400 and "parsing the body" in detail:
             detail = "the body is not valid JSON (or is nested too deeply to parse)"
-        return problem_response(request, exc.status_code, code, detail)
+        return problem_response(request, exc.status_code, code, detail, headers=exc.headers)  # e.g. 405's Allow
 
     @app.exception_handler(OverflowError)
     async def _overflow(request: Request, exc: OverflowError):

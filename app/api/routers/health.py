@@ -21,6 +21,7 @@ class Ready(BaseModel):
 
 
 @router.get("/healthz", response_model=Health, summary="Liveness")
+@router.head("/healthz", response_model=Health, include_in_schema=False)  # load balancers probe with HEAD
 async def healthz():
     """The process is up and answering (no database check: use /readyz for that)."""
     return Health(status="ok")

@@ -5,13 +5,13 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, SkipValidation, model_validator
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import ClientKey, DbDep, ModelDep, SchemaDep
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.metrics import count_prediction
-from app.api.problems import ApiError
+from app.api.problems import ApiError, Problem, parse_item, problem_of
 from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
@@ -24,16 +24,22 @@ NAME = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$"
 
 class ComponentIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    category: str = Field(description="Body, Head, Blade, Handle or Lid.", examples=["Body"])
-    material: str = Field(description="One of the 11 materials, e.g. Metal, Plastic, Glass.", examples=["Metal"])
-    component_class: str | None = Field(default=None, pattern=NAME, description="A known component class, if any.")
+    category: str = Field(max_length=200, description="Body, Head, Blade, Handle or Lid.", examples=["Body"])
+    material: str = Field(max_length=200, description="One of the 11 materials, e.g. Metal, Plastic, Glass.",
+                          examples=["Metal"])
+    component_class: str | None = Field(default=None, pattern=NAME, description=(
+        "A component class, if known; one the graph knows must have the category and material the graph gives it "
+        "(409 otherwise)."))
 
 
 class ObjectIn(BaseModel):
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
     object_class: str = Field(alias="class", pattern=NAME, description="The object's class; a new one is folded in.",
                               examples=["Stepper_Motor"])
-    name: str | None = Field(default=None, pattern=NAME, description="The object instance's name, if it has one.")
+    name: str | None = Field(default=None, pattern=NAME, description=(
+        "The object instance's name, if it has one. For an instance the graph knows, the description must agree "
+        "with the graph (its class; every component one of the instance's, by class or by category and material) "
+        "and the graph's own description is used; a contradiction is refused (409)."))
     components: list[ComponentIn] = Field(min_length=1, max_length=8)
 
 
@@ -46,12 +52,14 @@ class PredictionRequest(BaseModel):
             {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}},
     ]})
     task_instance: str | None = Field(default=None, pattern=NAME, examples=["Grasp_Cross_Saw"])
-    task: str | None = Field(default=None, description="A task category: Grasp, Lift, Open, Pour, Push, Pull, Rotate, Squeeze, Screw.")
+    task: str | None = Field(default=None, max_length=200,
+                             description="A task category: Grasp, Lift, Open, Pour, Push, Pull, Rotate, Squeeze, Screw.")
     object: ObjectIn | None = None
 
     @model_validator(mode="after")
     def _one_form(self):
-        if (self.task_instance is None) == (self.task is None or self.object is None):
+        described = (self.task is not None, self.object is not None)
+        if described != ((self.task_instance is None),) * 2:
             raise ValueError("give either task_instance, or task and object")
         return self
 
@@ -119,11 +127,12 @@ PREDICTION_EXAMPLE = {
     "force": {"name": "Strong", "probability": 0.64, "setpoint": {"value": 35.0, "unit": "N"}, "category": None,
               "alternatives": [{"name": "Strong", "probability": 0.64, "score": 4.9, "setpoint": {"value": 35.0, "unit": "N"}},
                                {"name": "Medium", "probability": 0.30, "score": 4.1, "setpoint": {"value": 25.0, "unit": "N"}}]},
-    "component": {"name": "Motor_Body_NEMA23", "probability": 0.83, "setpoint": None, "category": "Body",
-                  "alternatives": [{"name": "Motor_Body_NEMA23", "probability": 0.83, "score": 6.0, "setpoint": None}]},
+    "component": {"name": "Stepper_Motor_Body", "probability": 0.83, "setpoint": None, "category": "Body",
+                  "alternatives": [{"name": "Stepper_Motor_Body", "probability": 0.83, "score": 6.0, "setpoint": None},
+                                   {"name": "Motor_Shaft", "probability": 0.17, "score": 4.4, "setpoint": None}]},
     "unseen": {"object": True, "task": True, "folded_in": ["Stepper_Motor_BodyMetal_HeadMetal", "Lift_Stepper_Motor_BodyMetal_HeadMetal"]},
     "evidence": [{"task_instance": "Lift_Stepper_Motor_NEMA23_76", "similarity": 0.93, "gripper": "Parallel_Jaw_Gripper",
-                  "force": "Strong", "component": "Motor_Body_NEMA23"}],
+                  "force": "Strong", "component": "Stepper_Motor_Body"}],
 }
 
 
@@ -205,14 +214,15 @@ async def predict(body: PredictionRequest, request: Request, loaded: ModelDep, _
 
 class BatchRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    items: list[PredictionRequest] = Field(min_length=1, description="Up to 500 prediction requests.")
+    # Items are validated one by one in the route: an invalid one fails alone (the envelope is checked here).
+    items: list[SkipValidation[PredictionRequest]] = Field(min_length=1, description="Up to 500 prediction requests.")
 
 
 class BatchItem(BaseModel):
     index: int
     ok: bool
     prediction: PredictionResponse | None = None
-    error: dict | None = Field(default=None, description="A problem object (code, detail, errors) for a failed item.")
+    error: Problem | None = Field(default=None, description="The problem a single prediction would answer with.")
 
 
 class BatchResponse(BaseModel):
@@ -224,16 +234,22 @@ class BatchResponse(BaseModel):
              dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def predict_batch(body: BatchRequest, request: Request, db: DbDep, schema: SchemaDep, loaded: ModelDep, _: ClientKey):
     """Up to 500 prediction requests in one call, all answered by the same model version. Each item is
-    answered or fails on its own (`ok`, `error` with the same codes as single predictions)."""
+    answered or fails on its own (`ok`, and `error` with the problem a single prediction would get, an
+    item that does not match the schema included); only the envelope (a list of 1 to 500 items) fails the
+    whole request."""
     limit = request.app.state.settings.batch_max_items
     if len(body.items) > limit:
         raise ApiError(413, "payload_too_large", f"a batch holds at most {limit} items, this one {len(body.items)}")
     out = []
-    for i, item in enumerate(body.items):
+    for i, raw in enumerate(body.items):
+        item = parse_item(PredictionRequest, raw, i, request)
+        if isinstance(item, Problem):
+            out.append(BatchItem(index=i, ok=False, error=item))
+            continue
         try:
             out.append(BatchItem(index=i, ok=True, prediction=predict_one(request, db, schema, loaded, item)))
         except IrmkgError as exc:
-            out.append(BatchItem(index=i, ok=False, error={"code": exc.code, "detail": exc.message, "errors": exc.details}))
+            out.append(BatchItem(index=i, ok=False, error=problem_of(exc, request)))
     count_prediction(request, "batch", sum(item.ok for item in out))
     return BatchResponse(model_version=loaded.version, items=out)
 
@@ -253,11 +269,14 @@ class LinksResponse(BaseModel):
 
 
 @router.get("/links", response_model=LinksResponse, summary="Generic link prediction")
-def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey, relation: Annotated[str, Query(examples=["Which_Gripper"])],
-          head: Annotated[str | None, Query(examples=["Grasp_Cross_Saw"])] = None,
-          tail: Annotated[str | None, Query()] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
+def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey,
+          relation: Annotated[str, Query(max_length=200, examples=["Which_Gripper"])],
+          head: Annotated[str | None, Query(max_length=200, examples=["Grasp_Cross_Saw"])] = None,
+          tail: Annotated[str | None, Query(max_length=200)] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
     """Rank tails for (`head`, `relation`, ?) or heads for (?, `relation`, `tail`) among entities of the
-    relation's range or domain type (for Which_Component: the components of the task's object)."""
+    relation's range or domain type (for Which_Component: the components of the task's object). A head
+    outside the relation's domain type, or a tail outside its range type, is refused (422
+    `schema_violation`, naming the types)."""
     if (head is None) == (tail is None):
         raise ApiError(422, "invalid_request", "give exactly one of head and tail")
     ranked = rank_links(loaded, schema, relation, head=head, tail=tail, k=k)

@@ -88,3 +88,114 @@ def test_generic_link_prediction_both_directions(api):
     assert r.status_code == 404
     r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Holds"}, headers=api.key("client"))
     assert r.status_code == 422 and "unknown relation 'Holds'" in r.json()["detail"]
+
+
+PLIER_1 = {"class": "Plier", "name": "Plier_1", "components": [{"category": "Handle", "material": "Plastic"}]}
+
+
+def test_a_description_of_a_known_object_that_agrees_with_the_graph_is_answered_for_it(api):
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": PLIER_1}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    known = api.post("/v1/predictions", json={"task_instance": "Lift_Plier_1"}, headers=api.key("client")).json()
+    assert r.json() == known and not r.json()["unseen"]["folded_in"]
+
+
+def test_a_description_that_contradicts_the_graphs_object_is_refused_naming_what_differs(api):
+    motor = {"class": "Stepper_Motor", "name": "Plier_1", "components": [{"category": "Body", "material": "Glass"}]}
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": motor}, headers=api.key("client"))
+    assert r.status_code == 409 and r.headers["content-type"] == "application/problem+json"
+    body = r.json()
+    assert body["code"] == "description_conflicts_with_graph" and "Plier_1" in body["detail"]
+    assert [e.split(":")[0] for e in body["errors"]] == ["object.class", "object.components[0]"]
+    assert "is a Plier" in body["errors"][0]
+    assert "Plier_Handle (Handle, Plastic), Plier_Head (Head, Metal)" in body["errors"][1]
+    twice = {**PLIER_1, "components": PLIER_1["components"] * 2}  # Plier_1 has one plastic handle, not two
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": twice}, headers=api.key("client"))
+    assert r.status_code == 409 and [e.split(":")[0] for e in r.json()["errors"]] == ["object.components[1]"]
+
+
+def test_a_known_component_class_must_keep_the_graphs_category_and_material(api):
+    plier = {"class": "Plier", "name": "Plier_Q", "components": [
+        {"category": "Handle", "material": "Wood", "component_class": "Stepper_Motor_Body"}]}
+    r = api.post("/v1/predictions", json={"task": "Lift", "object": plier}, headers=api.key("client"))
+    assert r.status_code == 409 and r.json()["code"] == "description_conflicts_with_graph"
+    assert r.json()["errors"] == [
+        "object.components[0].category: 'Handle', but the graph's Stepper_Motor_Body is a Body",
+        "object.components[0].material: 'Wood', but the graph's Stepper_Motor_Body is made of Metal"]
+    plier["components"][0].update(category="Body", material="Metal")  # the same part on another object: fine
+    assert api.post("/v1/predictions", json={"task": "Lift", "object": plier}, headers=api.key("client")).status_code == 200
+
+
+def test_names_of_another_entity_type_are_refused_naming_the_field_and_the_type(api):
+    for obj, field, found in [
+            ({"class": "Plier", "name": "Metal"}, "object.name", "a Material_Class"),
+            ({"class": "Plier", "name": "Lift_Plier_1"}, "object.name", "a Task_Instance"),
+            ({"class": "Parallel_Jaw_Gripper"}, "object.class", "a Gripper_Type"),
+            ({"class": "Metal"}, "object.class", "a Material_Class"),
+            ({"class": "Lift_Plier_1"}, "object.class", "a Task_Instance"),
+            ({"class": "Plier", "components": [{"category": "Body", "material": "Metal"},
+                                               {"category": "Body", "material": "Metal", "component_class": "Metal"}]},
+             "object.components[1].component_class", "a Material_Class")]:
+        body = {"task": "Lift", "object": {"components": [{"category": "Body", "material": "Metal"}], **obj}}
+        r = api.post("/v1/predictions", json=body, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_description", (obj, r.text)
+        assert r.json()["errors"][0].startswith(f"{field}: ") and f"is {found} in the graph" in r.json()["errors"][0]
+
+
+def test_a_task_instance_comes_alone(api):
+    for extra in ({"task": "Screw"}, {"object": LIFT_MOTOR["object"]}, LIFT_MOTOR):
+        r = api.post("/v1/predictions", json={"task_instance": "Lift_Plier_1", **extra}, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_request", extra
+        assert "give either task_instance, or task and object" in r.json()["errors"][0]
+
+
+def test_links_refuse_a_head_or_tail_outside_the_relations_domain_or_range(api):
+    r = api.get("/v1/links", params={"head": "Metal", "relation": "Which_Gripper"}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["code"] == "schema_violation"
+    assert r.json()["detail"] == "Which_Gripper links a Task_Instance to a Gripper_Type"
+    assert r.json()["errors"] == ["head: 'Metal' is a Material_Class, not a Task_Instance"]
+    r = api.get("/v1/links", params={"tail": "Grasp_Cross_Saw", "relation": "Instantiate_Object"}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["errors"] == ["tail: 'Grasp_Cross_Saw' is a Task_Instance, not an Object_Instance"]
+
+
+def test_each_batch_item_is_validated_on_its_own_with_a_problem_per_failed_item(api):
+    items = [{"task_instance": "Grasp_Cross_Saw"}, {"task_instance": ""}, {"task_instance": "Lift_Plier_1", "task": "Screw"},
+             "Lift_Plier_1", {"task_instance": "Grasp_Unicorn"}]
+    r = api.post("/v1/predictions:batch", json={"items": items}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    got = r.json()["items"]
+    assert [i["ok"] for i in got] == [True, False, False, False, False]
+    for item, code, status in zip(got[1:], ["invalid_request"] * 3 + ["unknown_task_instance"], [422] * 3 + [404]):
+        assert item["error"]["code"] == code and item["error"]["status"] == status
+        assert set(item["error"]) == {"type", "title", "status", "code", "detail", "errors", "request_id"}
+    assert got[1]["error"]["errors"][0].startswith("body.items.1.task_instance: ")
+    assert "give either task_instance, or task and object" in got[2]["error"]["errors"][0]
+    for envelope in ({"items": []}, {"items": {"task_instance": "Grasp_Cross_Saw"}}, {"items": [{}], "extra": 1}):
+        r = api.post("/v1/predictions:batch", json=envelope, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_request", envelope
+
+
+def test_a_body_that_is_not_json_is_a_malformed_body(api):
+    for path in ("/v1/predictions", "/v1/predictions:batch", "/v1/jobs"):
+        r = api.post(path, content=b"{nope", headers={**api.key("client"), "Content-Type": "application/json"})
+        assert r.status_code == 400 and r.headers["content-type"] == "application/problem+json"
+        assert r.json()["code"] == "malformed_body" and r.json()["detail"].startswith("the body is not valid JSON: ")
+        assert "character 1" in r.json()["detail"]
+
+
+def test_the_openapi_examples_are_real_requests_and_name_what_the_graph_holds(api):
+    schemas = api.get("/openapi.json").json()["components"]["schemas"]
+    for example in schemas["PredictionRequest"]["examples"]:
+        assert api.post("/v1/predictions", json=example, headers=api.key("client")).status_code == 200, example
+    for example in schemas["JobIn"]["examples"]:
+        assert api.post("/v1/jobs", json=example, headers=api.key("client")).status_code == 201, example
+    [answer] = schemas["PredictionResponse"]["examples"]
+    named = {a["name"] for key in ("gripper", "force", "component") for a in answer[key]["alternatives"]}
+    named |= {e[key] for e in answer["evidence"] for key in ("task_instance", "gripper", "force", "component")}
+    for name in named:
+        assert api.get(f"/v1/entities/{name}", headers=api.key("client")).status_code == 200, name
+    for e in answer["evidence"]:  # what the graph labels it with
+        labels = {t["relation"]: t["tail"] for t in api.get(f"/v1/entities/{e['task_instance']}",
+                                                               headers=api.key("client")).json()["outgoing"]}
+        assert (labels["Which_Gripper"], labels["Which_Force"], labels["Which_Component"]) == \
+            (e["gripper"], e["force"], e["component"])
