@@ -96,7 +96,7 @@ class ServiceEvaluation:
             params = {"tag": tag, "group_by": "method,task_category"}
             while True:
                 summary = client.get("/v1/outcomes/summary", params=params).json()
-                done = summary["overall"]["total"]
+                done = summary["overall"]["total"] + summary["overall"].get("not_run", 0)  # never tried: done too
                 dead = client.get("/v1/jobs", params={"tag": tag, "state": "dead", "limit": 1}).json()["total"]
                 if self.progress:
                     self.progress(done + dead, submitted)

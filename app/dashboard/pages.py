@@ -51,7 +51,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     version_labels = sorted({label for cells in by_version.values() for label in cells},
                             key=lambda v: (v == NO_VERSION, int(v[1:]) if v != NO_VERSION else 0))
     failures = jobs.summary(db, ["failure_reason", "method"], f.outcomes(success=False))
-    by_reason = {m: {r: t["total"] for r, t in cells.items()} for m, cells in
+    by_reason = {m: {r: t["total"] for r, t in cells.items() if t["total"]} for m, cells in  # never tried: no failure
                  _by(failures["groups"], "method", "failure_reason").items()}
     timeline, bucket = figures.over_time(queries.outcome_points(db, f))
     bands = _confidence(queries.confidence_points(db, f))

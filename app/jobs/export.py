@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Iterator
 
 from sqlalchemy import select
@@ -34,10 +35,23 @@ def safe_cell(value) -> str | int | float:
         return ""
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, float) and not math.isfinite(value):
+        return ""  # an outcome stored before evidence had to be finite: not a number a spreadsheet can read
     if isinstance(value, int | float):
         return value
     text = str(value)
     return "'" + text if text.startswith(FORMULA_STARTS) else text
+
+
+def _finite(value):
+    """JSON-able evidence with NaN and infinities (only in outcomes stored before they were refused) as null."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_finite(v) for v in value]
+    return value
 
 
 def _row(o: Outcome, task_instance: str, object_instance: str | None, parameters: dict) -> list:
@@ -55,7 +69,7 @@ def _row(o: Outcome, task_instance: str, object_instance: str | None, parameters
         "success": o.success, "failure_reason": o.failure_reason, "message": o.message, "worker": o.worker,
         "attempt": o.attempt, **{k: ev.get(k) for k in EVIDENCE},
         "peak_force_N": peaks[peak_component] if peak_component else None, "peak_force_component": peak_component,
-        "evidence_json": json.dumps(ev, sort_keys=True, separators=(",", ":")) if ev else None,
+        "evidence_json": json.dumps(_finite(ev), sort_keys=True, separators=(",", ":"), allow_nan=False) if ev else None,
     }
     return [safe_cell(values[c]) for c in COLUMNS]
 

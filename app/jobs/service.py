@@ -24,6 +24,8 @@ from app.baselines.rule import rule_parameters
 from app.db.engine import Database
 from app.db.models import Job, Outcome, utcnow
 from app.errors import IrmkgError
+from app.jobs import outcomes
+from app.jobs.outcomes import OutcomeConflict
 from app.kg import views
 from app.kg.describe import task_triples
 from app.kg.queries import description_from_db
@@ -255,15 +257,23 @@ def _refusal(job: Job | None, job_id: int) -> IrmkgError:
 def record_outcome(db: Database, job_id: int, token: str, *, success: bool, failure_reason: str | None = None,
                    message: str = "", evidence: dict | None = None, worker: str | None = None,
                    now: datetime | None = None) -> tuple[Outcome, bool]:
-    """Store the job's outcome and complete it, in one transaction: (outcome, True). Posting again under
-    the token the outcome was recorded with returns the stored one and writes nothing: (outcome, False)."""
+    """Store the job's outcome and complete it, in one transaction: (outcome, True). Posting the same
+    outcome again under the token it was recorded with returns the stored one and writes nothing:
+    (outcome, False); posting a different one under that token raises OutcomeConflict. An outcome that
+    does not fit the vocabulary or the evidence rules raises InvalidOutcome (`app.jobs.outcomes.check`)."""
+    outcomes.check(success, failure_reason, evidence)
     now = _now(now)
     with db.write() as session:
         job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()).first()
         if job is not None and job.outcome is not None:
-            if _same_token(job.outcome.lease_token, token):
-                return job.outcome, False
-            raise StaleLease(f"job {job_id} already has an outcome, recorded under another lease")
+            if not _same_token(job.outcome.lease_token, token):
+                raise StaleLease(f"job {job_id} already has an outcome, recorded under another lease")
+            differs = _differences(job.outcome, success=success, failure_reason=failure_reason, message=message,
+                                   evidence=evidence or {}, worker=worker or job.worker)
+            if differs:
+                raise OutcomeConflict(f"job {job_id} already has an outcome under this lease, and this one differs",
+                                      details=[f"{f}: recorded {old!r}, posted {new!r}"[:300] for f, old, new in differs])
+            return job.outcome, False
         if job is None or job.state != "leased" or not _same_token(job.lease_token or "", token):
             raise _refusal(job, job_id)
         outcome = Outcome(job_id=job.id, success=success, failure_reason=failure_reason, message=message,
@@ -276,6 +286,16 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
         session.flush()
         emit(session, "job.completed", completed_event(job, outcome), now=now)
     return outcome, True
+
+
+def _differences(stored: Outcome, **posted) -> list[tuple[str, object, object]]:
+    """The fields in which a posted outcome differs from the stored one: (field, recorded, posted)."""
+    found = []
+    for field, value in posted.items():
+        recorded = getattr(stored, field) if field != "evidence" else stored.evidence or {}
+        if recorded != value:
+            found.append((field, recorded, value))
+    return found
 
 
 def completed_event(job: Job, outcome: Outcome) -> dict:
@@ -355,14 +375,17 @@ def list_outcomes(db: Database, filters: OutcomeFilter = OutcomeFilter(), *, off
         return list(rows), total
 
 
-def _tally(success: int | None, total: int) -> dict:
-    success = int(success or 0)
-    return {"success": success, "total": total, "rate": round(success / total, 4) if total else None}
+def _tally(success: int | None, count: int, not_run: int | None) -> dict:
+    success, not_run = int(success or 0), int(not_run or 0)
+    total = count - not_run
+    return {"success": success, "total": total, "rate": round(success / total, 4) if total else None, "not_run": not_run}
 
 
 def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = OutcomeFilter()) -> dict:
     """Successes, totals and success rates per group of outcomes (e.g. per task category and method), and
-    overall: {"group_by": [...], "groups": [{"key": {...}, "success", "total", "rate"}], "overall": {...}}."""
+    overall: {"group_by": [...], "groups": [{"key": {...}, "success", "total", "rate", "not_run"}],
+    "overall": {...}}. Outcomes whose task was never tried (failure reasons in `outcomes.NOT_RUN`, e.g. an
+    object the cell does not stock) are counted in `not_run` and left out of `total` and `rate`."""
     unknown = [g for g in group_by if g not in GROUP_BY]
     if unknown:
         raise InvalidQuery(f"cannot group outcomes by {', '.join(map(repr, unknown))}",
@@ -371,10 +394,12 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     fields = list(dict.fromkeys(group_by))
     cols = [getattr(Outcome, g) for g in fields]
     successes = func.sum(case((Outcome.success.is_(True), 1), else_=0), type_=Integer)
+    not_run = func.sum(case((Outcome.failure_reason.in_(outcomes.NOT_RUN), 1), else_=0), type_=Integer)
+    tallies = (successes, func.count(), not_run)
     where = filters.where()
     with db.read() as session:
-        success, total = session.execute(select(successes, func.count()).select_from(Outcome).where(*where)).one()
-        rows = session.execute(select(*cols, successes, func.count()).select_from(Outcome).where(*where)
+        overall = session.execute(select(*tallies).select_from(Outcome).where(*where)).one()
+        rows = session.execute(select(*cols, *tallies).select_from(Outcome).where(*where)
                                .group_by(*cols).order_by(*(c.nulls_first() for c in cols))).all() if cols else []
-    groups = [{"key": dict(zip(fields, row[:-2], strict=True)), **_tally(row[-2], row[-1])} for row in rows]
-    return {"group_by": fields, "groups": groups, "overall": _tally(success, total)}
+    groups = [{"key": dict(zip(fields, row[:-3], strict=True)), **_tally(*row[-3:])} for row in rows]
+    return {"group_by": fields, "groups": groups, "overall": _tally(*overall)}

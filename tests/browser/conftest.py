@@ -76,7 +76,7 @@ def _wait_completed(http: httpx.Client, headers: dict, ids: list[int], timeout: 
 @pytest.fixture(scope="session")
 def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
     """`irmkg serve --no-trainer --no-worker`, then an outcome history: three rule jobs on the saw whose
-    outcomes are written through the worker API (one failure reason tries a script injection), and
+    outcomes are written through the worker API (one failure's message tries a script injection), and
     irmkg, rule and explicit jobs that a real sim worker runs in MuJoCo."""
     service = Service(tmp_path_factory.mktemp("browser"))
     service.start("serve", "--no-trainer", "--no-worker", "--port", str(service.port))
@@ -94,7 +94,7 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
                     "evidence": evidence})
                 assert r.status_code == 201, r.text
 
-            for success, reason, message in [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, XSS, XSS)]:
+            for success, reason, message in [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, "damage", XSS)]:
                 write("Grasp_Cross_Saw", success, reason, message, {
                     "lift_height_m": 0.12 if success else 0.01, "tilt_deg": 1.5,
                     "peak_contact_force_N": {"Saw_Handle": 24.8, XSS: 0.0}})

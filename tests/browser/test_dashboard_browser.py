@@ -103,7 +103,7 @@ def test_a_filter_chosen_in_the_form_goes_into_the_url_and_changes_every_chart(c
         "Total": [saw["overall"]["success"], saw["overall"]["total"]]}
     assert [t["name"] for t in figure_data(page, "timeline")] == ["rule"]
     reasons = {r for t in figure_data(page, "failures") for r in t["y"]}
-    assert reasons == {"slip", XSS}  # shown as text: the injected script never ran (Watch sees no dialog)
+    assert reasons == {"slip", "damage"}  # the failure reasons (only the vocabulary's): the injected message never ran
     assert page.locator("#jobs tbody tr").count() == 3 and page.locator("#jobs").inner_text().count("Grasp_Cross_Saw") == 3
     shared = page.url
     other = context.browser.new_context(viewport=VIEWPORTS["tablet"])  # someone the link was sent to

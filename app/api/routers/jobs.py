@@ -15,7 +15,7 @@ from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError, Problem, problem_of
 from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
 from app.db.models import Job, Outcome
-from app.jobs import service
+from app.jobs import outcomes, service
 from app.jobs.export import COLUMNS, outcome_csv
 from app.jobs.service import as_utc
 from app.kg.semantics import Parameters
@@ -314,19 +314,35 @@ class OutcomeIn(BaseModel):
     lease_token: str = Field(min_length=1, max_length=64)
     success: bool
     failure_reason: str | None = Field(default=None, max_length=64, examples=["slip"],
-                                       description="A short code when it failed: slip, damage, no_seal, wrong_tool, …")
+                                       description="Null when it succeeded; when it failed, one of: "
+                                                   + ", ".join(outcomes.FAILURE_REASONS) + ".")
     message: str = Field(default="", max_length=10_000)
-    evidence: dict = Field(default_factory=dict, description="What was measured; stored as given.")
+    evidence: dict = Field(default_factory=dict, description=(
+        "What was measured: values are finite numbers, text, booleans or null, nested in objects or lists at most "
+        f"{outcomes.MAX_DEPTH} levels deep; a key named with its unit (`lift_height_m`, `tilt_deg`, "
+        "`peak_contact_force_N`, `steps`, …) holds numbers (or an object of numbers, e.g. per component). No NaN or "
+        "infinity. Stored as given."))
     worker: str | None = Field(default=None, max_length=200, description="Default: the worker that claimed the job.")
 
 
 @router.post("/{job_id}/outcome", status_code=201, response_model=OutcomeOut, summary="Record a job's outcome (workers)",
              responses={200: {"model": OutcomeOut,
-                              "description": "A replay: the outcome was already recorded under this token."}})
+                              "description": "A replay: the same outcome was already recorded under this token."},
+                        409: {"model": Problem, "description": "`stale_lease`: the token is not the job's lease; "
+                                                               "`outcome_conflict`: a different outcome was already "
+                                                               "recorded under this token."},
+                        422: {"model": Problem, "description": "`invalid_outcome`: the failure reason or the evidence "
+                                                               "does not fit (the errors name each field)."}})
 def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, _: WorkerKey):
-    """Record what happened and complete the job (201). Posting again under the same lease token is
-    harmless: the stored outcome comes back with 200 and nothing changes. 409 `stale_lease` when the token
-    is not the job's current lease (nothing is written): a job never gets two outcomes."""
+    """Record what happened and complete the job (201). A success has `failure_reason` null; a failure
+    has one of the failure reasons (listed on the field), and outcomes whose reason says the task was never
+    tried (`object_not_in_cell`, `simulator_error`) are counted apart in summaries (`not_run`). Anything
+    else is refused (422 `invalid_outcome`, naming each problem) and nothing is written.
+
+    Posting the same outcome again under the same lease token is harmless: the stored outcome comes back
+    with 200 and nothing changes; a *different* outcome under that token is refused (409
+    `outcome_conflict`, naming the fields that differ). 409 `stale_lease` when the token is not the job's
+    current lease (nothing is written): a job never gets two outcomes."""
     outcome, created = service.record_outcome(db, job_id, body.lease_token, success=body.success,
                                               failure_reason=body.failure_reason, message=body.message,
                                               evidence=body.evidence, worker=body.worker)
@@ -386,24 +402,29 @@ def export_outcomes(db: DbDep, _: ClientKey, filters: OutcomeFilterDep,
 
 
 class Tally(BaseModel):
-    model_config = ConfigDict(json_schema_extra={"examples": [{"success": 40, "total": 41, "rate": 0.9756}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"success": 40, "total": 41, "rate": 0.9756, "not_run": 0}]})
     success: int
-    total: int
+    total: int = Field(description="Outcomes of tasks that were tried (successes and manipulation failures).")
     rate: float | None = Field(description="success / total, 4 decimals; null when there is nothing to count.")
+    not_run: int = Field(description="Outcomes of tasks that were never tried (failure reasons " + ", ".join(
+        outcomes.NOT_RUN) + ", e.g. an object the simulated cell does not stock): in neither total nor rate.")
 
 
 class SummaryGroup(Tally):
     model_config = ConfigDict(json_schema_extra={"examples": [{
-        "key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756}]})
+        "key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756,
+        "not_run": 0}]})
     key: dict[str, str | int | None] = Field(description="The group's value of each group_by field.")
 
 
 class SummaryOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "group_by": ["task_category", "method"],
-        "groups": [{"key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756},
-                   {"key": {"task_category": "Grasp", "method": "rule"}, "success": 33, "total": 41, "rate": 0.8049}],
-        "overall": {"success": 73, "total": 82, "rate": 0.8902}}]})
+        "groups": [{"key": {"task_category": "Grasp", "method": "irmkg"}, "success": 40, "total": 41, "rate": 0.9756,
+                    "not_run": 0},
+                   {"key": {"task_category": "Grasp", "method": "rule"}, "success": 33, "total": 41, "rate": 0.8049,
+                    "not_run": 1}],
+        "overall": {"success": 73, "total": 82, "rate": 0.8902, "not_run": 1}}]})
     group_by: list[str]
     groups: list[SummaryGroup]
     overall: Tally
@@ -414,7 +435,9 @@ def summary(db: DbDep, _: ClientKey, filters: OutcomeFilterDep,
             group_by: Annotated[str, Query(description="Comma-separated: " + ", ".join(service.GROUP_BY) + ".",
                                            examples=["task_category,method,model_version"])] = ""):
     """Successes, totals and success rates of the outcomes that pass the filters, per group (e.g.
-    `group_by=task_category,method` gives the paper's Table 4) and overall. An unknown group_by field is
-    refused (422) naming it."""
+    `group_by=task_category,method` gives the paper's Table 4) and overall. Outcomes of tasks that were
+    never tried (the object is not in the simulated cell, the simulator failed) are counted in `not_run`,
+    outside `total` and `rate`: they say nothing about the method. An unknown group_by field is refused
+    (422) naming it."""
     fields = [f.strip() for f in group_by.split(",") if f.strip()]
     return service.summary(db, fields, filters)

@@ -11,10 +11,11 @@ from pathlib import Path
 
 import plotly
 import pytest
+from sqlalchemy import update
 
 from app.auth import keys
 from app.dashboard import auth, queries
-from app.db.models import LearningSession
+from app.db.models import LearningSession, Outcome
 from app.kg.service import graph_stats
 
 XSS = "</script><script>alert(1)</script>"
@@ -41,7 +42,9 @@ def history(api):
     run(api, SAW_RULE, True, evidence={"lift_height_m": 0.1234, "tilt_deg": 1.5, "peak_contact_force_N": {"Saw_Handle": 24.8},
                                        "setpoint": {"value": 25.0, "unit": "N"}, "torque_limit_Nm": 5})
     run(api, SAW_RULE, True)
-    run(api, SAW_RULE, False, XSS, XSS, {XSS: 1.0})
+    injected = run(api, SAW_RULE, False, "damage", XSS, {XSS: 1.0})
+    with api.app.state.db.write() as session:  # a reason stored before reasons had to be from the vocabulary
+        session.execute(update(Outcome).where(Outcome.job_id == injected).values(failure_reason=XSS))
     run(api, PLIER_EXPLICIT, True)
     run(api, PLIER_EXPLICIT, False, "slip", "slipped 3 cm")
     return api
@@ -204,7 +207,7 @@ def test_the_confidence_panel_bands_the_models_jobs_by_the_product_of_their_prob
     sure = run(history, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"}, True)
     new_mug = {"task": "Grasp", "object": {"object_class": "Mug", "name": "Mug_Test", "components": [
         {"category": "Body", "material": "Ceramic"}, {"category": "Handle", "material": "Ceramic"}]}, "method": "irmkg"}
-    unsure = [run(history, new_mug, ok) for ok in (True, False)]
+    unsure = [run(history, new_mug, ok, None if ok else "slip") for ok in (True, False)]
     product = {}
     for job in (sure, *unsure):
         probabilities = history.get(f"/v1/jobs/{job}", headers=history.key("client")).json()["parameters"]["probabilities"]

@@ -202,13 +202,13 @@ def test_outcomes_are_listed_with_filters_and_summarised_by_group(api):
     r = api.get("/v1/outcomes/summary", params={"group_by": "task_category,method", "tag": "eval-1"}, headers=api.key("client"))
     assert r.status_code == 200, r.text
     assert r.json() == {"group_by": ["task_category", "method"], "groups": [
-        {"key": {"task_category": "Grasp", "method": "explicit"}, "success": 1, "total": 1, "rate": 1.0},
-        {"key": {"task_category": "Lift", "method": "rule"}, "success": 1, "total": 2, "rate": 0.5}],
-        "overall": {"success": 2, "total": 3, "rate": 0.6667}}
+        {"key": {"task_category": "Grasp", "method": "explicit"}, "success": 1, "total": 1, "rate": 1.0, "not_run": 0},
+        {"key": {"task_category": "Lift", "method": "rule"}, "success": 1, "total": 2, "rate": 0.5, "not_run": 0}],
+        "overall": {"success": 2, "total": 3, "rate": 0.6667, "not_run": 0}}
     r = api.get("/v1/outcomes/summary", params={"group_by": "failure_reason,model_version"}, headers=api.key("client")).json()
     assert [(g["key"], g["total"]) for g in r["groups"]] == [
         ({"failure_reason": None, "model_version": None}, 3), ({"failure_reason": "slip", "model_version": None}, 1)]
-    assert r["overall"] == {"success": 3, "total": 4, "rate": 0.75}
+    assert r["overall"] == {"success": 3, "total": 4, "rate": 0.75, "not_run": 0}
     failed = api.get("/v1/outcomes", params={"success": "false"}, headers=api.key("client")).json()
     assert failed["total"] == 1 and failed["items"][0]["failure_reason"] == "slip"
     assert failed["items"][0]["object_class"] == "Screwdriver" and failed["items"][0]["tag"] == "eval-1"
@@ -219,6 +219,6 @@ def test_outcomes_are_listed_with_filters_and_summarised_by_group(api):
     r = api.get("/v1/outcomes/summary", params={"group_by": "method,colour"}, headers=api.key("client"))
     assert r.status_code == 422 and r.json()["code"] == "invalid_request" and "'colour'" in r.json()["errors"][0]
     none = api.get("/v1/outcomes/summary", params={"tag": "nothing"}, headers=api.key("client")).json()
-    assert none == {"group_by": [], "groups": [], "overall": {"success": 0, "total": 0, "rate": None}}
+    assert none == {"group_by": [], "groups": [], "overall": {"success": 0, "total": 0, "rate": None, "not_run": 0}}
     completed = api.get("/v1/jobs", params={"state": "completed", "method": "rule"}, headers=api.key("client")).json()
     assert completed["total"] == 3 and all(j["outcome"] for j in completed["items"])

@@ -48,10 +48,10 @@ def test_the_export_round_trips_with_units_and_quoting(api):
 
 
 def test_cells_that_would_run_as_formulas_are_defused(api):
-    run_job(api, tag="=HYPERLINK(\"http://x\")", success=False, failure_reason="@SUM(A1)",
+    run_job(api, tag="=HYPERLINK(\"http://x\")", success=False, failure_reason="no_seal",
             message="+cmd|' /C calc'!A0", evidence={"seal": "-leak"})
     [row] = export(api)
-    assert row["tag"] == "'=HYPERLINK(\"http://x\")" and row["failure_reason"] == "'@SUM(A1)"
+    assert row["tag"] == "'=HYPERLINK(\"http://x\")"  # a failure reason is from the vocabulary, never a formula
     assert row["message"] == "'+cmd|' /C calc'!A0" and row["seal"] == "'-leak"
     assert [safe_cell(v) for v in ("=1", "+1", "-1", "@x", "\tx", "ok", -1.5, 0, None, True)] == [
         "'=1", "'+1", "'-1", "'@x", "'\tx", "ok", -1.5, 0, "", "true"]

@@ -37,7 +37,8 @@ def complete_a_job(api, success: bool = True) -> int:
     lease = api.post("/v1/jobs/claim", json={"worker": "w"}, headers=api.key("worker")).json()
     assert lease["job"]["id"] == job_id
     r = api.post(f"/v1/jobs/{job_id}/outcome", headers=api.key("worker"), json={
-        "lease_token": lease["lease_token"], "success": success, "message": "held", "evidence": {"lift_height_m": 0.12}})
+        "lease_token": lease["lease_token"], "success": success, "failure_reason": None if success else "slip",
+        "message": "held", "evidence": {"lift_height_m": 0.12}})
     assert r.status_code == 201
     return job_id
 

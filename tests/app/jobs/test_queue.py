@@ -13,6 +13,7 @@ from sqlalchemy import func, select
 from app.db.engine import Database
 from app.db.models import Outcome
 from app.jobs import service
+from app.jobs.outcomes import OutcomeConflict
 from app.jobs.service import JobNotFound, JobRequest, StaleLease
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
 
@@ -104,9 +105,13 @@ def test_an_outcome_is_recorded_once_and_a_replay_returns_it_writing_nothing(db,
                                             evidence={"slip_m": 0.03}, now=later(5))
     assert created and first.worker == "w1" and first.method == "rule" and first.task_category == "Grasp"
     assert first.object_class == "Saw" and first.tag == "q"
-    replay, created = service.record_outcome(db, jid, token, success=True, message="different", now=later(6))
+    replay, created = service.record_outcome(db, jid, token, success=False, failure_reason="slip", message="slid 3 cm",
+                                             evidence={"slip_m": 0.03}, now=later(6))
     assert not created and replay.id == first.id and not replay.success and replay.evidence == {"slip_m": 0.03}
-    assert outcomes(db) == 1
+    with pytest.raises(OutcomeConflict) as conflict:  # the same lease saying something else is no replay
+        service.record_outcome(db, jid, token, success=True, message="different", now=later(7))
+    assert [d.split(":")[0] for d in conflict.value.details] == ["success", "failure_reason", "message", "evidence"]
+    assert outcomes(db) == 1 and service.get_job(db, jid).outcome.message == "slid 3 cm"
     job = service.get_job(db, jid)
     assert job.state == "completed" and job.lease_token is None and job.outcome.id == first.id
     assert job.finished_at is not None

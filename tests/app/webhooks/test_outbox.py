@@ -52,9 +52,10 @@ def test_a_recorded_outcome_queues_one_job_completed_delivery_per_live_subscribe
     service.delete(db, gone.id)
     job, token = leased_job(db, schema)
     jobs.record_outcome(db, job.id, token, success=True, message="held", evidence={"lift_height_m": 0.12}, now=later(3))
-    jobs.record_outcome(db, job.id, token, success=True, now=later(4))  # a replay writes nothing
+    jobs.record_outcome(db, job.id, token, success=True, message="held", evidence={"lift_height_m": 0.12},
+                        now=later(4))  # a replay writes nothing
     with pytest.raises(StaleLease):
-        jobs.record_outcome(db, job.id, "not-the-token", success=False, now=later(5))
+        jobs.record_outcome(db, job.id, "not-the-token", success=False, failure_reason="slip", now=later(5))
     [event] = events(db)
     assert event.type == "job.completed" and event.msg_id.startswith("msg_")
     assert event.data["job_id"] == job.id and event.data["outcome"]["success"] is True
