@@ -1,9 +1,11 @@
 """The `Idempotency-Key` header on submissions (POST /v1/jobs, /v1/jobs:batch, /v1/sessions and
 /v1/predictions:batch): the first request with a key runs and its response is stored; a retry with the
-same key and the same request gets that response replayed exactly (status, body, Location, plus
-`Idempotent-Replayed: true`); the same key with a different request is refused (422
-`idempotency_key_reused`); a duplicate that arrives while the first still runs gets 409
-`idempotency_in_progress`. Keys are scoped per API key and kept IRMKG_IDEMPOTENCY_TTL_S (24 h).
+same key and the same request (a JSON body compared canonically: key order and whitespace do not matter)
+gets that response replayed exactly (status, body, Location, plus `Idempotent-Replayed: true`); the same
+key with a different request is refused (422 `idempotency_key_reused`); a duplicate that arrives while
+the first still runs gets 409 `idempotency_in_progress`. An answer that means "not processed, retry"
+(408, 425, 429 rate limited — with its Retry-After — and any 5xx) is passed on but not kept, so the retry
+runs. Keys are scoped per API key and kept IRMKG_IDEMPOTENCY_TTL_S (24 h).
 
 ASGI middleware, because it must see the raw body bytes and the finished response."""
 
@@ -28,7 +30,9 @@ RESPONSES = {409: {"description": "`idempotency_in_progress`: a request with thi
 async def idempotency_key(idempotency_key: Annotated[str | None, Header(
         max_length=255, description="Any unique string (e.g. a UUID) per logical request: a retry with the same key and "
                                     "body answers what the first request did, without doing it again (kept 24 h, per "
-                                    "API key). The same key with another body is refused (422).")] = None) -> None:
+                                    "API key; JSON bodies compared canonically). The same key with another body is "
+                                    "refused (422). An answer of 408, 425, 429 or 5xx is not kept: retrying with the "
+                                    "same key runs the request.")] = None) -> None:
     """Documents the header in the OpenAPI spec; the middleware below does the work."""
 
 
@@ -52,12 +56,15 @@ class Idempotency:
         if caller is None:  # the route answers 401 itself
             return await self.app(scope, receive, send)
         body = await _read_body(receive)
-        digest = service.request_digest("POST", scope["path"], scope.get("query_string", b"").decode("latin-1"), body,
-                                        caller.id)
+        query = scope.get("query_string", b"").decode("latin-1")
+        canonical = service.canonical_body(headers.get("content-type"), body)
+        digest = service.request_digest("POST", scope["path"], query, canonical, caller.id)
+        raw = () if canonical == body else (service.request_digest("POST", scope["path"], query, body, caller.id),)
         settings = state.settings
         try:
             found = await run_in_threadpool(service.reserve, state.db, caller.id, key, digest,
-                                            ttl_s=settings.idempotency_ttl_s, stale_s=settings.idempotency_stale_s)
+                                            ttl_s=settings.idempotency_ttl_s, stale_s=settings.idempotency_stale_s,
+                                            also=raw)
         except IrmkgError as exc:
             return await send_problem(send, scope, STATUS[exc.code], exc.code, exc.message)
         if isinstance(found, service.Stored):
@@ -86,7 +93,7 @@ class Idempotency:
             if message.get("more_body", False):
                 return
             status = start[0]["status"]
-            if status < 500:
+            if service.stored_status(status):
                 kept = [[k.decode("latin-1"), v.decode("latin-1")] for k, v in start[0].get("headers", [])
                         if k.decode("latin-1").lower() in KEPT_HEADERS]
                 await run_in_threadpool(service.complete, state.db, reservation, status, kept, b"".join(chunks))
@@ -97,7 +104,7 @@ class Idempotency:
         try:
             await self.app(scope, replay_receive, store_then_send)
         finally:
-            if not stored[0]:  # failed, interrupted or 5xx: nothing to replay, the caller may try again
+            if not stored[0]:  # failed, interrupted, 5xx or "retry": nothing to replay, the caller may try again
                 await run_in_threadpool(service.release, state.db, reservation)
 
 

@@ -3,9 +3,16 @@ scoped per API key, and concurrent duplicates that have one effect."""
 
 from __future__ import annotations
 
+import json
 import threading
+import time
+
+import pytest
+from sqlalchemy import select, update
 
 from app.auth import keys
+from app.db.models import IdempotencyKey
+from app.idempotency import service
 
 JOB = {"task_instance": "Grasp_Cross_Saw", "method": "explicit",
        "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Saw_Handle"}}
@@ -90,3 +97,53 @@ def test_requests_without_a_valid_key_are_not_remembered(api):
     assert post_job(api, "k").status_code == 201  # the 401 did not take the key
     too_long = post_job(api, "x" * 256)
     assert too_long.status_code == 422 and job_count(api) == 1
+
+
+def test_the_same_json_written_differently_is_the_same_request(api):
+    first = post_job(api, "respaced")
+    compact = json.dumps(JOB, separators=(",", ":"))
+    reordered = json.dumps(dict(reversed(list(JOB.items()))), indent=2)
+    for text in (compact, reordered):
+        again = api.post("/v1/jobs", content=text.encode(), headers={
+            **api.key("client"), "Idempotency-Key": "respaced", "Content-Type": "application/json"})
+        assert again.status_code == 201 and again.content == first.content, again.text
+        assert again.headers["idempotent-replayed"] == "true"
+    other = api.post("/v1/jobs", content=compact.replace('"Strong"', '"Weak"').encode(), headers={
+        **api.key("client"), "Idempotency-Key": "respaced", "Content-Type": "application/json"})
+    assert other.status_code == 422 and other.json()["code"] == "idempotency_key_reused"
+    assert job_count(api) == 1
+
+
+def test_a_key_stored_before_bodies_were_compared_canonically_still_replays(api):
+    body = b'{"task_instance": "Grasp_Cross_Saw",  "method": "rule"}'
+    headers = {**api.key("client"), "Idempotency-Key": "legacy", "Content-Type": "application/json"}
+    first = api.post("/v1/jobs", content=body, headers=headers)
+    assert first.status_code == 201
+    with api.app.state.db.write() as session:  # as the previous version hashed it: the raw bytes
+        row = session.scalars(select(IdempotencyKey).where(IdempotencyKey.key == "legacy")).one()
+        session.execute(update(IdempotencyKey).where(IdempotencyKey.id == row.id).values(
+            request_sha256=service.request_digest("POST", "/v1/jobs", "", body, row.api_key_id)))
+    again = api.post("/v1/jobs", content=body, headers=headers)
+    assert again.status_code == 201 and again.headers["idempotent-replayed"] == "true" and job_count(api) == 1
+
+
+@pytest.fixture
+def rate_limited(monkeypatch):
+    monkeypatch.setenv("IRMKG_RATE_LIMIT_PER_S", "1")
+    monkeypatch.setenv("IRMKG_RATE_LIMIT_BURST", "1")
+
+
+def test_a_rate_limited_answer_is_not_kept_so_the_retry_runs(rate_limited, api):
+    assert api.post("/v1/jobs", json=JOB, headers=api.key("client")).status_code == 201  # the burst is spent
+    limited = post_job(api, "order-9")
+    assert limited.status_code == 429 and limited.json()["code"] == "rate_limited"
+    assert "idempotent-replayed" not in limited.headers
+    time.sleep(float(limited.headers["retry-after"]) + 0.1)
+    retried = post_job(api, "order-9")
+    assert retried.status_code == 201, retried.text
+    assert "idempotent-replayed" not in retried.headers  # it ran
+    time.sleep(1.1)
+    replayed = post_job(api, "order-9")
+    assert replayed.status_code == 201 and replayed.headers["idempotent-replayed"] == "true"
+    assert replayed.content == retried.content
+    assert api.get("/v1/jobs", params={"limit": 1}, headers=api.key("admin")).json()["total"] == 2

@@ -73,3 +73,22 @@ def test_a_reservation_whose_request_died_is_taken_over_after_the_stale_time(db,
     service.complete(db, dead, 201, [], b'{"late": true}')  # the first request's late completion changes nothing
     service.complete(db, taken, 201, [], b'{"id": 8}')
     assert reserve(db, caller, when=302).body == b'{"id": 8}'
+
+
+def test_a_json_body_is_compared_in_canonical_form_and_any_other_body_as_it_came():
+    one = service.canonical_body("application/json", b'{"b": [1, 2], "a": {"y": 1, "x": "\xc3\xa9"}}')
+    two = service.canonical_body("application/json; charset=utf-8", b'{\n  "a": {"x": "\\u00e9", "y": 1},\n  "b": [1,2]}')
+    assert one == two == '{"a":{"x":"é","y":1},"b":[1,2]}'.encode()
+    assert service.canonical_body("application/problem+json", b'{"a": 1}') == b'{"a":1}'
+    assert service.canonical_body("application/json", b'{"b": [2, 1]}') != service.canonical_body("application/json", b'{"b": [1, 2]}')
+    tsv = b"Plier\tInstantiate_Object\tPlier_88\n"
+    assert service.canonical_body("text/tab-separated-values", tsv) == tsv
+    assert service.canonical_body(None, b'{"a":  1}') == b'{"a":  1}'  # not declared JSON: the bytes
+    assert service.canonical_body("application/json", b'{"a": ') == b'{"a": '  # not JSON after all
+    deep = b"[" * 100_000 + b"]" * 100_000
+    assert service.canonical_body("application/json", deep) == deep  # too deep to parse: the bytes, no error
+
+
+def test_answers_that_mean_retry_are_not_kept():
+    assert [s for s in (200, 201, 202, 400, 404, 408, 409, 413, 422, 425, 429, 500, 503) if service.stored_status(s)] == [
+        200, 201, 202, 400, 404, 409, 413, 422]
