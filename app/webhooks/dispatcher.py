@@ -59,20 +59,25 @@ class Dispatcher:
             return 0
         claimed = service.claim_due(self.db, limit=self.batch, lease_s=s.webhook_lease_s, max_attempts=s.webhook_max_attempts)
         for c in claimed:
-            self.attempt(c)
+            try:
+                self.attempt(c)
+            except Exception:  # noqa: BLE001 - e.g. the log could not be written: its lease expires, it is retried
+                log.exception("webhook %s %s attempt %s could not be recorded", c.event_type, c.msg_id, c.attempt)
         return len(claimed)
 
     def attempt(self, c: service.Claimed) -> None:
+        """Send once and log the attempt. Whatever goes wrong with this one delivery (a URL the sender cannot
+        parse, a refused connection, a secret that does not decode) is its failed attempt, never the batch's."""
         started = utcnow()
-        headers = {"content-type": "application/json",
-                   **signing.sign_headers(c.secret, c.msg_id, int(time.time()), c.body)}
         status, error = None, None
         try:
+            headers = {"content-type": "application/json",
+                       **signing.sign_headers(c.secret, c.msg_id, int(time.time()), c.body)}
             r = self._http.post(c.url, content=c.body, headers=headers)
             status = r.status_code
             if not 200 <= status < 300:
                 error = f"the receiver answered {status}: {r.text[:200]}".strip()
-        except httpx.HTTPError as exc:
+        except Exception as exc:  # noqa: BLE001 - httpx.InvalidURL, for one, is no httpx.HTTPError
             error = f"{type(exc).__name__}: {exc}"[:500]
         service.record_attempt(self.db, c, status_code=status, error=error, started_at=started, finished_at=utcnow(),
                                schedule=self.settings.webhook_retry_schedule_s, max_attempts=self.settings.webhook_max_attempts)

@@ -8,12 +8,14 @@ process that dies mid-attempt loses nothing: the lease expires and the next clai
 from __future__ import annotations
 
 import ipaddress
+import re
 import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from urllib.parse import urlsplit
 
+import httpx
 from sqlalchemy import and_, func, or_, select, update
 
 from app.db.engine import Database
@@ -45,10 +47,55 @@ def _loopback(host: str) -> bool:
         return False
 
 
+LABEL = re.compile(r"(?!-)[a-z0-9_-]{1,63}(?<!-)")  # underscores: what internal DNS names (compose services) use
+
+
+def _host_problem(host: str) -> str | None:
+    """Why `host` (as urlsplit gives it: lower case, IPv6 without brackets) is no host name or IP address."""
+    try:
+        ipaddress.ip_address(host)
+        return None
+    except ValueError:
+        pass
+    try:
+        ascii_host = host.encode("idna").decode("ascii")
+    except UnicodeError:
+        return f"the host {host!r} is not a valid host name"
+    labels = ascii_host.rstrip(".").split(".")
+    if len(ascii_host) > 253 or not all(LABEL.fullmatch(label) for label in labels):
+        return f"the host {host!r} is not a valid host name (letters, digits, hyphens and underscores between dots)"
+    return None
+
+
 def check_url(url: str, *, allow_http: bool) -> None:
-    parts = urlsplit(url)
-    if parts.scheme not in ("https", "http") or not parts.hostname:
+    """Refuse a URL the dispatcher could not send to, naming why: http(s) only, a valid host and port, no
+    whitespace or control characters; plain http only to loopback unless allowed."""
+    def refuse(problem: str):
+        return InvalidWebhook(f"the webhook URL is not usable: {problem}", details=[f"url: {problem}"])
+
+    if any(c.isspace() or not c.isprintable() for c in url):
+        raise refuse("it contains whitespace or control characters (percent-encode them)")
+    try:
+        parts = urlsplit(url)
+    except ValueError as exc:  # e.g. a bracketed host that is no IPv6 address
+        raise refuse(str(exc)) from None
+    if parts.scheme not in ("https", "http") or not parts.netloc:
         raise InvalidWebhook("the webhook URL must be an absolute https:// URL", details=[f"url: {url!r}"])
+    if not parts.hostname:
+        raise refuse("it has no host")
+    try:
+        port = parts.port  # urlsplit checks the port only when asked
+    except ValueError:
+        port = 0
+    if port == 0:
+        raise refuse(f"the port in {parts.netloc!r} is not a number from 1 to 65535")
+    problem = _host_problem(parts.hostname)
+    if problem:
+        raise refuse(problem)
+    try:
+        httpx.URL(url)  # the sender's own parser must take it too
+    except httpx.InvalidURL as exc:
+        raise refuse(str(exc)) from None
     if parts.scheme == "http" and not (allow_http or _loopback(parts.hostname)):
         raise InvalidWebhook("plain http:// is accepted only for loopback receivers (or with IRMKG_WEBHOOK_ALLOW_HTTP)",
                              details=[f"url: {url!r}"])

@@ -26,7 +26,9 @@ class WebhookIn(BaseModel):
         "url": "https://mes.example.com/irmkg/events", "events": ["job.completed", "job.dead"],
         "description": "line 4 cell controller"}]})
     url: str = Field(min_length=8, max_length=2000, description="https:// (http:// only to loopback unless the service "
-                                                                "allows it, IRMKG_WEBHOOK_ALLOW_HTTP).")
+                                                                "allows it, IRMKG_WEBHOOK_ALLOW_HTTP) with a valid host "
+                                                                "and port (1–65535) and no whitespace or control "
+                                                                "characters; anything else is refused (422).")
     events: list[EventType] = Field(min_length=1, description="The event types to receive.")
     description: str = Field(default="", max_length=2000)
 

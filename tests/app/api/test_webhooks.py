@@ -5,7 +5,9 @@ rules and roles."""
 from __future__ import annotations
 
 import pytest
+from sqlalchemy import update
 
+from app.db.models import WebhookSubscription
 from app.webhooks import signing
 from tests.webhook_receiver import Receiver
 
@@ -119,3 +121,35 @@ def test_registration_rules_listing_and_deletion(hooks):
         assert r.status_code == 404 and r.json()["code"] == "webhook_not_found"
     assert hooks.delete(f"/v1/webhooks/{created['id']}", headers=admin).status_code == 404
     assert hooks.get("/v1/webhooks", headers=admin).json()["total"] == 0
+
+
+@pytest.mark.parametrize(("url", "named"), [
+    ("http://127.0.0.1:abc/x", "port"), ("http://127.0.0.1:99999/x", "port"), ("https://mes.example.com:0/x", "port"),
+    ("https://mes example.com/x", "whitespace"), ("https://mes.example.com/x\r\nX-Injected: 1", "control"),
+    ("https://mes.exa$mple.com/x", "host"), ("https://[not-an-ip]/x", "address"), ("https:///x", "absolute"),
+    ("mailto:ops@example.com", "absolute"), ("file:///etc/passwd", "absolute"),
+])
+def test_a_url_the_sender_could_not_use_is_refused_at_registration_naming_why(hooks, url, named):
+    r = hooks.post("/v1/webhooks", json={"url": url, "events": ["job.completed"]}, headers=hooks.key("admin"))
+    assert r.status_code == 422 and r.headers["content-type"] == "application/problem+json", r.text
+    assert r.json()["code"] == "invalid_webhook" and named in (r.json()["detail"] + " ".join(r.json()["errors"]))
+    assert hooks.get("/v1/webhooks", headers=hooks.key("admin")).json()["total"] == 0
+
+
+def test_one_webhook_whose_url_cannot_be_sent_to_does_not_hold_up_the_others(hooks):
+    with Receiver() as receiver:
+        broken = register(hooks, "https://mes.example.com/hooks", ["job.completed"])
+        with hooks.app.state.db.write() as session:  # registered before URLs were checked
+            session.execute(update(WebhookSubscription).where(WebhookSubscription.id == broken["id"])
+                            .values(url="http://127.0.0.1:abc/x"))
+        good = register(hooks, receiver.url, ["job.completed"])
+        receiver.secret = good["secret"]
+        job_id = complete_a_job(hooks)
+        [got] = receiver.wait_for(lambda r: len(r) == 1)
+        delivered = wait_delivery_state(hooks, good["id"], "succeeded", receiver)
+        receiver.wait_for(lambda _: len(deliveries(hooks, broken["id"])["items"][0]["log"]) >= 1)
+    assert got["invalid"] is None and got["event"]["data"]["job_id"] == job_id and delivered["attempts"] == 1
+    failed = deliveries(hooks, broken["id"])["items"][0]
+    first = failed["log"][0]
+    assert first["status_code"] is None and first["error"].startswith("InvalidURL") and first["next_attempt_at"]
+    assert failed["state"] in ("pending", "sending", "failed") and "InvalidURL" in failed["last_error"]
