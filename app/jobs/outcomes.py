@@ -43,7 +43,7 @@ def _is_number(value) -> bool:
 
 
 def _evidence_problems(value, path: str, depth: int, measured: bool) -> list[str]:
-    if value is None or isinstance(value, str | bool) and not measured:
+    if value is None or (isinstance(value, str | bool) and not measured):
         return []
     if _is_number(value):
         return [] if math.isfinite(value) else [f"{path}: {value!r} is not a finite number"]

@@ -8,8 +8,8 @@ never changes what a queued job does.
 Leases: a claim hands out a random token and an expiry. Only the holder of a job's current token may
 extend its lease or record its outcome; a lease that expired but was not yet taken away is still the
 holder's. The next claim after an expiry returns the job to the queue, or makes it `dead` once it has
-been claimed `max_attempts` times. A job gets at most one outcome (a unique key); posting it again under
-the same token is a harmless replay."""
+been claimed `max_attempts` times. A job gets at most one outcome (a unique key); posting the same outcome
+again under the same token is a harmless replay, a different one a conflict."""
 
 from __future__ import annotations
 
