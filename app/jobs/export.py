@@ -17,9 +17,9 @@ from app.db.models import Job, Outcome
 from app.jobs.service import OutcomeFilter, as_utc
 
 # Evidence keys the sim worker measures, by task; units are in the names (m, deg, N, Nm, s).
-EVIDENCE = ("lift_height_m", "slip_m", "tilt_deg", "displacement_m", "drift_m", "turn_deg", "yaw_change_deg",
+EVIDENCE = ("lift_height_m", "slip_m", "hold_drift_m", "tilt_deg", "displacement_m", "drift_m", "turn_deg", "yaw_change_deg",
             "screw_turn_deg", "lid_raise_m", "lid_angle_deg", "compression_m", "finger_force_N", "suction_force_N",
-            "torque_limit_Nm", "seal", "sim_time_s", "steps", "wall_time_s")
+            "torque_limit_Nm", "seal", "seed", "sim_time_s", "steps", "wall_time_s")
 SETPOINT_UNITS = ("N", "MPa", "Nm")
 COLUMNS = ("outcome_id", "job_id", "recorded_at_utc", "method", "task_category", "task_instance", "object_instance",
            "object_class", "model_version", "tag", "gripper", "force_level",

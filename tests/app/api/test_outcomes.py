@@ -120,7 +120,7 @@ def test_outcomes_of_tasks_never_tried_are_counted_apart_from_the_success_rates(
     for reason in (None, "slip", "object_not_in_cell", "simulator_error"):
         job_id, token = lease(api)
         assert post(api, job_id, token, success=reason is None, failure_reason=reason).status_code == 201
-    assert set(NOT_RUN) == {"object_not_in_cell", "simulator_error"}
+    assert set(NOT_RUN) == {"object_not_in_cell", "simulator_error", "unknown_task"}
     assert summary(api)["overall"] == {"success": 1, "total": 2, "rate": 0.5, "not_run": 2}
     by_reason = summary(api, group_by="failure_reason")["groups"]
     assert [(g["key"]["failure_reason"], g["total"], g["not_run"], g["rate"]) for g in by_reason] == [
