@@ -92,14 +92,39 @@ def existing_triples(session: Session, keys: Iterable[tuple[int, str, int]]) -> 
     return found
 
 
-def parameter_values(session: Session, relation: str) -> dict[str, set[str]]:
-    """head name → tail names of one relation (used to detect conflicting parameter triples)."""
+def neighbours(session: Session, relation: str, names: Iterable[str], *, inverse: bool = False) -> dict[str, set[str]]:
+    """name → the tails of its `relation` triples (with `inverse`: the heads of the triples it is the tail of)."""
     h, t = aliased(Entity), aliased(Entity)
+    near, far = (t, h) if inverse else (h, t)
+    names = sorted(set(names))
     out: dict[str, set[str]] = {}
-    stmt = select(h.name, t.name).select_from(Triple).join(h, Triple.head_id == h.id).join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation)
-    for head, tail in session.execute(stmt).all():
-        out.setdefault(head, set()).add(tail)
+    for i in range(0, len(names), 500):  # stay under SQLite's bound-parameter limit
+        stmt = (select(near.name, far.name).select_from(Triple).join(h, Triple.head_id == h.id)
+                .join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation, near.name.in_(names[i : i + 500])))
+        for a, b in session.execute(stmt).all():
+            out.setdefault(a, set()).add(b)
     return out
+
+
+class StoredGraph:
+    """The stored graph as the upload checks see it (`app.kg.service.Graph`): asked only about the entities
+    the checks reach, each question once."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self._seen: dict[tuple[str, bool], dict[str, set[str]]] = {}
+
+    def types_of(self, names: Iterable[str]) -> dict[str, str]:
+        return entity_types_of(self.session, names)
+
+    def neighbours(self, relation: str, names: Iterable[str], *, inverse: bool = False) -> dict[str, set[str]]:
+        seen = self._seen.setdefault((relation, inverse), {})
+        names = set(names)
+        missing = names - seen.keys()
+        if missing:
+            found = neighbours(self.session, relation, missing, inverse=inverse)
+            seen.update({n: found.get(n, set()) for n in missing})
+        return {n: seen[n] for n in names if seen[n]}
 
 
 def count_entities_by_type(session: Session) -> dict[str, int]:

@@ -14,16 +14,22 @@ from app.errors import InputFileError, SchemaViolation
 
 
 @dataclass(frozen=True)
+class PathStep:
+    relation: str
+    inverse: bool  # walk tail → head
+
+    def __str__(self) -> str:
+        return ("^" if self.inverse else "") + self.relation
+
+
+@dataclass(frozen=True)
 class EntityType:
     name: str
     description: str = ""
     members: tuple[str, ...] | None = None  # a closed vocabulary, or None for an open type
-
-
-@dataclass(frozen=True)
-class PathStep:
-    relation: str
-    inverse: bool  # walk tail → head
+    # A path from an entity of this type along which it reaches one entity at most (a task class's instances
+    # act on objects of one object class): uploads that would make it reach two are refused.
+    one_via: tuple[PathStep, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -42,6 +48,16 @@ class Relation:
     # graph speaks for a new task, a candidate's score adds its share among the labelled tasks of the task's
     # category in that context (app/kge/categories.py).
     prior_via: tuple[PathStep, ...] = ()
+    # Cardinality: each tail has one head (an object instance has one class), each head one tail (a task
+    # instance includes one object). A parameter relation is one tail per head by definition; a contradiction of
+    # the graph there is a conflict an upload may replace, elsewhere it is a schema violation.
+    one_head_per_tail: bool = False
+    one_tail_per_head: bool = False
+    requires: tuple[str, ...] = ()  # relations the head must also have, in the graph or in the same upload
+
+    @property
+    def single_tail(self) -> bool:
+        return self.one_tail_per_head or self.parameter
 
 
 @dataclass(frozen=True)
@@ -92,6 +108,33 @@ def _str(path: Path, key: str, value: object) -> str:
     return value
 
 
+def _bool(path: Path, key: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise _fail(path, key, "expected true or false")
+    return value
+
+
+def _steps(path: Path, key: str, value: object) -> tuple[PathStep, ...]:
+    """A path as written in the file: relation names, `^` walking one backwards (tail → head)."""
+    if not isinstance(value, list):
+        raise _fail(path, key, "expected a list of relation names")
+    return tuple(PathStep(s.lstrip("^"), s.startswith("^")) for s in (_str(path, f"{key}[{j}]", s) for j, s in enumerate(value)))
+
+
+def _walk_types(path: Path, key: str, start: str, steps: tuple[PathStep, ...], relations: dict[str, Relation]) -> str:
+    """The entity type a path from `start` ends in; fails on an unknown relation or a step that does not fit."""
+    at = start
+    for j, step in enumerate(steps):
+        rel = relations.get(step.relation)
+        if rel is None:
+            raise _fail(path, f"{key}[{j}]", f"unknown relation {step.relation!r}")
+        src, dst = (rel.range, rel.domain) if step.inverse else (rel.domain, rel.range)
+        if src != at:
+            raise _fail(path, f"{key}[{j}]", f"{step} starts from {src}, but the path is at {at} here")
+        at = dst
+    return at
+
+
 def load_schema(path: Path) -> GraphSchema:
     """Read and check a schema file; errors name the file and the key (TOML syntax errors the line)."""
     try:
@@ -125,7 +168,8 @@ def load_schema(path: Path) -> GraphSchema:
             members = tuple(_str(path, f"{key}.members[{j}]", m) for j, m in enumerate(members))
             if len(set(members)) != len(members):
                 raise _fail(path, f"{key}.members", "duplicate member")
-        types[tname] = EntityType(tname, str(item.get("description", "")), members)
+        types[tname] = EntityType(tname, str(item.get("description", "")), members,
+                                  _steps(path, f"{key}.one_via", item.get("one_via", [])))
     if not types:
         raise _fail(path, "entity_types", "at least one entity type is required")
 
@@ -140,24 +184,33 @@ def load_schema(path: Path) -> GraphSchema:
         for side, tname in (("domain", domain), ("range", range_)):
             if tname not in types:
                 raise _fail(path, f"{key}.{side}", f"unknown entity type {tname!r}")
-        parameter = item.get("parameter", False)
-        if not isinstance(parameter, bool):
-            raise _fail(path, f"{key}.parameter", "expected true or false")
-        steps = {via: tuple(PathStep(s.lstrip("^"), s.startswith("^"))
-                            for s in (_str(path, f"{key}.{via}[{j}]", s) for j, s in enumerate(item.get(via, []))))
-                 for via in ("candidates_via", "prior_via")}
+        parameter = _bool(path, f"{key}.parameter", item.get("parameter", False))
+        steps = {via: _steps(path, f"{key}.{via}", item.get(via, [])) for via in ("candidates_via", "prior_via")}
         category_via = item.get("category_via")
         if category_via is not None:
             category_via = _str(path, f"{key}.category_via", category_via)
-        relations[rname] = Relation(rname, domain, range_, parameter, str(item.get("description", "")),
-                                    steps["candidates_via"], category_via, steps["prior_via"])
+        requires = item.get("requires", [])
+        if not isinstance(requires, list):
+            raise _fail(path, f"{key}.requires", "expected a list of relation names")
+        relations[rname] = Relation(
+            rname, domain, range_, parameter, str(item.get("description", "")), steps["candidates_via"], category_via,
+            steps["prior_via"], _bool(path, f"{key}.one_head_per_tail", item.get("one_head_per_tail", False)),
+            _bool(path, f"{key}.one_tail_per_head", item.get("one_tail_per_head", False)),
+            tuple(_str(path, f"{key}.requires[{j}]", r) for j, r in enumerate(requires)))
     if not relations:
         raise _fail(path, "relations", "at least one relation is required")
     for rel in relations.values():
         for via, path_steps in (("candidates_via", rel.candidates_via), ("prior_via", rel.prior_via)):
-            for j, step in enumerate(path_steps):
-                if step.relation not in relations:
-                    raise _fail(path, f"relations[{rel.name}].{via}[{j}]", f"unknown relation {step.relation!r}")
+            end = _walk_types(path, f"relations[{rel.name}].{via}", rel.domain, path_steps, relations)
+            if via == "candidates_via" and path_steps and end != rel.range:
+                raise _fail(path, f"relations[{rel.name}].candidates_via", f"ends in {end}, not in {rel.name}'s range {rel.range}")
+        for j, need in enumerate(rel.requires):
+            other = relations.get(need)
+            if other is None:
+                raise _fail(path, f"relations[{rel.name}].requires[{j}]", f"unknown relation {need!r}")
+            if other.domain != rel.domain:
+                raise _fail(path, f"relations[{rel.name}].requires[{j}]",
+                            f"{need} starts from {other.domain}, not from {rel.name}'s domain {rel.domain}")
         if rel.category_via is not None:
             via = relations.get(rel.category_via)
             if via is None:
@@ -165,6 +218,9 @@ def load_schema(path: Path) -> GraphSchema:
             if via.range != rel.range:
                 raise _fail(path, f"relations[{rel.name}].category_via",
                             f"{via.name} ends in {via.range}, not in {rel.name}'s range {rel.range}")
+
+    for t in types.values():
+        _walk_types(path, f"entity_types[{t.name}].one_via", t.name, t.one_via, relations)
 
     members_anywhere = {m for t in types.values() for m in (t.members or ())}
     setpoints: dict[str, Setpoint] = {}

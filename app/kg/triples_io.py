@@ -16,14 +16,17 @@ HEADER = ("head", "relation", "tail")
 
 @dataclass(frozen=True)
 class SourcedTriple:
-    """A triple with where it came from, so errors can point at the line."""
+    """A triple with where it came from, so errors can point at it."""
 
     head: str
     relation: str
     tail: str
     line: int | None = None
+    at: str | None = None  # the place, when it is more than a line number: "seed.tsv:5", "triples[3]"
 
     def where(self) -> str:
+        if self.at:
+            return f"{self.at}: "
         return f"line {self.line}: " if self.line is not None else ""
 
     def __str__(self) -> str:

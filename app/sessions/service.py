@@ -37,9 +37,7 @@ def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple
         raise IrmkgError("the upload holds no triples")
     with db.write() as session:
         repo.sync_schema(session, schema)
-        names = {n for t in triples for n in (t.head, t.tail)}
-        params = {r.name: repo.parameter_values(session, r.name) for r in schema.parameter_relations}
-        batch = validate_triples(schema, triples, repo.entity_types_of(session, names), params)
+        batch = validate_triples(schema, triples, repo.StoredGraph(session))
         if batch.conflicts and not replace:
             raise UploadConflict(
                 f"{len(batch.conflicts)} parameter triple(s) contradict the graph; upload again with replace=true "

@@ -3,6 +3,8 @@ rollback; bad uploads write nothing."""
 
 from __future__ import annotations
 
+import pytest
+
 from app.config import get_settings
 from app.trainer import run_session
 from app.sessions import service
@@ -94,6 +96,19 @@ def test_schema_violations_list_the_triples_and_write_nothing(api):
     assert api.get("/v1/entities/Plier_77", headers=api.key("client")).status_code == 404
 
 
+def test_json_uploads_name_the_failing_triple_by_its_index_for_every_kind_of_problem(api):
+    rows = pliers_tasks(1)[:3] + [("Grasp_X", "Uses", "Y"), ("Steel", "Make", "Plier_Handle"),
+                                  ("Plier_77", "Which_Gripper", "Soft_Gripper"), ("bad name", "Make", "X")]
+    r = api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin"))
+    assert r.status_code == 422 and r.json()["code"] == "schema_violation"
+    errors = r.json()["errors"]
+    assert errors[0] == "triples[3]: (Grasp_X, Uses, Y): unknown relation 'Uses'"
+    assert errors[1].startswith("triples[4]: (Steel, Make, Plier_Handle): 'Steel' is not a Material_Class")
+    assert errors[2] == ("triples[5]: (Plier_77, Which_Gripper, Soft_Gripper): Plier_77 would be a Task_Instance here but "
+                         "a Object_Instance by triples[0]: (Plier, Instantiate_Object, Plier_77)")
+    assert errors[3].startswith("triples[6]: 'bad name' is not a valid entity name")
+
+
 def test_a_contradicting_parameter_needs_replace(api):
     truth = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw", "relation": "Which_Gripper"}, headers=api.key("client")).json()
     old = truth["items"][0]["tail"]
@@ -116,3 +131,66 @@ def test_oversized_bodies_and_wrong_media_types_are_refused(api):
     assert r.status_code == 422
     r = api.post("/v1/sessions", content="a", headers={**api.key("admin"), "Content-Type": "application/xml"})
     assert r.status_code == 415
+
+
+# Contradictions of the graph (the seed) that the types alone let through; each names the offending triple.
+AGAINST_THE_GRAPH = [
+    ([("Wrench", "Instantiate_Object", "Plier_1")],
+     "a second Instantiate_Object for Plier_1 (the graph has (Plier, Instantiate_Object, Plier_1))"),
+    ([("Lift_Plier_1", "Include", "Plier_2")], "a second Include for Lift_Plier_1 (the graph has (Lift_Plier_1, Include, Plier_1))"),
+    ([("Wood", "Make", "Plier_Head")], "a second Make for Plier_Head (the graph has (Metal, Make, Plier_Head))"),
+    ([("Body", "Specify_Component", "Plier_Head")], "a second Specify_Component for Plier_Head"),
+    ([("Grasp", "Specify_Task", "Lift_Plier")], "a second Specify_Task for Lift_Plier (the graph has (Lift, Specify_Task, Lift_Plier))"),
+    ([("Grasp_Plier", "Instantiate_Task", "Lift_Plier_1")], "a second Instantiate_Task for Lift_Plier_1"),
+    ([("Lift_Plier_1", "Which_Component", "Saw_Blade")], "Saw_Blade is not a candidate: Lift_Plier_1 leads by Include, "
+     "^Is_Component_Of to Plier_Handle, Plier_Head only"),
+    ([("Lift_Plier_77", "Which_Gripper", "Soft_Gripper")], "Lift_Plier_77 has no Include triple, neither in the graph nor"),
+    ([("Lift_Plier", "Instantiate_Task", "Lift_Plier_9"), ("Lift_Plier_9", "Include", "Adjustable_Wrench")],
+     "Lift_Plier would lead to Wrench (Lift_Plier → Lift_Plier_9 → Adjustable_Wrench → Wrench: triples[0], triples[1]) "
+     "and to Plier (Lift_Plier → Lift_Plier_1 → Plier_1 → Plier: in the graph)"),
+]
+# The same inside one upload, on names new to the graph. In every case the last triple is the offending one.
+WITHIN_THE_UPLOAD = [
+    ([("Plier", "Instantiate_Object", "Plier_90"), ("Wrench", "Instantiate_Object", "Plier_90")],
+     "a second Instantiate_Object for Plier_90 (also triples[0]: (Plier, Instantiate_Object, Plier_90))"),
+    ([*NEW_PLIERS, ("Plier", "Instantiate_Object", "Plier_91"), ("Lift_Plier", "Instantiate_Task", "Lift_Plier_77"),
+      ("Lift_Plier_77", "Include", "Plier_77"), ("Lift_Plier_77", "Include", "Plier_91")], "a second Include for Lift_Plier_77"),
+    ([("Metal", "Make", "Gadget_Body"), ("Wood", "Make", "Gadget_Body")], "a second Make for Gadget_Body"),
+    ([("Body", "Specify_Component", "Gadget_Body"), ("Head", "Specify_Component", "Gadget_Body")],
+     "a second Specify_Component for Gadget_Body"),
+    ([("Lift", "Specify_Task", "Lift_Gadget"), ("Grasp", "Specify_Task", "Lift_Gadget")], "a second Specify_Task for Lift_Gadget"),
+    ([("Lift_Plier", "Instantiate_Task", "Lift_Plier_77"), ("Grasp_Plier", "Instantiate_Task", "Lift_Plier_77")],
+     "a second Instantiate_Task for Lift_Plier_77"),
+    ([*NEW_PLIERS, ("Lift_Plier", "Instantiate_Task", "Lift_Plier_77"), ("Lift_Plier_77", "Include", "Plier_77"),
+      ("Lift_Plier_77", "Which_Component", "Saw_Blade")], "Saw_Blade is not a candidate: Lift_Plier_77 leads by Include, "
+     "^Is_Component_Of to Plier_Handle, Plier_Head only"),
+    ([("Lift_Plier", "Instantiate_Task", "Lift_Plier_77"), ("Lift_Plier_77", "Which_Force", "Weak")],
+     "Lift_Plier_77 has no Include triple"),
+    ([("Gadget", "Instantiate_Object", "Gadget_1"), ("Widget", "Instantiate_Object", "Widget_1"),
+      ("Lift_Gadget", "Instantiate_Task", "Lift_Gadget_1"), ("Lift_Gadget_1", "Include", "Gadget_1"),
+      ("Lift_Gadget", "Instantiate_Task", "Lift_Gadget_2"), ("Lift_Gadget_2", "Include", "Widget_1")],
+     "Lift_Gadget would lead to Widget (Lift_Gadget → Lift_Gadget_2 → Widget_1 → Widget: triples[1], triples[4], triples[5]) "
+     "and to Gadget"),
+]
+
+
+@pytest.mark.parametrize(("rows", "expected"), AGAINST_THE_GRAPH + WITHIN_THE_UPLOAD)
+def test_contradictions_are_refused_naming_the_triple_and_write_nothing(api, rows, expected):
+    total = counts(api)
+    r = api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin"))
+    assert r.status_code == 422, r.text
+    assert r.json()["code"] == "schema_violation"
+    [error] = r.json()["errors"]
+    assert error.startswith(f"triples[{len(rows) - 1}]: ({', '.join(rows[-1])}): ") and expected in error, error
+    assert counts(api) == total
+
+
+def test_the_components_of_an_object_new_in_the_upload_are_its_candidates(api):
+    rows = [*NEW_PLIERS, ("Lift_Plier", "Instantiate_Task", "Lift_Plier_77"), ("Lift_Plier_77", "Include", "Plier_77"),
+            ("Lift_Plier_77", "Which_Component", "Plier_Head")]
+    r = api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin"))
+    assert r.status_code == 202, r.text
+    # … and a later upload may name them, the object and its components now being in the graph.
+    rows = [("Lift_Plier", "Instantiate_Task", "Lift_Plier_78"), ("Lift_Plier_78", "Include", "Plier_77"),
+            ("Lift_Plier_78", "Which_Component", "Plier_Handle")]
+    assert api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin")).status_code == 202

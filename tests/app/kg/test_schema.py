@@ -23,6 +23,14 @@ def test_default_schema_has_the_papers_types_relations_and_parameters(schema):
     steps = schema.relations["Which_Gripper"].prior_via
     assert [(s.relation, s.inverse) for s in steps] == [("Include", False), ("Is_Component_Of", True), ("Make", True)]
     assert schema.relations["Which_Force"].prior_via == steps and not schema.relations["Which_Component"].prior_via
+    # What makes a contradiction, as data: one class per object instance, one object per task instance, …
+    assert sorted(r.name for r in schema.relations.values() if r.one_head_per_tail) == [
+        "Instantiate_Object", "Instantiate_Task", "Make", "Specify_Component", "Specify_Task"]
+    assert [r.name for r in schema.relations.values() if r.single_tail] == [
+        "Include", "Which_Gripper", "Which_Force", "Which_Component"]
+    assert all(r.requires == ("Include",) for r in schema.parameter_relations)
+    steps = schema.entity_types["Task_Class"].one_via
+    assert [str(s) for s in steps] == ["Instantiate_Task", "Include", "^Instantiate_Object"]
 
 
 def test_a_different_graph_is_a_different_file(tmp_path):
@@ -53,6 +61,13 @@ def test_a_different_graph_is_a_different_file(tmp_path):
          'domain = "A"\nrange = "A"\ncategory_via = "S"\n[[relations]]\nname = "S"\ndomain = "A"\nrange = "B"\n',
          "S ends in B, not in R's range A"),
         ('name = "X"\n[[entity_types]]\nname = "A"\n[[entity_types]]\nname = "A"\n', "duplicate entity type 'A'"),
+        ('name = "X"\n[[entity_types]]\nname = "A"\n[[relations]]\nname = "R"\ndomain = "A"\nrange = "A"\n'
+         'one_head_per_tail = "yes"\n', "relations[0].one_head_per_tail: expected true or false"),
+        ('name = "X"\n[[entity_types]]\nname = "A"\n[[relations]]\nname = "R"\ndomain = "A"\nrange = "A"\n'
+         'requires = ["Q"]\n', "relations[R].requires[0]: unknown relation 'Q'"),
+        ('name = "X"\n[[entity_types]]\nname = "A"\none_via = ["R", "R"]\n[[entity_types]]\nname = "B"\n'
+         '[[relations]]\nname = "R"\ndomain = "A"\nrange = "B"\n',
+         "entity_types[A].one_via[1]: R starts from A, but the path is at B here"),
     ],
 )
 def test_malformed_schema_files_name_the_file_and_the_problem(tmp_path, text, expected):

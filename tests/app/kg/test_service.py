@@ -8,7 +8,7 @@ from sqlalchemy import func, select
 from app.db.models import Entity, LearningSession, Triple
 from app.errors import InputFileError, SchemaViolation
 from app.kg import repository as repo
-from app.kg.service import validate_triples, write_batch
+from app.kg.service import MemoryGraph, validate_triples, write_batch
 from app.kg.triples_io import SourcedTriple, parse_triples
 
 GOOD = [
@@ -26,7 +26,7 @@ def triples(rows):
 
 
 def test_entity_types_are_inferred_from_domain_and_range(schema):
-    batch = validate_triples(schema, triples(GOOD), {})
+    batch = validate_triples(schema, triples(GOOD))
     assert batch.new_entities["Saw"] == "Object_Class"
     assert batch.new_entities["Cross_Saw"] == "Object_Instance"
     assert batch.new_entities["Grasp_Cross_Saw"] == "Task_Instance"
@@ -44,9 +44,8 @@ def test_entity_types_are_inferred_from_domain_and_range(schema):
     ],
 )
 def test_type_violations_are_refused_with_the_offending_triple(schema, bad, expected):
-    known = validate_triples(schema, triples(GOOD), {}).new_entities
     with pytest.raises(SchemaViolation) as info:
-        validate_triples(schema, triples([bad]), known)
+        validate_triples(schema, triples([bad]), MemoryGraph(schema, GOOD))
     text = str(info.value)
     assert "line 1: (" + ", ".join(bad) + ")" in text
     if expected != "Which":
@@ -56,21 +55,21 @@ def test_type_violations_are_refused_with_the_offending_triple(schema, bad, expe
 def test_a_type_conflict_inside_one_batch_names_both_lines(schema):
     rows = [("Saw", "Instantiate_Object", "Cross_Saw"), ("Cross_Saw", "Instantiate_Object", "Other")]
     with pytest.raises(SchemaViolation) as info:
-        validate_triples(schema, triples(rows), {})
+        validate_triples(schema, triples(rows))
     assert "line 2" in str(info.value) and "line 1" in str(info.value)
 
 
 def test_a_second_different_parameter_for_a_task_is_reported(schema):
     rows = GOOD + [("Grasp_Cross_Saw", "Which_Gripper", "Soft_Gripper")]
     with pytest.raises(SchemaViolation, match="a second Which_Gripper for Grasp_Cross_Saw"):
-        validate_triples(schema, triples(rows), {})
-    graph = {"Which_Gripper": {"Grasp_Cross_Saw": {"Soft_Gripper"}}}
-    batch = validate_triples(schema, triples(GOOD), {}, graph)
+        validate_triples(schema, triples(rows))
+    graph = MemoryGraph(schema, [("Grasp_Cross_Saw", "Which_Gripper", "Soft_Gripper")])
+    batch = validate_triples(schema, triples(GOOD), graph)
     assert batch.conflicts and "the graph says Which_Gripper = Soft_Gripper" in batch.conflicts[0]
 
 
 def test_writing_is_all_or_nothing(db, schema):
-    batch = validate_triples(schema, triples(GOOD), {})
+    batch = validate_triples(schema, triples(GOOD))
     with pytest.raises(RuntimeError):
         with db.write() as session:
             repo.sync_schema(session, schema)

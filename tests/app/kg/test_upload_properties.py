@@ -55,7 +55,7 @@ def test_validation_accepts_with_one_type_per_entity_or_names_every_offending_tr
     rows = data.draw(relation_triples(schema))
     batch = [SourcedTriple(h, r, t, line=i + 1) for i, (h, r, t) in enumerate(rows)]
     try:
-        result = validate_triples(schema, batch, known_types={})
+        result = validate_triples(schema, batch)
     except SchemaViolation as exc:
         assert exc.details
         assert all(d.startswith("line ") for d in exc.details)
