@@ -148,8 +148,9 @@ def kg_build_seed(
     settings = get_settings()
     build = seedgen.build()
     header_lines = 2  # the seed TSV's comment and column header
-    triples = [SourcedTriple(h, r, t, line=i + 1 + header_lines) for i, (h, r, t) in enumerate(build.seed_triples)]
-    kg_service.validate_triples(_schema(settings), triples, {})
+    triples = [SourcedTriple(h, r, t, line=line, at=f"{settings.seed_path}:{line}")
+               for line, (h, r, t) in enumerate(build.seed_triples, start=1 + header_lines)]
+    kg_service.validate_triples(_schema(settings), triples, source=str(settings.seed_path))
     outputs = {
         settings.seed_path: build.seed_tsv(),
         settings.heldout_path: build.heldout_tsv(),

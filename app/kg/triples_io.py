@@ -40,8 +40,13 @@ def check_name(name: str) -> str | None:
     return None
 
 
-def parse_triples(text: str, *, source: str, delimiter: str = "\t") -> list[SourcedTriple]:
-    """Parse triples; every malformed line is reported with its number, and nothing is returned then."""
+def parse_triples(text: str, *, source: str, delimiter: str = "\t", file: str | None = None) -> list[SourcedTriple]:
+    """Parse triples; every malformed line is reported with its number (`file:5` when read from a file), and
+    nothing is returned then."""
+
+    def at(line: int) -> str:
+        return f"{file}:{line}" if file else f"line {line}"
+
     rows = csv.reader(io.StringIO(text), delimiter=delimiter, quoting=csv.QUOTE_MINIMAL if delimiter == "," else csv.QUOTE_NONE)
     triples: list[SourcedTriple] = []
     problems: list[str] = []
@@ -54,15 +59,15 @@ def parse_triples(text: str, *, source: str, delimiter: str = "\t") -> list[Sour
             if not triples and not problems and tuple(c.lower() for c in cells) == HEADER:
                 continue
             if len(cells) != 3:
-                problems.append(f"line {line}: expected 3 fields (head, relation, tail), found {len(cells)}")
+                problems.append(f"{at(line)}: expected 3 fields (head, relation, tail), found {len(cells)}")
                 continue
             bad = [m for m in (check_name(c) for c in cells) if m]
             if bad:
-                problems.append(f"line {line}: " + "; ".join(bad))
+                problems.append(f"{at(line)}: " + "; ".join(bad))
                 continue
-            triples.append(SourcedTriple(*cells, line=line))
+            triples.append(SourcedTriple(*cells, line=line, at=at(line) if file else None))
     except csv.Error as exc:
-        problems.append(f"line {rows.line_num}: {exc}")
+        problems.append(f"{at(rows.line_num)}: {exc}")
     if problems:
         raise InputFileError(f"{source}: {len(problems)} malformed line(s)", details=problems)
     return triples
@@ -78,6 +83,6 @@ def read_triples_file(path: Path) -> list[SourcedTriple]:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
-        raise InputFileError(f"{path}: line {line}: not valid UTF-8") from None
-    return parse_triples(text, source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t")
+        raise InputFileError(f"{path}:{line}: not valid UTF-8") from None
+    return parse_triples(text, source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t", file=str(path))
 

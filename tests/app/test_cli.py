@@ -52,7 +52,20 @@ def test_a_malformed_seed_file_is_refused_with_file_and_line(run, tmp_path):
     bad.write_text("head\trelation\ttail\nSaw\tInstantiate_Object\tCross_Saw\nSaw\tMake\n")
     proc = run("seed", "--path", str(bad), check=False)
     assert proc.returncode == 2
-    assert f"{bad}: 1 malformed line(s)" in proc.stderr and "line 3: expected 3 fields" in proc.stderr
+    assert f"{bad}: 1 malformed line(s)" in proc.stderr and f"{bad}:3: expected 3 fields" in proc.stderr
+    stats = json.loads(run("kg", "stats", "--json").stdout)
+    assert sum(stats["triples"].values()) == 0
+
+
+def test_schema_problems_in_a_seed_file_name_the_file_and_line(run, tmp_path):
+    bad = tmp_path / "bad.tsv"
+    bad.write_text("head\trelation\ttail\nSaw\tInstantiate_Object\tCross_Saw\nWrench\tInstantiate_Object\tCross_Saw\n"
+                   "Steel\tMake\tSaw_Blade\n")
+    proc = run("seed", "--path", str(bad), check=False)
+    assert proc.returncode == 2
+    assert f"{bad}: 2 triple(s) violate the IRMKG schema" in proc.stderr
+    assert f"  {bad}:3: (Wrench, Instantiate_Object, Cross_Saw): a second Instantiate_Object for Cross_Saw (also {bad}:2: " in proc.stderr
+    assert f"  {bad}:4: (Steel, Make, Saw_Blade): 'Steel' is not a Material_Class" in proc.stderr
     stats = json.loads(run("kg", "stats", "--json").stdout)
     assert sum(stats["triples"].values()) == 0
 

@@ -30,6 +30,10 @@ def test_the_seed_is_within_ten_percent_of_the_papers_tables(db, schema, setting
     [
         ("Saw\tInstantiate_Object\n", InputFileError, "expected 3 fields"),
         ("Steel\tMake\tSaw_Blade\n", SchemaViolation, "'Steel' is not a Material_Class"),
+        # The seed is held to the same contradiction checks as an upload.
+        ("Wrench\tInstantiate_Object\tPlier_1\n", SchemaViolation,
+         "a second Instantiate_Object for Plier_1 (also {bad}:5: (Plier, Instantiate_Object, Plier_1))"),
+        ("Lift_Plier_77\tWhich_Gripper\tSoft_Gripper\n", SchemaViolation, "Lift_Plier_77 has no Include triple"),
     ],
 )
 def test_a_bad_line_anywhere_in_the_seed_writes_nothing(db, schema, settings, tmp_path, bad_line, error, expected):
@@ -40,5 +44,6 @@ def test_a_bad_line_anywhere_in_the_seed_writes_nothing(db, schema, settings, tm
     bad.write_text("".join(lines))
     with pytest.raises(error) as info:
         load_seed(db, schema, bad)
-    assert f"line {at + 1}" in str(info.value) and expected in str(info.value)
+    assert f"{bad}:{at + 1}: " in str(info.value) and expected.format(bad=bad) in str(info.value)
     assert graph_stats(db) == {"entities": {}, "triples": {}}
+
