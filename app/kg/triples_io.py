@@ -42,7 +42,8 @@ def check_name(name: str) -> str | None:
 
 def parse_triples(text: str, *, source: str, delimiter: str = "\t", file: str | None = None) -> list[SourcedTriple]:
     """Parse triples; every malformed line is reported with its number (`file:5` when read from a file), and
-    nothing is returned then."""
+    nothing is returned then. A UTF-8 byte-order mark at the start is ignored."""
+    text = text.removeprefix("\ufeff")  # spreadsheet programs write one
 
     def at(line: int) -> str:
         return f"{file}:{line}" if file else f"line {line}"

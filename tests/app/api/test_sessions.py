@@ -86,6 +86,14 @@ def test_malformed_tsv_lists_line_numbers_and_writes_nothing(api):
     assert counts(api) == total
 
 
+@pytest.mark.parametrize(("media_type", "sep"), [("text/tab-separated-values", "\t"), ("text/csv", ",")])
+def test_a_file_saved_with_a_byte_order_mark_is_accepted(api, media_type, sep):
+    body = "\ufeff" + "".join(sep.join(row) + "\n" for row in [("head", "relation", "tail"), *NEW_PLIERS])
+    r = api.post("/v1/sessions", content=body.encode(), headers={**api.key("admin"), "Content-Type": media_type})
+    assert r.status_code == 202, r.text
+    assert r.json()["uploaded"] == len(NEW_PLIERS)
+
+
 def test_schema_violations_list_the_triples_and_write_nothing(api):
     total = counts(api)
     rows = pliers_tasks(1) + [("Steel", "Make", "Plier_Handle"), ("Plier_77", "Which_Gripper", "Soft_Gripper")]

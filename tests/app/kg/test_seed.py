@@ -47,3 +47,9 @@ def test_a_bad_line_anywhere_in_the_seed_writes_nothing(db, schema, settings, tm
     assert f"{bad}:{at + 1}: " in str(info.value) and expected.format(bad=bad) in str(info.value)
     assert graph_stats(db) == {"entities": {}, "triples": {}}
 
+
+def test_a_seed_file_saved_with_a_byte_order_mark_loads(db, schema, settings, tmp_path):
+    bom = tmp_path / "seed.tsv"
+    bom.write_bytes(b"\xef\xbb\xbf" + settings.seed_path.read_bytes().split(b"\n", 1)[1])  # from the header on
+    result = load_seed(db, schema, bom)
+    assert result.added == result.total > 4000
