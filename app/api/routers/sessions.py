@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from datetime import datetime
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -18,6 +18,7 @@ from app.kg.triples_io import SourcedTriple, parse_triples
 from app.sessions import service
 
 router = APIRouter(prefix="/v1/sessions", tags=["learning sessions"])
+Status = Literal["loaded", "queued", "running", "succeeded", "failed"]
 
 
 class TripleIn(BaseModel):
@@ -88,13 +89,21 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {
 @router.post("", status_code=202, response_model=SessionOut, summary="Upload triples and start a learning session",
              openapi_extra=UPLOAD_BODY, dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
-                 replace: Annotated[bool, Query(description="For TSV/CSV bodies: replace contradicted parameter triples.")] = False,
-                 note: Annotated[str, Query(max_length=2000)] = ""):
+                 replace: Annotated[bool | None, Query(description=(
+                     "Replace contradicted parameter triples (default false). A JSON body may say it instead; "
+                     "if both say it, they must agree."))] = None,
+                 note: Annotated[str | None, Query(max_length=2000, description=(
+                     "A note on the session. A JSON body may give it instead; if both do, they must agree."))] = None):
     """Upload new triples as JSON, or as a TSV or CSV file (`head relation tail` per line, optional header).
 
     Before anything is stored the upload is checked against the schema: unknown relations, entity types
     (inferred from each relation's domain and range), closed vocabularies, and parameter triples that
-    contradict the graph (reported; applied only with `replace=true`). It is then stored in one
+    contradict the graph (reported; applied only with `replace=true`, in the query or the JSON body), and
+    contradictions the schema forbids: a second class for an object instance, a second object for a task
+    instance, a second material or category for a component class, a second category for a task class, a
+    second task class for a task instance, a `Which_Component` that is not a component of the task's object,
+    parameters for a task instance with no `Include`, instances of one task class on objects of different
+    classes (all against the graph plus the upload; each error names the triple). It is then stored in one
     transaction and queued: the answer (202) carries the session id to poll. Uploading the same triples
     again is harmless (a session with nothing new, which does not train)."""
     raw = await request.body()
@@ -111,21 +120,33 @@ async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
                 f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors()[:50]]
             raise ApiError(422, "invalid_request", "the JSON body is not a valid upload", details=details) from None
         triples = [SourcedTriple(t.head, t.relation, t.tail, line=None) for t in body.triples]
-        replace, note = body.replace, body.note
+        replace, note = _one_of(body, "replace", replace), _one_of(body, "note", note)
     elif kind in ("text/tab-separated-values", "text/csv"):
         triples = parse_triples(text, source="upload", delimiter="," if kind == "text/csv" else "\t")
     else:
         raise ApiError(415, "unsupported_media_type", f"send application/json, text/tab-separated-values or text/csv, not {kind}")
     if not triples:
         raise ApiError(422, "invalid_file", "the upload holds no triples")
-    row = await run_in_threadpool(service.submit_upload, db, schema, triples, replace=replace, note=note)
+    row = await run_in_threadpool(service.submit_upload, db, schema, triples, replace=bool(replace), note=note or "")
     return out(row)
 
 
+def _one_of(body: UploadJson, field: str, query: object):
+    """A setting the JSON body and the query may both give: either one, or both when they agree."""
+    if field not in body.model_fields_set:
+        return query
+    said = getattr(body, field)
+    if query is not None and query != said:
+        raise ApiError(422, "invalid_request", f"{field} is {json.dumps(query)} in the query but {json.dumps(said)} "
+                       "in the body; give it once, or the same in both")
+    return said
+
+
 @router.get("", response_model=SessionPage, summary="List learning sessions")
-def list_sessions(db: DbDep, _: AdminKey, status: str | None = None, offset: Annotated[int, Query(ge=0)] = 0,
+def list_sessions(db: DbDep, _: AdminKey, status: Status | None = None, offset: Annotated[int, Query(ge=0)] = 0,
                   limit: Annotated[int, Query(ge=1, le=500)] = 50):
-    """Sessions newest first, optionally with one `status`; paginated."""
+    """Sessions newest first, optionally with one `status` (loaded, queued, running, succeeded, failed);
+    paginated."""
     rows, total = service.list_sessions(db, status=status, offset=offset, limit=limit)
     return SessionPage(items=[out(r) for r in rows], total=total)
 

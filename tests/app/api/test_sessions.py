@@ -131,6 +131,33 @@ def test_a_contradicting_parameter_needs_replace(api):
     assert [t["tail"] for t in now["items"]] == [new]
 
 
+def test_replace_in_the_query_applies_to_a_json_body_unless_the_body_says_otherwise(api):
+    old = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw", "relation": "Which_Gripper"},
+                  headers=api.key("client")).json()["items"][0]["tail"]
+    new = "Soft_Gripper" if old != "Soft_Gripper" else "Parallel_Jaw_Gripper"
+    body = {"triples": [{"head": "Grasp_Cross_Saw", "relation": "Which_Gripper", "tail": new}]}
+    r = api.post("/v1/sessions", params={"replace": "true"}, json={**body, "replace": False}, headers=api.key("admin"))
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
+    assert r.json()["detail"] == "replace is true in the query but false in the body; give it once, or the same in both"
+    r = api.post("/v1/sessions", params={"note": "a"}, json={**body, "note": "b"}, headers=api.key("admin"))
+    assert r.status_code == 422 and "note is \"a\" in the query but \"b\" in the body" in r.json()["detail"]
+    r = api.post("/v1/sessions", params={"replace": "true", "note": "from the query"}, json=body, headers=api.key("admin"))
+    assert r.status_code == 202, r.text
+    assert r.json()["replaced"] == [["Grasp_Cross_Saw", "Which_Gripper", old]] and r.json()["note"] == "from the query"
+    back = {"triples": [{"head": "Grasp_Cross_Saw", "relation": "Which_Gripper", "tail": old}], "replace": True}
+    r = api.post("/v1/sessions", params={"replace": "true"}, json=back, headers=api.key("admin"))
+    assert r.status_code == 202 and r.json()["replaced"] == [["Grasp_Cross_Saw", "Which_Gripper", new]]
+
+
+def test_listing_sessions_by_an_unknown_status_is_refused_naming_the_statuses(api):
+    r = api.get("/v1/sessions", params={"status": "bogus"}, headers=api.key("admin"))
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request"
+    [error] = r.json()["errors"]
+    assert error.startswith("query.status:") and all(s in error for s in ("loaded", "queued", "running", "succeeded", "failed"))
+    seed = api.get("/v1/sessions", params={"status": "loaded"}, headers=api.key("admin")).json()
+    assert seed["total"] == 1 and seed["items"][0]["kind"] == "seed"
+
+
 def test_oversized_bodies_and_wrong_media_types_are_refused(api):
     big = "x" * (6 * 1024 * 1024)
     r = api.post("/v1/sessions", content=big, headers={**api.key("admin"), "Content-Type": "text/csv"})
