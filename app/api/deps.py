@@ -80,13 +80,17 @@ async def _caller(request: Request) -> ApiKey:
     return row
 
 
+def _a(word: str) -> str:
+    return ("an " if word[:1].lower() in "aeiou" else "a ") + word
+
+
 def require(role: str):
     """A dependency that admits keys whose role grants `role` (admin also grants client)."""
 
     async def check(request: Request) -> ApiKey:
         key = await _caller(request)
         if role not in keys.GRANTS[key.role]:
-            raise ApiError(403, "forbidden", f"this route needs a {role} key; yours is a {key.role} key")
+            raise ApiError(403, "forbidden", f"this route needs {_a(role)} key; yours is {_a(key.role)} key")
         return key
 
     return check

@@ -55,3 +55,10 @@ def test_health_and_metrics_need_no_key(api):
     assert api.get("/metrics").status_code == 200
     ready = api.get("/readyz")
     assert ready.status_code == 200 and ready.json()["model_version"] == 1
+
+
+def test_the_forbidden_answer_names_the_role_needed_and_the_callers(api):
+    r = api.get("/v1/sessions", headers=api.key("client"))
+    assert r.status_code == 403 and r.json()["detail"] == "this route needs an admin key; yours is a client key"
+    r = api.post("/v1/jobs/claim", headers=api.key("client"))
+    assert r.status_code == 403 and r.json()["detail"] == "this route needs a worker key; yours is a client key"
