@@ -94,8 +94,13 @@ class GraphSchema:
         """Return a message when `entity` is not allowed in the closed type `type_name`."""
         members = self.entity_types[type_name].members
         if members is not None and entity not in members:
-            return f"{entity!r} is not a {type_name} (allowed: {', '.join(members)})"
+            return f"{entity!r} is not {with_article(type_name)} (allowed: {', '.join(members)})"
         return None
+
+
+def with_article(name: str) -> str:
+    """`a Task_Instance`, `an Object_Class`: a type or relation name with its article, for messages."""
+    return ("an " if name[:1].lower() in "aeiou" else "a ") + name
 
 
 def _fail(path: Path, key: str, problem: str) -> InputFileError:

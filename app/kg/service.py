@@ -18,6 +18,7 @@ from app.db.models import Entity, LearningSession, Triple
 from app.errors import SchemaViolation
 from app.kg import repository as repo
 from app.kg.schema import GraphSchema, PathStep
+from app.kg.schema import with_article as an
 from app.kg.triples_io import SourcedTriple, check_name, read_triples_file
 
 
@@ -136,9 +137,9 @@ def validate_triples(
             if msg:
                 problem(tr, msg)
             elif have is not None and have != need:
-                problem(tr, f"{name} is a {have} in the graph, {tr.relation} needs a {need}")
+                problem(tr, f"{name} is {an(have)} in the graph, {tr.relation} needs {an(need)}")
             elif first is not None and first[0] != need:
-                problem(tr, f"{name} would be a {need} here but a {first[0]} by {first[1].where()}{first[1]}")
+                problem(tr, f"{name} would be {an(need)} here but {an(first[0])} by {first[1].where()}{first[1]}")
             else:
                 inferred.setdefault(name, (need, tr))
                 continue
@@ -202,7 +203,7 @@ def _check_requires(schema, triples, upload: _WithUpload, problem) -> list[Sourc
             for tr in mine:
                 if tr.head not in have:
                     problem(tr, f"{tr.head} has no {need} triple, neither in the graph nor in this upload; "
-                                f"a {rel.name} needs one")
+                                f"{an(rel.name)} needs one")
                     missing.add(id(tr))
     return [tr for tr in triples if id(tr) not in missing]
 
@@ -230,7 +231,7 @@ def _check_one_via(schema, triples, upload: _WithUpload, order: dict[int, int], 
         if not steps:
             continue
         last = schema.relations[steps[-1].relation]
-        rule = (f"a {etype.name} leads by {', '.join(map(str, steps))} to one "
+        rule = (f"{an(etype.name)} leads by {', '.join(map(str, steps))} to one "
                 f"{last.domain if steps[-1].inverse else last.range}")
         # The starts the upload touches: walk back to them from every upload triple on the path.
         starts: set[str] = set()

@@ -113,7 +113,7 @@ def test_json_uploads_name_the_failing_triple_by_its_index_for_every_kind_of_pro
     assert errors[0] == "triples[3]: (Grasp_X, Uses, Y): unknown relation 'Uses'"
     assert errors[1].startswith("triples[4]: (Steel, Make, Plier_Handle): 'Steel' is not a Material_Class")
     assert errors[2] == ("triples[5]: (Plier_77, Which_Gripper, Soft_Gripper): Plier_77 would be a Task_Instance here but "
-                         "a Object_Instance by triples[0]: (Plier, Instantiate_Object, Plier_77)")
+                         "an Object_Instance by triples[0]: (Plier, Instantiate_Object, Plier_77)")
     assert errors[3].startswith("triples[6]: 'bad name' is not a valid entity name")
 
 

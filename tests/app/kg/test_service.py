@@ -36,7 +36,7 @@ def test_entity_types_are_inferred_from_domain_and_range(schema):
 @pytest.mark.parametrize(
     ("bad", "expected"),
     [
-        (("Saw", "Which_Gripper", "Parallel_Jaw_Gripper"), "Saw is a Object_Class in the graph, Which_Gripper needs a Task_Instance"),
+        (("Saw", "Which_Gripper", "Parallel_Jaw_Gripper"), "Saw is an Object_Class in the graph, Which_Gripper needs a Task_Instance"),
         (("Steel", "Make", "Saw_Handle"), "'Steel' is not a Material_Class"),
         (("Grasp_Cross_Saw", "Which_Gripper", "Vacuum_Hand"), "'Vacuum_Hand' is not a Gripper_Type"),
         (("Grasp_Cross_Saw", "Holds", "Cross_Saw"), "unknown relation 'Holds'"),
