@@ -47,10 +47,9 @@ def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple
                              triples_json=[[t.head, t.relation, t.tail] for t in batch.triples], replaced_json=replaced)
         session.add(ls)
         session.flush()
+        # Queued even when nothing in it is new to the graph: the trainer learns whatever the active model
+        # still lacks (a version left inactive, held-out parameters), or ends it at once with nothing to do.
         ls.triple_count = write_batch(session, batch, ls)
-        if ls.triple_count == 0 and not replaced:
-            ls.status, ls.note, ls.progress, ls.finished_at = "succeeded", (note + " (nothing new: no training)").strip(), 1.0, utcnow()
-            emit(session, "session.succeeded", finished_event(ls.id, "succeeded", None, None, None))
         session.flush()
         session.expunge(ls)
         return ls

@@ -105,7 +105,8 @@ async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
     parameters for a task instance with no `Include`, instances of one task class on objects of different
     classes (all against the graph plus the upload; each error names the triple). It is then stored in one
     transaction and queued: the answer (202) carries the session id to poll. Uploading the same triples
-    again is harmless (a session with nothing new, which does not train)."""
+    again is harmless: the session learns only what the active model still lacks (triples of a version that
+    was not activated, parameters held out earlier) and, with nothing to learn, ends without training."""
     raw = await request.body()
     kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
     try:

@@ -34,11 +34,11 @@ def counts(api):
     return api.get("/v1/triples", params={"limit": 1}, headers=api.key("client")).json()["total"]
 
 
-def run_trainer_once(api):
+def run_trainer_once(api, settings=None):
     app = api.app
     sid = service.claim_next(app.state.db)
     assert sid is not None
-    run_session(app.state.db, app.state.schema, get_settings(), sid)
+    run_session(app.state.db, app.state.schema, settings or get_settings(), sid)
     return sid
 
 
@@ -73,8 +73,16 @@ def test_the_same_upload_twice_is_harmless(api):
     first = api.post("/v1/sessions", json=as_json(pliers_tasks(2)), headers=api.key("admin")).json()
     total = counts(api)
     second = api.post("/v1/sessions", json=as_json(pliers_tasks(2)), headers=api.key("admin")).json()
-    assert second["triple_count"] == 0 and second["status"] == "succeeded" and "nothing new" in second["note"]
+    assert second["triple_count"] == 0 and second["status"] == "queued"
     assert counts(api) == total and first["id"] != second["id"]
+    lenient = get_settings().model_copy(update={"activation_min_rem": 0.0})  # the small test model forgets more
+    assert run_trainer_once(api, lenient) == first["id"]
+    assert api.get(f"/v1/sessions/{first['id']}", headers=api.key("admin")).json()["metrics"]["activated"]
+    versions = api.get("/v1/models", headers=api.key("client")).json()["total"]
+    assert run_trainer_once(api, lenient) == second["id"]
+    done = api.get(f"/v1/sessions/{second['id']}", headers=api.key("admin")).json()
+    assert done["status"] == "succeeded" and done["model_version"] is None and "already holds" in done["metrics"]["nothing_new"]
+    assert api.get("/v1/models", headers=api.key("client")).json()["total"] == versions
 
 
 def test_malformed_tsv_lists_line_numbers_and_writes_nothing(api):
