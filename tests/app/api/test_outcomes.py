@@ -15,6 +15,7 @@ from sqlalchemy import update
 
 from app.db.models import Outcome
 from app.jobs.outcomes import FAILURE_REASONS, NOT_RUN
+from tests import pg
 
 JOB = {"task_instance": "Grasp_Cross_Saw", "method": "explicit",
        "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Saw_Handle"}}
@@ -144,6 +145,7 @@ def test_a_task_on_an_object_the_cell_does_not_stock_is_not_a_failure_of_the_met
     assert summary(api, method="rule")["overall"] == {"success": 0, "total": 0, "rate": None, "not_run": 1}
 
 
+@pytest.mark.skipif(bool(pg.SERVER), reason="PostgreSQL's JSON type never held NaN; older versions stored it only in SQLite")
 def test_the_export_writes_no_nan_even_for_outcomes_stored_before_it_was_refused(api):
     job_id, token = lease(api)
     assert post(api, job_id, token, success=True, evidence={"tilt_deg": 1.5, "peak_contact_force_N": {"Saw_Handle": 2.0}}).status_code == 201
