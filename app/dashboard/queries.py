@@ -26,9 +26,10 @@ class OutcomePoint:
 
 
 def outcome_points(db: Database, f: DashboardFilter) -> list[OutcomePoint]:
-    """The filtered outcomes' times, results and methods, oldest first (at most TIMELINE_MAX, the newest)."""
+    """The filtered outcomes' times, results and methods, oldest first (at most TIMELINE_MAX, the newest) —
+    of tasks that were tried, as the success rates count them."""
     with db.read() as session:
-        rows = session.execute(select(Outcome.created_at, Outcome.success, Outcome.method).where(*f.outcomes().where())
+        rows = session.execute(select(Outcome.created_at, Outcome.success, Outcome.method).where(*f.outcomes(tried_only=True).where())
                                .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
     return [OutcomePoint(as_utc(at), bool(ok), method) for at, ok, method in reversed(rows)]
 
@@ -46,12 +47,13 @@ def band_of(p: float) -> str:
 def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, bool]]:
     """The filtered outcomes of jobs the model answered (method irmkg, with probabilities): the product of the
     gripper's, force's and component's probabilities — the model's chance that all three are the expert's,
-    taking them as independent — and whether the task succeeded. At most TIMELINE_MAX, the newest."""
+    taking them as independent — and whether the task succeeded, for tasks that were tried. At most
+    TIMELINE_MAX, the newest."""
     if f.method not in (None, "irmkg"):
         return []
     with db.read() as session:
         rows = session.execute(select(Job.parameters, Outcome.success).join(Job, Job.id == Outcome.job_id)
-                               .where(*f.outcomes().where(), Outcome.method == "irmkg")
+                               .where(*f.outcomes(tried_only=True).where(), Outcome.method == "irmkg")
                                .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
     probabilities = [((parameters or {}).get("probabilities"), success) for parameters, success in rows]
     return [(math.prod(p.values()), bool(success)) for p, success in probabilities if p]

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import Integer, String, case, cast, func, literal, select, update
+from sqlalchemy import Integer, String, case, cast, func, literal, or_, select, update
 
 from app.baselines.rule import rule_parameters
 from app.db.engine import Database
@@ -353,12 +353,18 @@ class OutcomeFilter:
     success: bool | None = None
     failure_reason: str | None = None
     tag: str | None = None
+    task_instance: str | None = None
     since: datetime | None = None
     until: datetime | None = None
+    tried_only: bool = False  # leave out the outcomes of tasks never tried (`outcomes.NOT_RUN`)
 
     def where(self) -> list:
         where = _equal(Outcome, method=self.method, task_category=self.task_category, model_version=self.model_version,
                        object_class=self.object_class, success=self.success, failure_reason=self.failure_reason, tag=self.tag)
+        if self.task_instance is not None:
+            where.append(Outcome.job_id.in_(select(Job.id).where(Job.task_instance == self.task_instance)))
+        if self.tried_only:
+            where.append(or_(Outcome.failure_reason.is_(None), Outcome.failure_reason.not_in(outcomes.NOT_RUN)))
         if self.since is not None:
             where.append(Outcome.created_at >= as_utc(self.since))
         if self.until is not None:

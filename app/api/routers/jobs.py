@@ -374,12 +374,13 @@ def outcome_filter(method: Method | None = None, task_category: str | None = Non
                    object_class: str | None = None, success: bool | None = None,
                    failure_reason: Annotated[str | None, Query(max_length=64)] = None,
                    tag: Annotated[str | None, Query(max_length=200)] = None,
+                   task_instance: Annotated[str | None, Query(max_length=200, description="The job's task instance.")] = None,
                    since: Annotated[datetime | None, Query(description="Recorded at or after (ISO 8601; naive = UTC).")] = None,
                    until: Annotated[datetime | None, Query(description="Recorded before (ISO 8601; naive = UTC).")] = None,
                    ) -> service.OutcomeFilter:
     return service.OutcomeFilter(method=method, task_category=task_category, model_version=model_version,
                                  object_class=object_class, success=success, failure_reason=failure_reason, tag=tag,
-                                 since=since, until=until)
+                                 task_instance=task_instance, since=since, until=until)
 
 
 OutcomeFilterDep = Annotated[service.OutcomeFilter, Depends(outcome_filter)]
@@ -389,7 +390,7 @@ OutcomeFilterDep = Annotated[service.OutcomeFilter, Depends(outcome_filter)]
 def list_outcomes(db: DbDep, _: ClientKey, filters: OutcomeFilterDep, offset: Annotated[int, Query(ge=0)] = 0,
                   limit: Annotated[int, Query(ge=1, le=500)] = 50):
     """Outcomes newest first with their evidence; filter by method, task category, model version, object
-    class, success, failure reason, tag and time (`since` ≤ recorded < `until`); paginated."""
+    class, success, failure reason, tag, task instance and time (`since` ≤ recorded < `until`); paginated."""
     rows, total = service.list_outcomes(db, filters, offset=offset, limit=limit)
     return OutcomePage(items=[outcome_out(r) for r in rows], total=total)
 

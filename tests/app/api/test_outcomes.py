@@ -132,6 +132,21 @@ def test_outcomes_of_tasks_never_tried_are_counted_apart_from_the_success_rates(
     assert "0.500 (1/2)" in html  # Table 4 on the dashboard reads the same tallies
     figures = re.findall(r'<script type="application/json" data-figure="fig-failures">(.*?)</script>', html, re.DOTALL)
     assert [t["y"] for t in json.loads(figures[0])["data"]] == [["slip"]]
+    [timeline] = re.findall(r'<script type="application/json" data-figure="fig-timeline">(.*?)</script>', html, re.DOTALL)
+    [trace] = json.loads(timeline)["data"]  # the success over time counts the tried tasks only, as the rates do
+    assert [tuple(c) for c in trace["customdata"]] == [(1, 2)] and trace["y"] == [50.0]
+
+
+def test_outcomes_filter_by_task_instance(api):
+    for task_instance, ok in (("Grasp_Cross_Saw", True), ("Lift_Plier_1", False), ("Lift_Plier_1", True)):
+        job_id, token = lease(api, {**JOB, "task_instance": task_instance,
+                                    "parameters": {**JOB["parameters"], "component": "Plier_Handle"}
+                                    if task_instance == "Lift_Plier_1" else JOB["parameters"]})
+        assert post(api, job_id, token, success=ok, failure_reason=None if ok else "slip").status_code == 201
+    listed = api.get("/v1/outcomes", params={"task_instance": "Lift_Plier_1"}, headers=api.key("client")).json()
+    assert listed["total"] == 2
+    assert summary(api, task_instance="Lift_Plier_1")["overall"] == {"success": 1, "total": 2, "rate": 0.5, "not_run": 0}
+    assert summary(api, task_instance="Lift_Nothing_1")["overall"]["total"] == 0
 
 
 def test_a_task_on_an_object_the_cell_does_not_stock_is_not_a_failure_of_the_method(api):
