@@ -60,6 +60,7 @@ class Prediction:
     folded_in: list[str]
     evidence: list[dict]
     component_categories: dict[str, str]
+    warnings: list[str]
 
 
 def check_description(schema: GraphSchema, spec: TaskSpec) -> None:
@@ -201,6 +202,18 @@ def check_against_graph(spec: TaskSpec, facts: GraphFacts) -> TaskSpec:
     return TaskSpec(spec.task, ObjectSpec(known.object_class, comps, known.name), spec.task_instance)
 
 
+def extrapolations(new: list[Triple], new_types: dict[str, str]) -> list[str]:
+    """What a folded-in answer rests on beyond the graph: an object class the graph does not know, or else a
+    task class no object of the class had (a Screw on a plier)."""
+    classes = [h for h, r, _ in new if r == "Instantiate_Object" and new_types.get(h) == "Object_Class"]
+    if classes:
+        return [f"the graph knows no object of class {c}: the answer rests on the components' categories and "
+                "materials and on other classes" for c in classes]
+    return [f"the graph has no {t}: no object of this class has a {h} task in it, so the answer carries over "
+            f"other classes' {h} tasks — check that the task makes sense for the object"
+            for h, r, t in new if r == "Specify_Task" and new_types.get(t) == "Task_Class"]
+
+
 class PredictionService:
     def __init__(self, db: Database, schema: GraphSchema) -> None:
         self.db, self.schema = db, schema
@@ -237,6 +250,7 @@ class PredictionService:
             obj = graph.entities[include[0]] if include else None
         categories = {**loaded.facts.categories, **{t: h for h, r, t in new if r == "Specify_Component"}}
         return Prediction(
+            warnings=extrapolations(new, new_types),
             task_instance=task, object_instance=obj, answers=answers, model_version=loaded.version,
             unseen_object=any(t == "Object_Instance" for t in new_types.values()),
             unseen_task=any(t == "Task_Instance" for t in new_types.values()),

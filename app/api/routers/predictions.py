@@ -133,6 +133,7 @@ PREDICTION_EXAMPLE = {
     "unseen": {"object": True, "task": True, "folded_in": ["Stepper_Motor_BodyMetal_HeadMetal", "Lift_Stepper_Motor_BodyMetal_HeadMetal"]},
     "evidence": [{"task_instance": "Lift_Stepper_Motor_NEMA23_76", "similarity": 0.93, "gripper": "Parallel_Jaw_Gripper",
                   "force": "Strong", "component": "Stepper_Motor_Body"}],
+    "warnings": [],
 }
 
 
@@ -146,6 +147,9 @@ class PredictionResponse(BaseModel):
     component: ParameterAnswer
     unseen: Unseen
     evidence: list[Evidence] = Field(description="The most similar known task instances and their parameters (cf. the paper's Fig. 4).")
+    warnings: list[str] = Field(default_factory=list, description=(
+        "What the answer extrapolates beyond the graph: a task class no object of this class has (e.g. a Screw on "
+        "a plier), an object class the graph does not know. Empty for tasks the graph has seen the like of."))
 
 
 def _setpoint(schema: GraphSchema, gripper: str, level: str) -> Setpoint | None:
@@ -170,7 +174,7 @@ def render(schema: GraphSchema, p: Prediction) -> PredictionResponse:
         gripper=_answer(grip), force=force_answer,
         component=_answer(comp, category=p.component_categories.get(comp.names[0])),
         unseen=Unseen(object=p.unseen_object, task=p.unseen_task, folded_in=p.folded_in),
-        evidence=[Evidence(**e) for e in p.evidence],
+        evidence=[Evidence(**e) for e in p.evidence], warnings=p.warnings,
     )
 
 

@@ -54,6 +54,19 @@ def test_a_new_object_class_is_folded_in_too(api):
     assert "Thread_Locker_Glue" in r.json()["unseen"]["folded_in"] and r.json()["object_instance"] == "Glue_7"
 
 
+def test_an_answer_says_what_it_extrapolates_beyond_the_graph(api):
+    ask = lambda body: api.post("/v1/predictions", json=body, headers=api.key("client")).json()  # noqa: E731
+    assert ask({"task_instance": "Lift_Plier_1"})["warnings"] == []
+    pliers = {"class": "Plier", "components": [{"category": "Handle", "material": "Plastic"},
+                                               {"category": "Head", "material": "Metal"}]}
+    assert ask({"task": "Lift", "object": pliers})["warnings"] == []  # a new plier, but pliers are lifted in the graph
+    [screwing] = ask({"task": "Screw", "object": pliers})["warnings"]  # no plier is screwed in the graph
+    assert "Screw_Plier" in screwing and "check that the task makes sense" in screwing
+    [new_class] = ask({"task": "Grasp", "object": {"class": "Thread_Locker_Glue", "components": [
+        {"category": "Body", "material": "Plastic"}, {"category": "Lid", "material": "Plastic"}]}})["warnings"]
+    assert "no object of class Thread_Locker_Glue" in new_class
+
+
 def test_bad_descriptions_are_refused_naming_the_field(api):
     bad = {"task": "Lift", "object": {"class": "Stepper_Motor", "components": [{"category": "Body", "material": "Steel"}]}}
     r = api.post("/v1/predictions", json=bad, headers=api.key("client"))
