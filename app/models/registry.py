@@ -32,11 +32,7 @@ def save_version(
     activate: bool = False,
 ) -> int:
     """Store a trained state as a new, ready version (and make it active if asked), in one transaction."""
-    data = state.to_bytes()
-    row = ModelVersion(
-        parent_version=parent, session_id=session_id, status="ready", metrics=state.metrics,
-        hyperparameters=_hyperparameters(state), graph_sha256=state.graph_sha256, artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
-    )
+    row = _row(state, parent=parent, session_id=session_id, status="ready")
     with db.write() as session:
         session.add(row)
         session.flush()
@@ -51,16 +47,12 @@ def save_session_version(db: Database, state: ModelState, *, parent: int, sessio
     rejected, with that reason) or the active version is no longer its parent — an admin activated another
     while it trained; activating it then would drop that choice. Checked and done in one transaction.
     Returns (version, activated, why it was not)."""
-    data = state.to_bytes()
+    row = _row(state, parent=parent, session_id=session_id, status="rejected" if refused else "ready")
     with db.write() as session:
         current = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
         why_not = refused or ("" if current == parent else
                               f"model version {current} was activated while it trained on version {parent}")
-        row = ModelVersion(
-            parent_version=parent, session_id=session_id, status="rejected" if refused else "ready", reason=why_not,
-            metrics=state.metrics, hyperparameters=_hyperparameters(state), graph_sha256=state.graph_sha256,
-            artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
-        )
+        row.reason = why_not
         session.add(row)
         session.flush()
         if not why_not:
@@ -68,8 +60,14 @@ def save_session_version(db: Database, state: ModelState, *, parent: int, sessio
         return row.version, not why_not, why_not
 
 
-def _hyperparameters(state: ModelState) -> dict:
-    return {"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions}
+def _row(state: ModelState, *, parent: int | None, session_id: int | None, status: str) -> ModelVersion:
+    """A new version's row, its artifact serialised (outside the write transaction: it takes a while)."""
+    data = state.to_bytes()
+    return ModelVersion(
+        parent_version=parent, session_id=session_id, status=status, reason="", metrics=state.metrics,
+        hyperparameters={"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions},
+        graph_sha256=state.graph_sha256, artifact=data, artifact_sha256=hashlib.sha256(data).hexdigest(),
+    )
 
 
 def _set_active(session, version: int) -> None:

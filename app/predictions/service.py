@@ -10,16 +10,15 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import torch
-from sqlalchemy import select
-from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
-from app.db.models import Entity, Triple as TripleRow
 from app.errors import IrmkgError, SchemaViolation
+from app.kg import repository as repo
 from app.kg import views
 from app.kg.describe import task_triples
 from app.kg.queries import description_from_db
 from app.kg.schema import GraphSchema
+from app.kg.schema import with_article as an
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
 from app.kge.predict import FoldedIn, Ranked
 from app.models.serving import Loaded
@@ -116,20 +115,17 @@ class GraphFacts:
 
     @classmethod
     def from_db(cls, db: Database, spec: TaskSpec) -> GraphFacts:
-        """What the graph in the database holds (it may know more than the active model)."""
-        def types_of(names: set[str]) -> dict[str, str]:
-            with db.read() as session:
-                return dict(session.execute(select(Entity.name, Entity.type_name).where(Entity.name.in_(names))).all())
+        """What the graph in the database holds (it may know more than the active model), read through the
+        repository's lookups in one read transaction."""
+        with db.read() as session:
+            def types_of(names: set[str]) -> dict[str, str]:
+                return repo.entity_types_of(session, names)
 
-        def heads_into(tails: set[str], relations: tuple[str, ...]) -> list[Triple]:
-            h, t = aliased(Entity), aliased(Entity)
-            with db.read() as session:
-                rows = session.execute(select(h.name, TripleRow.relation_name, t.name).select_from(TripleRow)
-                                       .join(h, TripleRow.head_id == h.id).join(t, TripleRow.tail_id == t.id)
-                                       .where(t.name.in_(tails), TripleRow.relation_name.in_(relations))).all()
-            return [tuple(row) for row in rows]
+            def heads_into(tails: set[str], relations: tuple[str, ...]) -> list[Triple]:
+                return [(h, r, t) for r in relations
+                        for t, heads in repo.neighbours(session, r, tails, inverse=True).items() for h in heads]
 
-        return cls.about(spec, types_of, heads_into)
+            return cls.about(spec, types_of, heads_into)
 
     def part(self, component_class: str) -> tuple[str | None, str | None]:
         """(category, material) the graph gives a component class."""
@@ -146,10 +142,6 @@ class GraphFacts:
         return ObjectSpec(cls_, comps, name)
 
 
-def _article(type_name: str) -> str:
-    return "an" if type_name[0] in "AEIOU" else "a"
-
-
 def check_against_graph(spec: TaskSpec, facts: GraphFacts) -> TaskSpec:
     """The task to answer for a checked description: the graph's own object when the description names a
     known object instance and agrees with it (every stated component is one of the object's), else `spec`.
@@ -158,7 +150,7 @@ def check_against_graph(spec: TaskSpec, facts: GraphFacts) -> TaskSpec:
     expected = [(field, name, type_name) for (field, type_name), name in zip(EXPECTED_TYPES, (obj.object_class, obj.name))]
     expected += [(f"object.components[{i}].component_class", c.component_class, "Component_Class")
                  for i, c in enumerate(obj.components)]
-    wrong = [f"{field}: {shown(name)} is {_article(found)} {found} in the graph, not {_article(type_name)} {type_name}"
+    wrong = [f"{field}: {shown(name)} is {an(found)} in the graph, not {an(type_name)}"
              for field, name, type_name in expected
              if name is not None and (found := facts.types.get(name)) not in (None, type_name)]
     if wrong:
@@ -177,7 +169,7 @@ def check_against_graph(spec: TaskSpec, facts: GraphFacts) -> TaskSpec:
     if known is not None:
         if obj.object_class != known.object_class:
             conflicts.append(f"object.class: {shown(obj.object_class)}, but the graph's {known.name} is "
-                             f"{_article(known.object_class)} {known.object_class}")
+                             f"{an(known.object_class)}")
         left, matched = list(known.components), {}
         listing = ", ".join(f"{k.component_class} ({k.category}, {k.material})" for k in known.components)
         # Components named by class are matched first, so a class-less one cannot take a named one's place.
@@ -288,8 +280,8 @@ def rank_links(loaded: Loaded, schema: GraphSchema, relation: str, *, head: str 
     aid, rid = graph.entity_id[anchor], graph.relation_id[relation]
     side, wanted = ("head", rel.domain) if head is not None else ("tail", rel.range)
     if (found := graph.entity_types[aid]) != wanted:
-        raise SchemaViolation(f"{relation} links {_article(rel.domain)} {rel.domain} to {_article(rel.range)} {rel.range}",
-                              details=[f"{side}: {shown(anchor)} is {_article(found)} {found}, not {_article(wanted)} {wanted}"])
+        raise SchemaViolation(f"{relation} links {an(rel.domain)} to {an(rel.range)}",
+                              details=[f"{side}: {shown(anchor)} is {an(found)}, not {an(wanted)}"])
     entity = model.entity.detach()
     cands = loaded.predictor.index.candidates(aid, relation) if head is not None else graph.ids_of_type(rel.domain).tolist()
     if not cands:

@@ -58,8 +58,9 @@ class PredictionRequest(BaseModel):
 
     @model_validator(mode="after")
     def _one_form(self):
-        described = (self.task is not None, self.object is not None)
-        if described != ((self.task_instance is None),) * 2:
+        alone = self.task_instance is not None and self.task is None and self.object is None
+        described = self.task_instance is None and self.task is not None and self.object is not None
+        if not (alone or described):
             raise ValueError("give either task_instance, or task and object")
         return self
 
