@@ -4,12 +4,13 @@ A session continues the active model under synaptic intelligence on what the gra
 lacks — its upload, and any backlog (`what_to_learn`) — with some of its upload's task instances'
 parameters held back for evaluation, and unlearns replaced parameters. It stores the result as a new model
 version and activates it only if it does not forget (REM on a held-back sample of earlier parameter triples
-≥ the configured threshold), does not lose accuracy on its own held-out triples, and its parent is still the
-active version."""
+≥ the configured threshold), is not significantly worse than its parent on its own held-out triples (`gate`),
+and its parent is still the active version."""
 
 from __future__ import annotations
 
 import logging
+import math
 import random
 import signal
 import threading
@@ -31,6 +32,9 @@ from app.sessions import service as sessions
 
 log = logging.getLogger("irmkg.trainer")
 PARAMETERS = views.PARAMETER_RELATIONS
+# The held-out gate refuses a child only when its losses against the parent are unlikely to be chance: an exact
+# one-sided sign test over the answers exactly one of the two got right (McNemar), at this level.
+GATE_SIGNIFICANCE = 0.05
 
 
 def answers(state: ModelState, tasks: list[str], description: list[Triple]) -> dict[tuple[str, str], str]:
@@ -59,6 +63,9 @@ def evaluate_session(parent: ModelState, child: ModelState, heldout: list[Triple
         got_parent = answers(parent, tasks, description)
         metrics["heldout_accuracy"] = sum(got_child[k] == v for k, v in want.items()) / len(want)
         metrics["heldout_accuracy_parent"] = sum(got_parent[k] == v for k, v in want.items()) / len(want)
+        # the discordant answers: only the parent right (the child's losses), only the child right (its wins)
+        metrics["heldout_losses"] = sum(got_parent[k] == v != got_child[k] for k, v in want.items())
+        metrics["heldout_wins"] = sum(got_child[k] == v != got_parent[k] for k, v in want.items())
     if remember_sample:
         tasks = sorted({h for h, _, _ in remember_sample})
         want = {(h, r): t for h, r, t in remember_sample}
@@ -69,6 +76,28 @@ def evaluate_session(parent: ModelState, child: ModelState, heldout: list[Triple
         metrics["earlier_accuracy_before"] = len(right_before) / len(want)
         metrics["earlier_accuracy_after"] = sum(after[k] == v for k, v in want.items()) / len(want)
     return metrics
+
+
+def sign_test_p(losses: int, wins: int) -> float:
+    """One-sided exact sign test: the chance of at least `losses` losses among `losses + wins` discordant
+    answers if the child were as good as the parent (each discordant answer a fair coin)."""
+    n = losses + wins
+    return sum(math.comb(n, k) for k in range(losses, n + 1)) / 2 ** n if n else 1.0
+
+
+def gate(metrics: dict, min_rem: float) -> list[str]:
+    """Why a session's model must not be activated (empty: it may): it forgets earlier triples (REM below
+    `min_rem`), or it answers its own held-out triples worse than its parent beyond chance. A few-triple
+    held-out set cannot show that: one lost answer of three is p = 0.5, so only the REM gate speaks there."""
+    reasons = []
+    if metrics.get("rem", 1.0) < min_rem:
+        reasons.append(f"forgets: REM {metrics['rem']:.3f} < {min_rem}")
+    losses, wins = metrics.get("heldout_losses", 0), metrics.get("heldout_wins", 0)
+    if losses > wins and (p := sign_test_p(losses, wins)) < GATE_SIGNIFICANCE:
+        reasons.append(f"held-out accuracy {metrics['heldout_accuracy']:.3f} below the parent's "
+                       f"{metrics['heldout_accuracy_parent']:.3f}: {losses} answers lost, {wins} won "
+                       f"(sign test p = {p:.3f} < {GATE_SIGNIFICANCE})")
+    return reasons
 
 
 def split_heldout(session_id: int, triples: list[Triple], share: float) -> tuple[list[Triple], list[Triple]]:
@@ -136,12 +165,7 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     metrics = evaluate_session(parent, child, heldout, description, sample)
     metrics.update(trained_on_triples=len(train_part), backlog_triples=len(backlog), removed_triples=len(removed))
     child.metrics = metrics
-    reasons = []
-    if metrics.get("rem", 1.0) < settings.activation_min_rem:
-        reasons.append(f"forgets: REM {metrics['rem']:.3f} < {settings.activation_min_rem}")
-    if "heldout_accuracy" in metrics and metrics["heldout_accuracy"] < metrics["heldout_accuracy_parent"]:
-        reasons.append(f"held-out accuracy {metrics['heldout_accuracy']:.3f} below the parent's "
-                       f"{metrics['heldout_accuracy_parent']:.3f}")
+    reasons = gate(metrics, settings.activation_min_rem)
     version, activated, why_not = registry.save_session_version(db, child, parent=parent_version, session_id=session_id,
                                                                refused="; ".join(reasons))
     metrics["activated"] = activated
