@@ -14,9 +14,12 @@ CHROMIUM := /usr/bin/chromium
 # they start on one torch thread: with two threads each, the workers' idle OpenMP threads spin on the other's
 # core (the SQLite suite took 9.5 min serially, 9.0 min on two workers at two threads, 5–7 min at one).
 PARALLEL := -n 2 --dist worksteal
+# Every install is held to constraints.txt: the exact versions of every package the service and its tests were
+# last run with, so a machine set up next month gets the same stack (`make constraints` rewrites it).
+PIP      := $(BIN)/python -m pip install --quiet -c constraints.txt
 TESTENV  := OMP_NUM_THREADS=1
 
-.PHONY: run test bench install install-test chromium clean
+.PHONY: run test bench install install-test chromium clean constraints
 
 run: $(VENV)/.installed
 	$(BIN)/irmkg serve
@@ -39,18 +42,23 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(VENV)/.installed: pyproject.toml | $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet $(TORCH)
-	$(BIN)/python -m pip install --quiet -e .
+$(VENV)/.installed: pyproject.toml constraints.txt | $(VENV)/bin/python
+	$(PIP) $(TORCH)
+	$(PIP) -e .
 	touch $@
 
-$(VENV)/.installed-test: pyproject.toml $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+$(VENV)/.installed-test: pyproject.toml constraints.txt $(VENV)/.installed
+	$(PIP) -e '.[test]'
 	touch $@
 
-$(VENV)/.installed-bench: pyproject.toml $(VENV)/.installed
-	$(BIN)/python -m pip install --quiet -e '.[bench]'
+$(VENV)/.installed-bench: pyproject.toml constraints.txt $(VENV)/.installed
+	$(PIP) -e '.[bench]'
 	touch $@
+
+# After a deliberate upgrade (pip install -U … in the test environment, then `make test`): write the versions down.
+constraints: $(VENV)/.installed-test
+	{ echo "# The exact versions every install is held to (make constraints; pip install -c constraints.txt)."; \
+	  $(BIN)/python -m pip freeze --exclude-editable | sed 's/+cpu$$//'; } > constraints.txt
 
 bench: $(VENV)/.installed-bench
 	$(BIN)/irmkg bench table3 --json bench/table3.json
