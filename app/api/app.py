@@ -15,7 +15,7 @@ from app.api.deps import get_loaded
 from app.api.idempotency import Idempotency
 from app.api.metrics import Metrics, RequestMetrics
 from app.api.middleware import BodyLimit, RequestContext
-from app.api.routers import health, jobs, keys, kg, models, predictions, sessions, webhooks
+from app.api.routers import demonstrations, health, jobs, keys, kg, models, predictions, sessions, webhooks
 from app.api.routers import metrics as metrics_routes
 from app.api.routers import dashboard
 from app.auth.ratelimit import RateLimiter
@@ -110,8 +110,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors = problems.documented(401, 403, 404, 409, 413, 422, 429)
     # Routes are matched in order: the hot ones (health probes, predictions) first.
     app.include_router(health.router)
-    for router in (predictions.router, jobs.router, jobs.outcomes_router, kg.router, sessions.router, models.router,
-                   keys.router, webhooks.router):
+    for router in (predictions.router, jobs.router, jobs.outcomes_router, kg.router, sessions.router,
+                   demonstrations.router, models.router, keys.router, webhooks.router):
         document_problems(router)
         app.include_router(router, responses=errors)
     app.include_router(dashboard.router)  # HTML pages, not in the OpenAPI document

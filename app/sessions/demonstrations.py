@@ -1,0 +1,218 @@
+"""Successful simulation outcomes as new demonstrations for a learning session.
+
+A task the robot did in the simulator — success decided from the simulated state — with some gripper, force
+and component is evidence that those parameters work (DESIGN.md: "successful sim outcomes are natural new
+demonstrations for a later session"). `collect` turns the outcome history into the triples an upload needs,
+per task instance:
+
+- the parameters that succeeded every time they were tried on it (the most often, if several did; a tie is
+  left to the knowledge engineer), never parameters that also failed there — an outcome's placement jitter
+  or a marginal grip can make one success luck;
+- for a task or an object the graph does not hold (a job on a described object), its description: task
+  class, object class, components with categories and materials, named as the prediction that planned the
+  job named them (`describe.task_triples`);
+- only what the graph lacks: a task instance the graph already holds with the same parameters is
+  `confirmed`; one it holds with other parameters is left out with the difference (replacing them is the
+  engineer's decision: an upload with `replace=true`).
+
+Every demonstration passes the upload's own checks (`validate_triples`) against the graph; one that does not is
+left out with the checks' words. Nothing is written: the engineer reviews the triples and uploads them
+(`POST /v1/sessions`), which starts the session."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+from sqlalchemy import select
+
+from app.db.engine import Database
+from app.db.models import Job, Outcome
+from app.errors import SchemaViolation
+from app.jobs.service import OutcomeFilter
+from app.kg import repository as repo
+from app.kg.describe import Triple, task_triples
+from app.kg.schema import GraphSchema
+from app.kg.semantics import ComponentSpec, ObjectSpec, Parameters, TaskSpec
+from app.kg.service import validate_triples
+from app.kg.triples_io import SourcedTriple
+from app.kg.views import PARAMETER_RELATIONS
+
+FIELDS = dict(zip(PARAMETER_RELATIONS, ("gripper", "force", "component")))
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    task_instance: str
+    parameters: Parameters
+    jobs: tuple[int, ...]  # the successful jobs with these parameters
+    triples: tuple[Triple, ...]  # what the graph lacks: the description if it is new, and the parameters
+
+
+@dataclass(frozen=True)
+class Unused:
+    task_instance: str
+    jobs: tuple[int, ...]
+    reason: str
+
+
+@dataclass
+class Collected:
+    demonstrations: list[Demonstration] = field(default_factory=list)
+    confirmed: list[Unused] = field(default_factory=list)  # the graph holds these parameters already
+    unused: list[Unused] = field(default_factory=list)
+
+    @property
+    def triples(self) -> list[Triple]:
+        """Every demonstration's triples once, in order (two tasks on one new object share its description)."""
+        return list(dict.fromkeys(t for d in self.demonstrations for t in d.triples))
+
+
+@dataclass
+class _Tried:
+    """One task instance's outcomes under one parameter set."""
+
+    succeeded: list[Job] = field(default_factory=list)
+    failed: list[int] = field(default_factory=list)
+
+
+def _key(job: Job) -> Parameters:
+    p = job.parameters
+    return Parameters(p["gripper"], p["force"], p["component"])
+
+
+def _said(p: Parameters) -> str:
+    return f"{p.gripper} at {p.force} on {p.component}"
+
+
+def _ids(jobs: Sequence[Job]) -> tuple[int, ...]:
+    return tuple(j.id for j in jobs)
+
+
+def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeFilter()) -> Collected:
+    """The demonstrations in the outcomes `filters` admits (their success and failure-reason fields are
+    ignored: both successes and failures decide; tasks never tried do not count)."""
+    filters = replace(filters, success=None, failure_reason=None, tried_only=True)
+    with db.read() as session:
+        rows = session.execute(select(Job, Outcome.success).join(Outcome, Outcome.job_id == Job.id)
+                               .where(*filters.where()).order_by(Job.id)).all()
+        tried: dict[str, dict[Parameters, _Tried]] = defaultdict(lambda: defaultdict(_Tried))
+        for job, success in rows:
+            entry = tried[job.task_instance][_key(job)]
+            (entry.succeeded.append(job) if success else entry.failed.append(job.id))
+        out = Collected()
+        chosen: dict[str, tuple[Parameters, list[Job]]] = {}
+        for task, by_parameters in tried.items():
+            clean = sorted(((p, t.succeeded) for p, t in by_parameters.items() if t.succeeded and not t.failed),
+                           key=lambda pj: -len(pj[1]))
+            succeeded = [j for t in by_parameters.values() for j in t.succeeded]
+            if not succeeded:
+                continue  # nothing to learn from failures alone
+            if not clean:
+                out.unused.append(Unused(task, _ids(succeeded), "; ".join(
+                    f"{_said(p)} succeeded {len(t.succeeded)}×, failed {len(t.failed)}× (jobs {', '.join(map(str, t.failed))})"
+                    for p, t in by_parameters.items() if t.succeeded) + ": no parameters that always worked"))
+            elif len(clean) > 1 and len(clean[0][1]) == len(clean[1][1]):
+                tied = [pj for pj in clean if len(pj[1]) == len(clean[0][1])]
+                out.unused.append(Unused(task, tuple(j.id for _, js in tied for j in js), "ambiguous: " + " and ".join(
+                    f"{_said(p)} (jobs {', '.join(map(str, _ids(js)))})" for p, js in tied) + " each always succeeded"))
+            else:
+                chosen[task] = clean[0]
+        graph = repo.StoredGraph(session)
+        held = {r: repo.neighbours(session, r, chosen) for r in PARAMETER_RELATIONS}
+        described = repo.neighbours(session, "Include", chosen)
+        for task, (params, jobs) in chosen.items():
+            _demonstration(session, schema, graph, task, params, jobs, {r: held[r].get(task, set()) for r in held},
+                           min(described[task]) if task in described else None, out)
+        if out.demonstrations:
+            try:
+                validate_triples(schema, [SourcedTriple(*t, line=None) for t in out.triples], graph)
+            except SchemaViolation as exc:  # demonstrations that pass alone contradict each other
+                for d in out.demonstrations:
+                    out.unused.append(Unused(d.task_instance, d.jobs, "contradicts another demonstration: "
+                                             + "; ".join(exc.details or [str(exc)])))
+                out.demonstrations = []
+    return out
+
+
+def _demonstration(session, schema: GraphSchema, graph: repo.StoredGraph, task: str, params: Parameters,
+                   jobs: list[Job], held: dict[str, set[str]], described: str | None, out: Collected) -> None:
+    """Add `task`'s demonstration to `out` (or say why not): what the graph lacks of it, checked. `described`:
+    the object the graph's Include gives the task, if the graph holds the task."""
+    ids, job = _ids(jobs), jobs[-1]
+    if described:
+        obj, description = described, []
+    else:  # a task the graph does not hold: describe it as the job's prediction did
+        spec = TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
+            ComponentSpec(c["category"], c["material"], c["class"]) for c in job.description), job.object_instance),
+            task)
+        _, obj, description = task_triples(spec, is_known=_known(session),
+                                           component_class_for=_component_classes(session, spec))
+    component = _component(session, obj, description, job)
+    if component is None:
+        out.unused.append(Unused(task, ids, f"which of {obj}'s components {params.component!r} is cannot be told"))
+        return
+    params = replace(params, component=component)
+    wanted = dict(zip(PARAMETER_RELATIONS, (params.gripper, params.force, params.component)))
+    other = [f"{r} {', '.join(sorted(held[r]))} where the robot succeeded with {v}" for r, v in wanted.items()
+             if held[r] and v not in held[r]]
+    if other:
+        out.unused.append(Unused(task, ids, "the graph holds " + "; ".join(other)
+                                 + " (upload with replace=true to change it)"))
+        return
+    new = [(task, r, v) for r, v in wanted.items() if not held[r]]
+    if not new:
+        out.confirmed.append(Unused(task, ids, f"the graph holds {_said(params)} already"))
+        return
+    triples = tuple(description + new)
+    try:
+        batch = validate_triples(schema, [SourcedTriple(*t, line=None) for t in triples], graph)
+    except SchemaViolation as exc:
+        out.unused.append(Unused(task, ids, "; ".join(exc.details or [str(exc)])))
+        return
+    if batch.conflicts:
+        out.unused.append(Unused(task, ids, "; ".join(batch.conflicts)))
+        return
+    out.demonstrations.append(Demonstration(task, params, ids, triples))
+
+
+def _known(session) -> Callable[[str], bool]:
+    cache: dict[str, bool] = {}
+
+    def known(name: str) -> bool:
+        if name not in cache:
+            cache[name] = bool(repo.entity_types_of(session, [name]))
+        return cache[name]
+    return known
+
+
+def _component_classes(session, spec: TaskSpec) -> Callable[[str, str, str], str | None]:
+    """(object class, category, material) → the graph's component class of that kind on objects of that class
+    (the first by name), as the model's facts reuse one for a described object (`serving.Facts`)."""
+    instances = repo.neighbours(session, "Instantiate_Object", [spec.object.object_class]).get(spec.object.object_class, set())
+    parts = {c for cs in repo.neighbours(session, "Is_Component_Of", instances, inverse=True).values() for c in cs}
+    category = repo.neighbours(session, "Specify_Component", parts, inverse=True)
+    material = repo.neighbours(session, "Make", parts, inverse=True)
+    found: dict[tuple[str, str, str], str] = {}
+    for c in sorted(parts):
+        for cat in category.get(c, ()):
+            for mat in material.get(c, ()):
+                found.setdefault((spec.object.object_class, cat, mat), c)
+    return lambda *key: found.get(key)
+
+
+def _component(session, obj: str, description: list[Triple], job: Job) -> str | None:
+    """The object's component the job took, by class or, failing that, by its category (if only one has it)."""
+    p = job.parameters
+    mine = [h for h, r, t in description if r == "Is_Component_Of" and t == obj]
+    if not mine:  # a known object: its components are the graph's
+        mine = sorted(repo.neighbours(session, "Is_Component_Of", [obj], inverse=True).get(obj, set()))
+    if p["component"] in mine:
+        return p["component"]
+    categories = {h: t for h, r, t in description if r == "Specify_Component"}
+    for c, cats in repo.neighbours(session, "Specify_Component", [c for c in mine if c not in categories], inverse=True).items():
+        categories[c] = next(iter(cats))
+    wanted = p.get("component_category") or p["component"]
+    same = [c for c in mine if categories.get(c) == wanted]
+    return same[0] if len(same) == 1 else None
