@@ -119,27 +119,44 @@ def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeF
                     f"{_said(p)} (jobs {', '.join(map(str, _ids(js)))})" for p, js in tied) + " each always succeeded"))
             else:
                 chosen[task] = clean[0]
-        graph = repo.StoredGraph(session)
-        held = {r: repo.neighbours(session, r, chosen) for r in PARAMETER_RELATIONS}
-        described = repo.neighbours(session, "Include", chosen)
-        for task, (params, jobs) in chosen.items():
-            _demonstration(session, schema, graph, task, params, jobs, {r: held[r].get(task, set()) for r in held},
-                           min(described[task]) if task in described else None, out)
-        if out.demonstrations:
-            try:
-                validate_triples(schema, [SourcedTriple(*t, line=None) for t in out.triples], graph)
-            except SchemaViolation as exc:  # demonstrations that pass alone contradict each other
-                for d in out.demonstrations:
-                    out.unused.append(Unused(d.task_instance, d.jobs, "contradicts another demonstration: "
-                                             + "; ".join(exc.details or [str(exc)])))
-                out.demonstrations = []
+        graph = _Graph(session)
+        held = {r: graph.neighbours(r, chosen) for r in PARAMETER_RELATIONS}
+        described = graph.neighbours("Include", chosen)
+        candidates = [d for task, (params, jobs) in chosen.items()
+                      if (d := _demonstration(graph, task, params, jobs, {r: held[r].get(task, set()) for r in held},
+                                              min(described[task]) if task in described else None, out))]
+        out.demonstrations = _checked(schema, graph, candidates, out)
     return out
 
 
-def _demonstration(session, schema: GraphSchema, graph: repo.StoredGraph, task: str, params: Parameters,
-                   jobs: list[Job], held: dict[str, set[str]], described: str | None, out: Collected) -> None:
-    """Add `task`'s demonstration to `out` (or say why not): what the graph lacks of it, checked. `described`:
-    the object the graph's Include gives the task, if the graph holds the task."""
+def _checked(schema: GraphSchema, graph: _Graph, candidates: list[Demonstration], out: Collected) -> list[Demonstration]:
+    """The candidates the upload's checks accept: all of them together (one check, the common case), else each
+    alone, the refused ones listed in `out.unused` with the checks' words."""
+    def refusal(triples) -> str | None:
+        try:
+            batch = validate_triples(schema, [SourcedTriple(*t, line=None) for t in triples], graph)
+        except SchemaViolation as exc:
+            return "; ".join(exc.details or [str(exc)])
+        return "; ".join(batch.conflicts) or None
+
+    if not candidates or refusal(dict.fromkeys(t for d in candidates for t in d.triples)) is None:
+        return candidates
+    accepted = []
+    for d in candidates:
+        if (why := refusal(d.triples)) is None:
+            accepted.append(d)
+        else:
+            out.unused.append(Unused(d.task_instance, d.jobs, why))
+    if accepted and (why := refusal(dict.fromkeys(t for d in accepted for t in d.triples))) is not None:
+        out.unused += [Unused(d.task_instance, d.jobs, f"contradicts another demonstration: {why}") for d in accepted]
+        return []
+    return accepted
+
+
+def _demonstration(graph: _Graph, task: str, params: Parameters, jobs: list[Job], held: dict[str, set[str]],
+                   described: str | None, out: Collected) -> Demonstration | None:
+    """`task`'s demonstration, not yet checked: what the graph lacks of it (or None, saying why in `out`).
+    `described`: the object the graph's Include gives the task, if the graph holds the task."""
     ids, job = _ids(jobs), jobs[-1]
     if described:
         obj, description = described, []
@@ -147,12 +164,12 @@ def _demonstration(session, schema: GraphSchema, graph: repo.StoredGraph, task: 
         spec = TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
             ComponentSpec(c["category"], c["material"], c["class"]) for c in job.description), job.object_instance),
             task)
-        _, obj, description = task_triples(spec, is_known=_known(session),
-                                           component_class_for=_component_classes(session, spec))
-    component = _component(session, obj, description, job)
+        _, obj, description = task_triples(spec, is_known=graph.known,
+                                           component_class_for=graph.component_classes(spec.object.object_class))
+    component = _component(graph, obj, description, job)
     if component is None:
         out.unused.append(Unused(task, ids, f"which of {obj}'s components {params.component!r} is cannot be told"))
-        return
+        return None
     params = replace(params, component=component)
     wanted = dict(zip(PARAMETER_RELATIONS, (params.gripper, params.force, params.component)))
     other = [f"{r} {', '.join(sorted(held[r]))} where the robot succeeded with {v}" for r, v in wanted.items()
@@ -160,58 +177,55 @@ def _demonstration(session, schema: GraphSchema, graph: repo.StoredGraph, task: 
     if other:
         out.unused.append(Unused(task, ids, "the graph holds " + "; ".join(other)
                                  + " (upload with replace=true to change it)"))
-        return
+        return None
     new = [(task, r, v) for r, v in wanted.items() if not held[r]]
     if not new:
         out.confirmed.append(Unused(task, ids, f"the graph holds {_said(params)} already"))
-        return
-    triples = tuple(description + new)
-    try:
-        batch = validate_triples(schema, [SourcedTriple(*t, line=None) for t in triples], graph)
-    except SchemaViolation as exc:
-        out.unused.append(Unused(task, ids, "; ".join(exc.details or [str(exc)])))
-        return
-    if batch.conflicts:
-        out.unused.append(Unused(task, ids, "; ".join(batch.conflicts)))
-        return
-    out.demonstrations.append(Demonstration(task, params, ids, triples))
+        return None
+    return Demonstration(task, params, ids, tuple(description + new))
 
 
-def _known(session) -> Callable[[str], bool]:
-    cache: dict[str, bool] = {}
+class _Graph(repo.StoredGraph):
+    """The stored graph, each question asked once: also which names it knows and, per object class, which
+    component class it has of each kind."""
 
-    def known(name: str) -> bool:
-        if name not in cache:
-            cache[name] = bool(repo.entity_types_of(session, [name]))
-        return cache[name]
-    return known
+    def __init__(self, session) -> None:
+        super().__init__(session)
+        self._known: dict[str, bool] = {}
+        self._kinds: dict[str, dict[tuple[str, str, str], str]] = {}
+
+    def known(self, name: str) -> bool:
+        if name not in self._known:
+            self._known[name] = bool(self.types_of([name]))
+        return self._known[name]
+
+    def component_classes(self, object_class: str) -> Callable[[str, str, str], str | None]:
+        """(object class, category, material) → the graph's component class of that kind on objects of that
+        class (the first by name), as the model's facts reuse one for a described object (`serving.Facts`)."""
+        if object_class not in self._kinds:
+            instances = self.neighbours("Instantiate_Object", [object_class]).get(object_class, set())
+            parts = {c for cs in self.neighbours("Is_Component_Of", instances, inverse=True).values() for c in cs}
+            category = self.neighbours("Specify_Component", parts, inverse=True)
+            material = self.neighbours("Make", parts, inverse=True)
+            found: dict[tuple[str, str, str], str] = {}
+            for c in sorted(parts):
+                for cat in category.get(c, ()):
+                    for mat in material.get(c, ()):
+                        found.setdefault((object_class, cat, mat), c)
+            self._kinds[object_class] = found
+        return lambda *key: self._kinds[object_class].get(key)
 
 
-def _component_classes(session, spec: TaskSpec) -> Callable[[str, str, str], str | None]:
-    """(object class, category, material) → the graph's component class of that kind on objects of that class
-    (the first by name), as the model's facts reuse one for a described object (`serving.Facts`)."""
-    instances = repo.neighbours(session, "Instantiate_Object", [spec.object.object_class]).get(spec.object.object_class, set())
-    parts = {c for cs in repo.neighbours(session, "Is_Component_Of", instances, inverse=True).values() for c in cs}
-    category = repo.neighbours(session, "Specify_Component", parts, inverse=True)
-    material = repo.neighbours(session, "Make", parts, inverse=True)
-    found: dict[tuple[str, str, str], str] = {}
-    for c in sorted(parts):
-        for cat in category.get(c, ()):
-            for mat in material.get(c, ()):
-                found.setdefault((spec.object.object_class, cat, mat), c)
-    return lambda *key: found.get(key)
-
-
-def _component(session, obj: str, description: list[Triple], job: Job) -> str | None:
+def _component(graph: _Graph, obj: str, description: list[Triple], job: Job) -> str | None:
     """The object's component the job took, by class or, failing that, by its category (if only one has it)."""
     p = job.parameters
     mine = [h for h, r, t in description if r == "Is_Component_Of" and t == obj]
     if not mine:  # a known object: its components are the graph's
-        mine = sorted(repo.neighbours(session, "Is_Component_Of", [obj], inverse=True).get(obj, set()))
+        mine = sorted(graph.neighbours("Is_Component_Of", [obj], inverse=True).get(obj, set()))
     if p["component"] in mine:
         return p["component"]
     categories = {h: t for h, r, t in description if r == "Specify_Component"}
-    for c, cats in repo.neighbours(session, "Specify_Component", [c for c in mine if c not in categories], inverse=True).items():
+    for c, cats in graph.neighbours("Specify_Component", [c for c in mine if c not in categories], inverse=True).items():
         categories[c] = next(iter(cats))
     wanted = p.get("component_category") or p["component"]
     same = [c for c in mine if categories.get(c) == wanted]

@@ -133,3 +133,16 @@ def test_an_object_described_without_a_name_keeps_the_name_its_job_was_given(api
     triples = collect(api).json()["triples"]
     [obj] = [t["tail"] for t in triples if t["relation"] == "Include"]
     assert {"head": "Stepper_Motor", "relation": "Instantiate_Object", "tail": obj} in triples and task.endswith(obj)
+
+
+def test_demonstrations_that_contradict_each_other_are_all_left_out_saying_so(api):
+    # the MES described one new name as two kinds of object: each task alone would be a fine upload
+    motor = {"class": "Stepper_Motor", "name": "Widget_7", "components": [{"category": "Body", "material": "Metal"}]}
+    gear = {"class": "DC_Motor", "name": "Widget_7", "components": [{"category": "Body", "material": "Metal"}]}
+    a = run(api, {"task": "Lift", "object": motor, "parameters": JAW_STRONG_BODY}, success=True)
+    b = run(api, {"task": "Push", "object": gear, "parameters": JAW_STRONG_BODY}, success=True)
+    got = collect(api).json()
+    assert got["demonstrations"] == [] and got["triples"] == []
+    assert sorted(u["jobs"][0] for u in got["unused"]) == [a, b]
+    assert all(u["reason"].startswith("contradicts another demonstration") and "Widget_7" in u["reason"]
+               for u in got["unused"])
