@@ -4,12 +4,17 @@ upload trains a new model version, which then knows the task."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import httpx
 
 from tests.e2e.test_sim_worker_e2e import keys, wait_jobs
 
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "learn_from_robot.py"
 # A NEMA 34 motor (1.98 kg) stands in the simulated cell but not in the seed graph. The jaw at Medium slips on
 # it (one of the Table 4 failures); the hard suction cup on its flat body lifts it, as the expert would.
 NEMA34 = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_NEMA34", "components": [
@@ -61,3 +66,23 @@ def test_successes_on_an_unseen_object_become_a_model_version_that_knows_the_tas
         confirmed = http.get("/v1/demonstrations", params={"tag": "wo-34"}, headers=admin).json()
         assert confirmed["demonstrations"] == [] and [c["task_instance"] for c in confirmed["confirmed"]] == [
             "Lift_Stepper_Motor_NEMA34"]
+
+
+def test_the_learn_from_robot_example_closes_the_loop(service, tmp_path):
+    service.env["IRMKG_ACTIVATION_MIN_REM"] = "0"
+    service.start("serve", "--port", str(service.port))
+    service.wait_ready()
+    admin = service.cli("keys", "create", "--role", "admin").stdout.strip()
+    report = tmp_path / "report.json"
+    run = subprocess.run([sys.executable, str(EXAMPLE), "--server", service.url, "--admin-key", admin, "--tag", "t1",
+                          "--json", str(report), "--timeout", "240"], capture_output=True, text=True, timeout=400)
+    assert run.returncode == 0, run.stdout + run.stderr
+    got = json.loads(report.read_text())
+    cups = [j for j in got["jobs_before"] if j["method"] == "explicit"]
+    assert [j["result"] for j in cups] == ["success", "success"]  # the hard cup lifts the 1.98 kg motor
+    lift = next(d for d in got["demonstrations"]["demonstrations"] if d["task_instance"] == "Lift_Stepper_Motor_NEMA34")
+    assert {j["job"] for j in cups} <= set(lift["jobs"])
+    assert got["session"]["activated"] and got["session"]["model_version"] == 2
+    assert [a["model_version"] for a in got["after"]] == [2, 2, 2]
+    assert next(a for a in got["after"] if a["task"] == "Lift")["known_task"] is True
+    assert len(got["jobs_after"]) == 3 and "Session 2: succeeded, model version 2 (active)" in run.stdout
