@@ -17,9 +17,9 @@ def routes():
 
 
 def policy(method: str, path: str) -> set[str]:
-    """Which roles may call a route: admin work (sessions, keys, activation), worker work (leasing jobs and
-    reporting outcomes), client work (the rest)."""
-    if path.startswith(("/v1/sessions", "/v1/keys", "/v1/webhooks")) or path.endswith("/activate"):
+    """Which roles may call a route: admin work (sessions and the demonstrations for them, keys, activation),
+    worker work (leasing jobs and reporting outcomes), client work (the rest)."""
+    if path.startswith(("/v1/sessions", "/v1/demonstrations", "/v1/keys", "/v1/webhooks")) or path.endswith("/activate"):
         return {"admin"}
     if path.startswith("/v1/jobs") and path.endswith(("/claim", "/heartbeat", "/outcome")):
         return {"worker"}
@@ -31,7 +31,7 @@ def test_the_service_has_the_routes_we_expect():
     assert {"/v1/predictions", "/v1/predictions:batch", "/v1/links", "/v1/schema", "/v1/entities", "/v1/triples",
             "/v1/sessions", "/v1/models", "/v1/keys", "/v1/jobs", "/v1/jobs:batch", "/v1/jobs/claim",
             "/v1/jobs/{job_id}/heartbeat", "/v1/jobs/{job_id}/outcome", "/v1/outcomes", "/v1/outcomes/summary",
-            "/v1/outcomes/export", "/v1/webhooks", "/v1/webhooks/{webhook_id}/deliveries"} <= paths
+            "/v1/outcomes/export", "/v1/webhooks", "/v1/webhooks/{webhook_id}/deliveries", "/v1/demonstrations"} <= paths
 
 
 @pytest.mark.parametrize(("method", "path"), routes())
