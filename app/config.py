@@ -69,6 +69,10 @@ class Settings(BaseSettings):
     webhook_max_attempts: int = Field(default=8, description="Attempts before a delivery is given up (failed).")
     webhook_allow_http: bool = Field(default=False, description="Accept http:// webhook URLs to hosts other than "
                                                                 "loopback (e.g. a private container network).")
+    webhook_allow_networks: list[str] = Field(
+        default=[], description="Networks (CIDR) webhook receivers may be in besides public addresses, e.g. the MES "
+        "subnet [\"10.20.0.0/16\"], or [\"127.0.0.0/8\"] for a receiver on this host. Loopback, private, link-local "
+        "(cloud metadata), shared, multicast and reserved addresses are refused otherwise. JSON list in the environment.")
 
     # Operations
     metrics_enabled: bool = Field(default=True, description="Serve /metrics (Prometheus text format).")

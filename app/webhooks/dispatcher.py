@@ -6,6 +6,7 @@ stays in the database for the next start or another process."""
 
 from __future__ import annotations
 
+import ipaddress
 import logging
 import threading
 import time
@@ -19,6 +20,7 @@ from app.webhooks import service, signing
 
 log = logging.getLogger("irmkg.webhooks")
 USER_AGENT = "irmkg-webhooks/1"
+ANSWER_BYTES = 200  # what the delivery log keeps of a receiver's answer; no more is read
 
 
 class Dispatcher:
@@ -26,8 +28,10 @@ class Dispatcher:
         self.db, self.settings = db, settings
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        # Redirects are never followed (a receiver could point them anywhere, e.g. at the metadata address).
         self._http = httpx.Client(timeout=settings.webhook_timeout_s, follow_redirects=False,
                                   headers={"user-agent": USER_AGENT})
+        service.networks_of(settings.webhook_allow_networks)  # a bad IRMKG_WEBHOOK_ALLOW_NETWORKS fails the start
         # Claim no more than can be sent before the lease runs out, even if every receiver times out.
         self.batch = max(1, min(10, int(settings.webhook_lease_s // (settings.webhook_timeout_s + 1))))
 
@@ -69,16 +73,46 @@ class Dispatcher:
         """Send once and log the attempt. Whatever goes wrong with this one delivery (a URL the sender cannot
         parse, a refused connection, a secret that does not decode) is its failed attempt, never the batch's."""
         started = utcnow()
-        status, error = None, None
         try:
             headers = {"content-type": "application/json",
                        **signing.sign_headers(c.secret, c.msg_id, int(time.time()), c.body)}
-            r = self._http.post(c.url, content=c.body, headers=headers)
-            status = r.status_code
-            if not 200 <= status < 300:
-                error = f"the receiver answered {status}: {r.text[:200]}".strip()
-        except Exception as exc:  # noqa: BLE001 - httpx.InvalidURL, for one, is no httpx.HTTPError
-            error = f"{type(exc).__name__}: {exc}"[:500]
+            status, error = self.send(c.url, c.body, headers)
+        except Exception as exc:  # noqa: BLE001 - a secret that does not decode, for one
+            status, error = None, f"{type(exc).__name__}: {exc}"[:500]
         service.record_attempt(self.db, c, status_code=status, error=error, started_at=started, finished_at=utcnow(),
                                schedule=self.settings.webhook_retry_schedule_s, max_attempts=self.settings.webhook_max_attempts)
         log.info("webhook %s %s attempt %s → %s", c.event_type, c.msg_id, c.attempt, status or error)
+
+    def send(self, url: str, body: bytes, headers: dict[str, str]) -> tuple[int | None, str | None]:
+        """POST once to a receiver whose addresses are allowed, connecting to the address that was checked
+        (no second lookup a DNS answer could change in between); reads at most ANSWER_BYTES of its answer.
+        Returns the status (None if it could not be reached) and the error (None on a 2xx)."""
+        try:
+            target = httpx.URL(url)
+            host, port = target.host, target.port or (443 if target.scheme == "https" else 80)
+            address = service.checked_addresses(host, port, self.settings.webhook_allow_networks)[0]
+            extensions = {}
+            if target.scheme == "https" and not _is_ip(host):
+                extensions["sni_hostname"] = host  # TLS still checks the certificate against the host name
+            pinned = target.copy_with(host=address.split("%", 1)[0])
+            headers = {**headers, "host": target.netloc.decode("ascii")}
+            with self._http.stream("POST", pinned, content=body, headers=headers, extensions=extensions) as r:
+                if 200 <= r.status_code < 300:
+                    return r.status_code, None
+                answer = b""
+                for chunk in r.iter_bytes():
+                    answer += chunk
+                    if len(answer) >= ANSWER_BYTES:
+                        break
+                text = answer[:ANSWER_BYTES].decode(r.encoding or "utf-8", "replace")
+                return r.status_code, f"the receiver answered {r.status_code}: {text}".strip()
+        except Exception as exc:  # noqa: BLE001 - httpx.InvalidURL, for one, is no httpx.HTTPError
+            return None, f"{type(exc).__name__}: {exc}"[:500]
+
+
+def _is_ip(host: str) -> bool:
+    try:
+        ipaddress.ip_address(host)
+        return True
+    except ValueError:
+        return False

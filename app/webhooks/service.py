@@ -10,6 +10,7 @@ from __future__ import annotations
 import ipaddress
 import re
 import secrets
+import socket
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
@@ -47,6 +48,77 @@ def _loopback(host: str) -> bool:
         return False
 
 
+# ------------------------------------------------------------------------------------------ receivers' addresses
+# A receiver may be on a public address, or in a network the operator lists in IRMKG_WEBHOOK_ALLOW_NETWORKS
+# (the MES subnet; 127.0.0.0/8 for a receiver on the same host). Everything else — loopback, private, link-local
+# (the cloud metadata endpoint 169.254.169.254 among them), shared, multicast, reserved, unspecified — is refused,
+# at registration and again on every attempt, against the addresses the host name resolves to then (DNS may
+# change); the attempt connects to the address that was checked.
+
+class ReceiverNotAllowed(Exception):
+    """The receiver's host is (or resolves to) an address webhooks may not be sent to."""
+
+
+def networks_of(allowed: Sequence[str]) -> tuple:
+    """IRMKG_WEBHOOK_ALLOW_NETWORKS parsed (ValueError naming the bad entry)."""
+    found = []
+    for entry in allowed:
+        try:
+            found.append(ipaddress.ip_network(entry, strict=False))
+        except ValueError as exc:
+            raise ValueError(f"IRMKG_WEBHOOK_ALLOW_NETWORKS: {entry!r} is not a network (CIDR): {exc}") from None
+    return tuple(found)
+
+
+def _kind(ip) -> str | None:
+    """What makes `ip` a non-public address (None: a public one)."""
+    for kind, flag in (("loopback", ip.is_loopback), ("link-local", ip.is_link_local), ("unspecified", ip.is_unspecified),
+                       ("multicast", ip.is_multicast), ("reserved", ip.is_reserved),
+                       ("site-local", ip.version == 6 and ip.is_site_local), ("private", ip.is_private)):
+        if flag:
+            return kind
+    return None if ip.is_global else "non-public"
+
+
+def address_problem(address: str, allowed: Sequence[str]) -> str | None:
+    """Why webhooks may not go to `address` (an IP address), or None if they may."""
+    ip = ipaddress.ip_address(address.split("%", 1)[0])  # an IPv6 scope (fe80::1%eth0) does not matter here
+    if ip.version == 6 and ip.ipv4_mapped is not None:  # ::ffff:169.254.169.254 is 169.254.169.254
+        ip = ip.ipv4_mapped
+    if any(ip in network for network in networks_of(allowed)):
+        return None
+    kind = _kind(ip)
+    if kind is None:
+        return None
+    extra = " (the cloud metadata address)" if str(ip) == "169.254.169.254" else ""
+    return (f"{ip} is a {kind} address{extra}; receivers must be on a public address or in a network listed in "
+            "IRMKG_WEBHOOK_ALLOW_NETWORKS")
+
+
+def resolve(host: str, port: int) -> list[str]:
+    """The addresses `host` resolves to (an IP address: itself). socket.gaierror if it does not resolve."""
+    if host == "localhost" or host.endswith(".localhost"):  # always loopback (RFC 6761), whatever a resolver says
+        return ["127.0.0.1", "::1"]
+    try:
+        return [str(ipaddress.ip_address(host))]
+    except ValueError:
+        pass
+    infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    return list(dict.fromkeys(info[4][0] for info in infos))
+
+
+def checked_addresses(host: str, port: int, allowed: Sequence[str]) -> list[str]:
+    """The addresses of `host`, all of them allowed; ReceiverNotAllowed (or socket.gaierror) otherwise."""
+    addresses = resolve(host, port)
+    for address in addresses:
+        problem = address_problem(address, allowed)
+        if problem:
+            raise ReceiverNotAllowed(f"the host {host!r} is {address}: {problem}" if address != host else problem)
+    if not addresses:
+        raise socket.gaierror(f"{host} has no address")
+    return addresses
+
+
 LABEL = re.compile(r"(?!-)[a-z0-9_-]{1,63}(?<!-)")  # underscores: what internal DNS names (compose services) use
 
 
@@ -67,9 +139,11 @@ def _host_problem(host: str) -> str | None:
     return None
 
 
-def check_url(url: str, *, allow_http: bool) -> None:
-    """Refuse a URL the dispatcher could not send to, naming why: http(s) only, a valid host and port, no
-    whitespace or control characters; plain http only to loopback unless allowed."""
+def check_url(url: str, *, allow_http: bool, allow_networks: Sequence[str] = ()) -> None:
+    """Refuse a URL the dispatcher could not or may not send to, naming why: http(s) only, a valid host and
+    port, no whitespace or control characters; plain http only to loopback unless allowed; a host that is (or
+    now resolves to) no public address unless in `allow_networks` (a name that does not resolve yet is taken:
+    every attempt checks again)."""
     def refuse(problem: str):
         return InvalidWebhook(f"the webhook URL is not usable: {problem}", details=[f"url: {problem}"])
 
@@ -99,11 +173,18 @@ def check_url(url: str, *, allow_http: bool) -> None:
     if parts.scheme == "http" and not (allow_http or _loopback(parts.hostname)):
         raise InvalidWebhook("plain http:// is accepted only for loopback receivers (or with IRMKG_WEBHOOK_ALLOW_HTTP)",
                              details=[f"url: {url!r}"])
+    try:
+        checked_addresses(parts.hostname, port or (443 if parts.scheme == "https" else 80), allow_networks)
+    except ReceiverNotAllowed as exc:
+        raise refuse(str(exc)) from None
+    except (OSError, UnicodeError):  # does not resolve (yet): each attempt resolves and checks again
+        pass
 
 
-def create(db: Database, url: str, events: Sequence[str], description: str = "", *, allow_http: bool = False) -> WebhookSubscription:
+def create(db: Database, url: str, events: Sequence[str], description: str = "", *, allow_http: bool = False,
+           allow_networks: Sequence[str] = ()) -> WebhookSubscription:
     """Register a receiver; the returned row carries the signing secret (shown to the caller once)."""
-    check_url(url, allow_http=allow_http)
+    check_url(url, allow_http=allow_http, allow_networks=allow_networks)
     unknown = [e for e in events if e not in EVENTS]
     if unknown or not events:
         raise InvalidWebhook("unknown or no event types", details=[f"events: {e!r} is not one of {', '.join(EVENTS)}"

@@ -32,6 +32,7 @@ def mes(tmp_path_factory):
     """One real `irmkg serve` (local sim worker, webhook dispatcher) for this module, with an admin and a client key."""
     service = Service(tmp_path_factory.mktemp("mes"))
     service.env["IRMKG_WEBHOOK_POLL_S"] = "0.2"
+    service.env["IRMKG_WEBHOOK_ALLOW_NETWORKS"] = '["127.0.0.0/8"]'  # the test receiver is on loopback
     service.start("serve", "--no-trainer", "--port", str(service.port))
     try:
         service.wait_ready()

@@ -28,7 +28,10 @@ class WebhookIn(BaseModel):
     url: str = Field(min_length=8, max_length=2000, description="https:// (http:// only to loopback unless the service "
                                                                 "allows it, IRMKG_WEBHOOK_ALLOW_HTTP) with a valid host "
                                                                 "and port (1–65535) and no whitespace or control "
-                                                                "characters; anything else is refused (422).")
+                                                                "characters, on a public address or in a network "
+                                                                "the service allows (IRMKG_WEBHOOK_ALLOW_NETWORKS: "
+                                                                "loopback, private and link-local addresses are "
+                                                                "refused otherwise); anything else is refused (422).")
     events: list[EventType] = Field(min_length=1, description="The event types to receive.")
     description: str = Field(default="", max_length=2000)
 
@@ -119,8 +122,9 @@ def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: 
     (`v1,` + base64 HMAC-SHA256 of `{id}.{timestamp}.{body}` under the base64-decoded secret). Answer 2xx
     to acknowledge; anything else is retried with exponential backoff. The answer (201) carries the
     signing `secret`, shown only here."""
-    row = service.create(db, body.url, body.events, body.description,
-                         allow_http=request.app.state.settings.webhook_allow_http)
+    settings = request.app.state.settings
+    row = service.create(db, body.url, body.events, body.description, allow_http=settings.webhook_allow_http,
+                         allow_networks=settings.webhook_allow_networks)
     response.headers["Location"] = f"/v1/webhooks/{row.id}"
     return WebhookCreated(**out(row).model_dump(), secret=row.secret)
 

@@ -8,7 +8,7 @@ import pytest
 from sqlalchemy import update
 
 from app.db.models import WebhookSubscription
-from app.webhooks import signing
+from app.webhooks import service, signing
 from tests.webhook_receiver import Receiver
 
 JOB = {"task_instance": "Grasp_Cross_Saw", "method": "explicit",
@@ -20,6 +20,7 @@ def fast_retries(monkeypatch):
     monkeypatch.setenv("IRMKG_WEBHOOK_POLL_S", "0.05")
     monkeypatch.setenv("IRMKG_WEBHOOK_RETRY_SCHEDULE_S", "[0.2, 0.4]")
     monkeypatch.setenv("IRMKG_WEBHOOK_MAX_ATTEMPTS", "3")
+    monkeypatch.setenv("IRMKG_WEBHOOK_ALLOW_NETWORKS", '["127.0.0.0/8"]')  # the test receivers are on loopback
 
 
 @pytest.fixture
@@ -153,3 +154,55 @@ def test_one_webhook_whose_url_cannot_be_sent_to_does_not_hold_up_the_others(hoo
     first = failed["log"][0]
     assert first["status_code"] is None and first["error"].startswith("InvalidURL") and first["next_attempt_at"]
     assert failed["state"] in ("pending", "sending", "failed") and "InvalidURL" in failed["last_error"]
+
+
+# ------------------------------------------------------------------------------------------ where receivers may be
+
+@pytest.mark.parametrize(("url", "named"), [
+    ("https://169.254.169.254/latest/meta-data/", "cloud metadata"), ("https://[::ffff:169.254.169.254]/x", "link-local"),
+    ("https://[::ffff:a9fe:a9fe]/x", "link-local"), ("https://[fe80::1]/x", "link-local"),
+    ("https://10.1.2.3/x", "private"), ("https://192.168.0.10:8443/x", "private"), ("https://[fd00::1]/x", "private"),
+    ("https://0.0.0.0:8443/x", "unspecified"), ("https://100.64.0.1/x", "non-public"), ("https://224.0.0.1/x", "multicast"),
+])
+def test_a_receiver_off_the_public_internet_is_refused_unless_its_network_is_allowed(hooks, url, named):
+    r = hooks.post("/v1/webhooks", json={"url": url, "events": ["job.completed"]}, headers=hooks.key("admin"))
+    assert r.status_code == 422 and r.json()["code"] == "invalid_webhook", r.text
+    assert named in r.json()["detail"] and "IRMKG_WEBHOOK_ALLOW_NETWORKS" in r.json()["detail"]
+    assert hooks.get("/v1/webhooks", headers=hooks.key("admin")).json()["total"] == 0
+
+
+def test_a_host_name_is_judged_by_the_addresses_it_resolves_to(hooks, monkeypatch):
+    monkeypatch.setattr(service, "resolve", lambda host, port: ["93.184.215.14", "169.254.169.254"])
+    r = hooks.post("/v1/webhooks", json={"url": "https://metadata.example.com/x", "events": ["job.completed"]},
+                   headers=hooks.key("admin"))
+    assert r.status_code == 422 and "169.254.169.254" in r.json()["detail"] and "metadata.example.com" in r.json()["detail"]
+    monkeypatch.setattr(service, "resolve", lambda host, port: ["93.184.215.14"])
+    register(hooks, "https://mes.example.com/x", ["job.completed"])
+
+
+def test_loopback_receivers_are_refused_by_default(api):
+    """Without IRMKG_WEBHOOK_ALLOW_NETWORKS a receiver on this host is refused (127.0.0.0/8 allows it, above)."""
+    for url in ("http://127.0.0.1:9000/hooks", "http://localhost:9000/hooks", "https://[::1]:9000/hooks",
+                "http://127.1.2.3:9000/hooks"):
+        r = api.post("/v1/webhooks", json={"url": url, "events": ["job.completed"]}, headers=api.key("admin"))
+        assert r.status_code == 422 and "loopback" in r.json()["detail"], (url, r.text)
+    assert api.get("/v1/webhooks", headers=api.key("admin")).json()["total"] == 0
+
+
+def test_every_attempt_checks_the_address_again_and_connects_only_to_the_checked_one(hooks, monkeypatch):
+    with Receiver() as receiver:
+        port = receiver.server.server_address[1]
+        monkeypatch.setattr(hooks.app.state.settings, "webhook_allow_http", True)
+        # the name does not resolve at registration; on the attempts it does (as a DNS answer may change)
+        rebound = register(hooks, "https://mes.example.com/hooks", ["job.completed"])
+        pinned = register(hooks, f"http://receiver.test:{port}/hooks", ["job.completed"])
+        receiver.secret = pinned["secret"]
+        monkeypatch.setattr(service, "resolve", lambda host, port: {"mes.example.com": ["169.254.169.254"],
+                                                                     "receiver.test": ["127.0.0.1"]}[host])
+        complete_a_job(hooks)
+        [got] = receiver.wait_for(lambda r: len(r) == 1)
+        receiver.wait_for(lambda _: len(deliveries(hooks, rebound["id"])["items"][0]["log"]) >= 1)
+    assert got["invalid"] is None and got["headers"]["host"] == f"receiver.test:{port}"
+    first = deliveries(hooks, rebound["id"])["items"][0]["log"][0]
+    assert first["status_code"] is None and first["error"].startswith("ReceiverNotAllowed")
+    assert "169.254.169.254" in first["error"] and "cloud metadata" in first["error"]
