@@ -82,7 +82,8 @@ def revoke(db: Database, key_id: int) -> bool:
 
 
 class VerifiedKeys:
-    """Keys verified in the last `ttl_s` seconds (a revoked key stops working within that time)."""
+    """Keys verified in the last `ttl_s` seconds. A key revoked through this process's API is forgotten at
+    once; one revoked through another API process stops working here within `ttl_s`."""
 
     def __init__(self, secret: bytes, ttl_s: float) -> None:
         self.secret, self.ttl_s = secret, ttl_s
@@ -98,3 +99,9 @@ class VerifiedKeys:
         if len(self._rows) > 10_000:
             self._rows.clear()
         self._rows[hash_key(self.secret, presented)] = (time.monotonic(), row)
+
+    def forget(self, key_id: int) -> None:
+        """Drop every cached entry of key `key_id` (it was just revoked): its next request is looked up."""
+        for digest, (_, row) in list(self._rows.items()):
+            if row.id == key_id:
+                self._rows.pop(digest, None)

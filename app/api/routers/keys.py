@@ -62,9 +62,11 @@ def list_keys(db: DbDep, _: AdminKey):
 
 
 @router.delete("/{key_id}", status_code=204, summary="Revoke an API key")
-def revoke(key_id: int, db: DbDep, caller: AdminKey):
-    """Revoke a key; requests with it get 401 from now on. An admin cannot revoke the key it is using."""
+def revoke(key_id: int, request: Request, db: DbDep, caller: AdminKey):
+    """Revoke a key; requests with it get 401 from now on (in other API processes of the service within
+    IRMKG_KEY_CACHE_S, 5 s). An admin cannot revoke the key it is using."""
     if key_id == caller.id:
         raise ApiError(409, "cannot_revoke_own_key", "revoke this key with another admin key")
     if not keys.revoke(db, key_id):
         raise ApiError(404, "key_not_found", f"no live key with id {key_id}")
+    request.app.state.key_cache.forget(key_id)  # its next request here is looked up again

@@ -2,9 +2,33 @@
 
 from __future__ import annotations
 
+import shutil
 import time
 
+import pytest
+from fastapi.testclient import TestClient
+
+from app.api.app import create_app
 from app.auth.keys import VerifiedKeys
+from app.config import get_settings
+from tests.app.api.conftest import SMALL
+
+
+@pytest.fixture
+def cached(service_dir, tmp_path, monkeypatch):
+    """The service with the production-like key cache (verified keys trusted for a minute)."""
+    src, tokens, template = service_dir
+    if template:
+        pytest.skip("the key cache is per process; one database run is enough")
+    shutil.copytree(src, tmp_path / "data")
+    for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), "IRMKG_KEY_CACHE_S": "60"}.items():
+        monkeypatch.setenv(k, v)
+    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
+    get_settings.cache_clear()
+    with TestClient(create_app(get_settings())) as client:
+        client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
+        yield client
+    get_settings.cache_clear()
 
 
 def test_create_use_and_revoke_a_key(api):
@@ -38,3 +62,26 @@ def test_the_verified_key_cache_expires():
     assert cache.get("irmkg_c_abc") == "row" and cache.get("irmkg_c_other") is None
     time.sleep(0.06)
     assert cache.get("irmkg_c_abc") is None
+
+
+def test_a_revoked_key_is_refused_at_once_even_while_it_is_in_the_cache(cached):
+    r = cached.post("/v1/keys", json={"role": "client", "name": "line 5"}, headers=cached.key("admin"))
+    key, key_id = r.json()["key"], r.json()["id"]
+    headers = {"Authorization": f"Bearer {key}"}
+    assert cached.get("/v1/schema", headers=headers).status_code == 200  # now cached for 60 s
+    assert cached.delete(f"/v1/keys/{key_id}", headers=cached.key("admin")).status_code == 204
+    r = cached.get("/v1/schema", headers=headers)
+    assert r.status_code == 401 and r.json()["code"] == "unauthorized"
+    assert cached.get("/v1/schema", headers=cached.key("client")).status_code == 200  # other keys stay cached
+
+
+def test_forgetting_a_key_drops_only_its_entries():
+    class Row:
+        def __init__(self, id):
+            self.id = id
+
+    cache = VerifiedKeys(b"secret", ttl_s=60)
+    cache.put("irmkg_c_one", Row(1))
+    cache.put("irmkg_c_two", Row(2))
+    cache.forget(1)
+    assert cache.get("irmkg_c_one") is None and cache.get("irmkg_c_two").id == 2
