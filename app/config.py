@@ -39,6 +39,13 @@ class Settings(BaseSettings):
                                     "(0: no limit); beyond it 429 with Retry-After.")
     rate_limit_burst: float = Field(default=1000.0, ge=1, description="Requests a key may send at once before the rate applies.")
 
+    cookie_secure: bool | None = Field(default=None, description="Mark cookies (the dashboard session) Secure: true "
+                                       "behind a TLS-terminating proxy that does not tell the service (X-Forwarded-"
+                                       "Proto from a trusted proxy); default: only when the request came over https.")
+    login_max_failures: int = Field(default=10, ge=0, description="Failed dashboard logins allowed per client address "
+                                    "within IRMKG_LOGIN_FAILURE_WINDOW_S; beyond them 429 with Retry-After (0: no limit).")
+    login_failure_window_s: float = Field(default=600.0, gt=0, description="The window failed logins are counted in (s).")
+
     # Training and the trainer process
     dim: int = 100
     initial_steps: int = 3000

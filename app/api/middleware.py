@@ -1,4 +1,5 @@
-"""ASGI middleware: request ids with one JSON log line per request, and the request-body size limit."""
+"""ASGI middleware: request ids with one JSON log line per request, the request-body size limit, security
+headers on every response, and the limit on failed dashboard logins per client address."""
 
 from __future__ import annotations
 
@@ -92,3 +93,78 @@ class BodyLimit:
 
 class _TooLarge(Exception):
     pass
+
+
+# Every answer: no MIME sniffing, no framing by other sites, no URLs leaked in Referer. Routes that set their
+# own (the dashboard's pages: a full Content-Security-Policy) keep theirs.
+SECURITY_HEADERS = ((b"x-content-type-options", b"nosniff"), (b"x-frame-options", b"DENY"),
+                    (b"content-security-policy", b"frame-ancestors 'none'"), (b"referrer-policy", b"no-referrer"))
+
+
+class SecurityHeaders:
+    """Adds SECURITY_HEADERS where a response lacks them, and `Secure` to its cookies when `cookie_secure` is
+    true (behind a TLS proxy the service cannot see)."""
+
+    def __init__(self, app, cookie_secure: bool | None = None) -> None:
+        self.app, self.cookie_secure = app, cookie_secure
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def send_with_headers(message):
+            if message["type"] == "http.response.start":
+                headers = list(message.get("headers") or [])
+                present = {name.lower() for name, _ in headers}
+                headers += [(name, value) for name, value in SECURITY_HEADERS if name not in present]
+                if self.cookie_secure:
+                    headers = [(name, value + b"; Secure") if name.lower() == b"set-cookie" and
+                               b"secure" not in value.lower() else (name, value) for name, value in headers]
+                message["headers"] = headers
+            await send(message)
+
+        await self.app(scope, receive, send_with_headers)
+
+
+class LoginGuard:
+    """Counts failed dashboard logins (401 from POST /dashboard/login) per client address; an address over
+    the limit gets 429 with Retry-After before its key is even checked."""
+
+    PATH = "/dashboard/login"
+
+    def __init__(self, app, max_failures: int, window_s: float) -> None:
+        from app.auth.ratelimit import FailureLimiter
+
+        self.app, self.limiter = app, FailureLimiter(max_failures, window_s)
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "POST" or scope["path"] != self.PATH:
+            return await self.app(scope, receive, send)
+        address = (scope.get("client") or ("unknown",))[0]
+        wait = self.limiter.wait(address)
+        if wait > 0:
+            return await self._refuse(send, wait)
+        status = [0]
+
+        async def watching_send(message):
+            if message["type"] == "http.response.start":
+                status[0] = message["status"]
+            await send(message)
+
+        await self.app(scope, receive, watching_send)
+        if status[0] == 401:
+            self.limiter.failed(address)
+
+    async def _refuse(self, send, wait: float) -> None:
+        from app.api.routers.dashboard import PAGE_HEADERS, PREFIX
+        from app.auth.ratelimit import retry_after_header
+        from app.dashboard.render import render
+
+        retry = retry_after_header(wait)
+        body = render("login.html", error=f"too many failed logins from this address; try again in {retry} s",
+                      next=PREFIX, viewer=None).encode()
+        headers = [(b"content-type", b"text/html; charset=utf-8"), (b"content-length", str(len(body)).encode()),
+                   (b"retry-after", retry.encode()),
+                   *((name.lower().encode(), value.encode()) for name, value in PAGE_HEADERS.items())]
+        await send({"type": "http.response.start", "status": 429, "headers": headers})
+        await send({"type": "http.response.body", "body": body})

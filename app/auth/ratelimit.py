@@ -1,11 +1,16 @@
 """Per-key rate limits: a token bucket per API key in each API process (`rate` requests per second with a
-burst of `burst`); an empty bucket answers 429 with Retry-After. Off when the rate is 0."""
+burst of `burst`); an empty bucket answers 429 with Retry-After. Off when the rate is 0.
+
+Failed dashboard logins are counted per client address (`FailureLimiter`): the socket's peer as the server
+sees it — uvicorn takes X-Forwarded-For only from the proxies it trusts (by default 127.0.0.1), so a header
+a remote client makes up changes nothing."""
 
 from __future__ import annotations
 
 import math
 import threading
 import time
+from collections import deque
 
 
 class RateLimiter:
@@ -31,3 +36,46 @@ class RateLimiter:
 
 def retry_after_header(wait_s: float) -> str:
     return str(max(1, math.ceil(wait_s)))
+
+
+class FailureLimiter:
+    """At most `max_failures` failures per address in any `window_s` seconds; then `wait` says how long
+    until the oldest one leaves the window. Off when `max_failures` is 0."""
+
+    MAX_ADDRESSES = 10_000  # beyond it the oldest addresses are forgotten (bounded memory)
+
+    def __init__(self, max_failures: int, window_s: float) -> None:
+        self.max_failures, self.window_s = max_failures, window_s
+        self._failures: dict[str, deque[float]] = {}
+        self._lock = threading.Lock()
+
+    def _recent(self, address: str, now: float) -> deque[float]:
+        times = self._failures.get(address, deque())
+        while times and now - times[0] >= self.window_s:
+            times.popleft()
+        return times
+
+    def wait(self, address: str, now: float | None = None) -> float:
+        """0 if `address` may try again, else the seconds until it may."""
+        if self.max_failures <= 0:
+            return 0.0
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            times = self._recent(address, now)
+            if len(times) < self.max_failures:
+                return 0.0
+            return self.window_s - (now - times[0])
+
+    def failed(self, address: str, now: float | None = None) -> None:
+        if self.max_failures <= 0:
+            return
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            times = self._recent(address, now)
+            times.append(now)
+            while len(times) > self.max_failures:
+                times.popleft()
+            self._failures.pop(address, None)
+            self._failures[address] = times  # most recently failed last
+            while len(self._failures) > self.MAX_ADDRESSES:
+                self._failures.pop(next(iter(self._failures)))

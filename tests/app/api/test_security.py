@@ -63,3 +63,87 @@ def test_api_keys_never_reach_the_logs(api, caplog):
     text = "\n".join(r.getMessage() for r in caplog.records)
     assert "/v1/schema" in text  # the access log did record the requests
     assert token not in text and "not-a-real-key-at-all" not in text
+
+
+# ------------------------------------------------------------------------------------------ headers, cookies, logins
+
+@pytest.fixture
+def service_with(service_dir, tmp_path, monkeypatch):
+    """A factory: the service with extra settings, as TestClients from given client addresses."""
+    src, tokens, template = service_dir
+    if template:
+        pytest.skip("per-process middleware; one database run is enough")
+    shutil.copytree(src, tmp_path / "data")
+    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
+    clients = []
+
+    def make(env: dict[str, str], addresses=(("203.0.113.7", 40000),)):
+        for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), **env}.items():
+            monkeypatch.setenv(k, v)
+        get_settings.cache_clear()
+        app = create_app(get_settings())
+        made = []
+        for address in addresses:
+            client = TestClient(app, client=address)
+            client.__enter__()
+            client.tokens = tokens
+            clients.append(client)
+            made.append(client)
+        return made
+
+    yield make
+    for client in reversed(clients):
+        client.__exit__(None, None, None)
+    get_settings.cache_clear()
+
+
+def test_every_answer_forbids_sniffing_and_framing(api):
+    for path, headers in (("/healthz", {}), ("/v1/schema", {}), ("/v1/schema", api.key("client")), ("/docs", {}),
+                          ("/v1/no-such-route", {})):
+        r = api.get(path, headers=headers)
+        assert r.headers["x-content-type-options"] == "nosniff", path
+        assert r.headers["x-frame-options"] == "DENY" and "frame-ancestors 'none'" in r.headers["content-security-policy"]
+        assert r.headers["referrer-policy"] == "no-referrer", path
+    page = api.get("/dashboard", headers=api.key("client"))  # the dashboard keeps its own, stricter policy
+    assert "script-src 'self'" in page.headers["content-security-policy"]
+    assert page.headers["referrer-policy"] == "same-origin"
+
+
+def test_behind_a_tls_proxy_the_session_cookie_can_be_made_secure(service_with):
+    [plain] = service_with({})
+    r = plain.post("/dashboard/login", data={"api_key": plain.tokens["client"]}, follow_redirects=False)
+    assert r.status_code == 303 and "secure" not in r.headers["set-cookie"].lower()  # over http, by default
+    [behind_tls] = service_with({"IRMKG_COOKIE_SECURE": "true"})
+    r = behind_tls.post("/dashboard/login", data={"api_key": behind_tls.tokens["client"]}, follow_redirects=False)
+    cookie = r.headers["set-cookie"]
+    assert r.status_code == 303 and "; Secure" in cookie and "HttpOnly" in cookie and "SameSite=strict" in cookie
+
+
+def test_failed_logins_are_limited_per_client_address_and_forged_forwarding_headers_do_not_help(service_with):
+    attacker, colleague = service_with({"IRMKG_LOGIN_MAX_FAILURES": "3"},
+                                       addresses=(("203.0.113.7", 40000), ("198.51.100.9", 40000)))
+    for n in range(3):
+        r = attacker.post("/dashboard/login", data={"api_key": f"irmkg_c_guess-{n}"}, follow_redirects=False)
+        assert r.status_code == 401
+    for forged in ({}, {"X-Forwarded-For": "192.0.2.1"}, {"X-Real-IP": "192.0.2.2", "Forwarded": "for=192.0.2.3"}):
+        # even the right key is not checked now
+        r = attacker.post("/dashboard/login", data={"api_key": attacker.tokens["client"]}, headers=forged,
+                          follow_redirects=False)
+        assert r.status_code == 429 and "set-cookie" not in r.headers, forged
+        assert int(r.headers["retry-after"]) >= 1 and "too many failed logins" in r.text
+        assert r.headers["content-type"].startswith("text/html") and "frame-ancestors 'none'" in r.headers["content-security-policy"]
+    r = colleague.post("/dashboard/login", data={"api_key": colleague.tokens["client"]}, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["set-cookie"]
+
+
+def test_the_failure_window_slides():
+    from app.auth.ratelimit import FailureLimiter
+
+    limiter = FailureLimiter(2, window_s=60)
+    limiter.failed("a", now=0.0)
+    limiter.failed("a", now=10.0)
+    assert limiter.wait("a", now=10.0) == pytest.approx(50.0) and limiter.wait("b", now=10.0) == 0
+    assert limiter.wait("a", now=60.0) == 0  # the first failure left the window
+    limiter.failed("a", now=60.0)
+    assert limiter.wait("a", now=60.0) == pytest.approx(10.0)
+    assert FailureLimiter(0, 60).wait("a") == 0  # 0 = no limit
