@@ -80,6 +80,13 @@ class BodyLimit:
         started = [False]
 
         async def tracking_send(message):
+            if too_big[0]:
+                # The app caught the limit while reading (FastAPI turns any error there into "400: error
+                # parsing the body") and answers on its own: the caller gets the 413 instead.
+                if message["type"] == "http.response.start" and not started[0]:
+                    started[0] = True
+                    await self._reject(send, scope)
+                return
             if message["type"] == "http.response.start":
                 started[0] = True
             await send(message)
