@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
@@ -46,10 +46,11 @@ def out(row: ApiKey) -> KeyOut:
 
 
 @router.post("", status_code=201, response_model=KeyCreated, summary="Create an API key")
-def create(body: KeyCreate, request: Request, db: DbDep, _: AdminKey):
+def create(body: KeyCreate, request: Request, response: Response, db: DbDep, _: AdminKey):
     """A new key with a role: admin (sessions, activation, keys), client (predictions, reads, jobs) or
-    worker (job claims and outcomes). The key is in this answer only."""
+    worker (job claims and outcomes). The key is in this answer only (sent with Cache-Control: no-store)."""
     row, key = keys.create_key(db, request.app.state.secret, body.role, body.name)
+    response.headers["Cache-Control"] = "no-store"  # no browser or proxy keeps a copy of the key
     return KeyCreated(**out(row).model_dump(), key=key)
 
 

@@ -33,7 +33,7 @@ def cached(service_dir, tmp_path, monkeypatch):
 
 def test_create_use_and_revoke_a_key(api):
     r = api.post("/v1/keys", json={"role": "client", "name": "MES line 3"}, headers=api.key("admin"))
-    assert r.status_code == 201
+    assert r.status_code == 201 and r.headers["cache-control"] == "no-store"  # the key is in this answer
     key, key_id = r.json()["key"], r.json()["id"]
     listed = api.get("/v1/keys", headers=api.key("admin")).json()["items"]
     assert all("key" not in k for k in listed) and any(k["name"] == "MES line 3" for k in listed)

@@ -32,6 +32,7 @@ def register(api, url: str, events: list[str]) -> dict:
     r = api.post("/v1/webhooks", json={"url": url, "events": events, "description": "test receiver"},
                  headers=api.key("admin"))
     assert r.status_code == 201, r.text
+    assert r.headers["cache-control"] == "no-store"  # the answer carries the signing secret
     return r.json()
 
 
