@@ -13,10 +13,11 @@ import time
 
 import httpx
 
+from app.auth.keys import load_secret
 from app.config import Settings
 from app.db.engine import Database
 from app.db.models import utcnow
-from app.webhooks import service, signing
+from app.webhooks import service, signing, vault
 
 log = logging.getLogger("irmkg.webhooks")
 USER_AGENT = "irmkg-webhooks/1"
@@ -32,6 +33,7 @@ class Dispatcher:
         self._http = httpx.Client(timeout=settings.webhook_timeout_s, follow_redirects=False,
                                   headers={"user-agent": USER_AGENT})
         service.networks_of(settings.webhook_allow_networks)  # a bad IRMKG_WEBHOOK_ALLOW_NETWORKS fails the start
+        self.server_secret = load_secret(settings.secret_key, settings.data_dir)  # unseals the signing secrets
         # Claim no more than can be sent before the lease runs out, even if every receiver times out.
         self.batch = max(1, min(10, int(settings.webhook_lease_s // (settings.webhook_timeout_s + 1))))
 
@@ -74,10 +76,11 @@ class Dispatcher:
         parse, a refused connection, a secret that does not decode) is its failed attempt, never the batch's."""
         started = utcnow()
         try:
+            secret = vault.unseal(self.server_secret, c.secret)
             headers = {"content-type": "application/json",
-                       **signing.sign_headers(c.secret, c.msg_id, int(time.time()), c.body)}
+                       **signing.sign_headers(secret, c.msg_id, int(time.time()), c.body)}
             status, error = self.send(c.url, c.body, headers)
-        except Exception as exc:  # noqa: BLE001 - a secret that does not decode, for one
+        except Exception as exc:  # noqa: BLE001 - a secret that does not unseal or decode, for one
             status, error = None, f"{type(exc).__name__}: {exc}"[:500]
         service.record_attempt(self.db, c, status_code=status, error=error, started_at=started, finished_at=utcnow(),
                                schedule=self.settings.webhook_retry_schedule_s, max_attempts=self.settings.webhook_max_attempts)

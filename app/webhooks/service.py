@@ -23,7 +23,7 @@ from app.db.engine import Database
 from app.db.models import WebhookAttempt, WebhookDelivery, WebhookEvent, WebhookSubscription, utcnow
 from app.errors import IrmkgError
 from app.jobs.service import as_utc
-from app.webhooks import signing
+from app.webhooks import signing, vault
 from app.webhooks.outbox import EVENTS, body_of
 
 
@@ -182,17 +182,20 @@ def check_url(url: str, *, allow_http: bool, allow_networks: Sequence[str] = ())
 
 
 def create(db: Database, url: str, events: Sequence[str], description: str = "", *, allow_http: bool = False,
-           allow_networks: Sequence[str] = ()) -> WebhookSubscription:
-    """Register a receiver; the returned row carries the signing secret (shown to the caller once)."""
+           allow_networks: Sequence[str] = (), server_secret: bytes | None = None) -> WebhookSubscription:
+    """Register a receiver; the returned row carries the signing secret (shown to the caller once). With
+    `server_secret` the database keeps the secret sealed under it (app.webhooks.vault)."""
     check_url(url, allow_http=allow_http, allow_networks=allow_networks)
     unknown = [e for e in events if e not in EVENTS]
     if unknown or not events:
         raise InvalidWebhook("unknown or no event types", details=[f"events: {e!r} is not one of {', '.join(EVENTS)}"
                                                                    for e in unknown] or ["events: give at least one"])
+    secret = signing.new_secret()
     row = WebhookSubscription(url=url, events=list(dict.fromkeys(events)), description=description,
-                              secret=signing.new_secret(), created_at=utcnow())
+                              secret=vault.seal(server_secret, secret) if server_secret else secret, created_at=utcnow())
     with db.write() as session:
         session.add(row)
+    row.secret = secret  # the detached row the caller gets: the secret itself, for its one answer
     return row
 
 
@@ -249,7 +252,7 @@ class Claimed:
     token: str
     attempt: int
     url: str
-    secret: str
+    secret: str  # as stored: sealed (app.webhooks.vault) or, for rows older than sealing, the secret itself
     msg_id: str
     event_type: str
     body: bytes

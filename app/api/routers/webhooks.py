@@ -124,7 +124,7 @@ def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: 
     signing `secret`, shown only here."""
     settings = request.app.state.settings
     row = service.create(db, body.url, body.events, body.description, allow_http=settings.webhook_allow_http,
-                         allow_networks=settings.webhook_allow_networks)
+                         allow_networks=settings.webhook_allow_networks, server_secret=request.app.state.secret)
     response.headers["Location"] = f"/v1/webhooks/{row.id}"
     response.headers["Cache-Control"] = "no-store"  # the answer carries the signing secret
     return WebhookCreated(**out(row).model_dump(), secret=row.secret)

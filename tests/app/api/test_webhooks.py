@@ -207,3 +207,20 @@ def test_every_attempt_checks_the_address_again_and_connects_only_to_the_checked
     first = deliveries(hooks, rebound["id"])["items"][0]["log"][0]
     assert first["status_code"] is None and first["error"].startswith("ReceiverNotAllowed")
     assert "169.254.169.254" in first["error"] and "cloud metadata" in first["error"]
+
+
+def test_the_database_keeps_the_signing_secret_sealed_and_old_plain_rows_still_deliver(hooks):
+    with Receiver() as receiver, Receiver() as legacy:
+        hook = register(hooks, receiver.url, ["job.completed"])
+        receiver.secret = hook["secret"]
+        old = register(hooks, legacy.url, ["job.completed"])
+        legacy.secret = old["secret"]
+        with hooks.app.state.db.write() as session:  # a row written before secrets were sealed
+            session.execute(update(WebhookSubscription).where(WebhookSubscription.id == old["id"])
+                            .values(secret=old["secret"]))
+            stored = session.get(WebhookSubscription, hook["id"]).secret
+        assert stored.startswith("sealed1:") and hook["secret"] not in stored and hook["secret"][6:] not in stored
+        complete_a_job(hooks)
+        [got] = receiver.wait_for(lambda r: len(r) == 1)
+        [got_legacy] = legacy.wait_for(lambda r: len(r) == 1)
+    assert got["invalid"] is None and got_legacy["invalid"] is None

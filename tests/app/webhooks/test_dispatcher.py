@@ -48,8 +48,8 @@ class RawServer:
 
 
 @pytest.fixture
-def sender():
-    d = Dispatcher(None, Settings(webhook_allow_networks=["127.0.0.0/8"], webhook_timeout_s=5))
+def sender(tmp_path):
+    d = Dispatcher(None, Settings(data_dir=tmp_path, webhook_allow_networks=["127.0.0.0/8"], webhook_timeout_s=5))
     yield d
     d._http.close()
 
