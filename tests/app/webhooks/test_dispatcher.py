@@ -86,3 +86,52 @@ def test_no_connection_is_made_to_an_address_that_is_not_allowed(sender, monkeyp
                        ("https://10.0.0.8/hooks", "private"), ("http://[::1]:8080/hooks", "loopback")):
         status, error = sender.send(url, b"{}", {})
         assert status is None and error.startswith("ReceiverNotAllowed") and named in error, (url, error)
+
+
+def test_over_https_the_checked_address_is_dialled_and_tls_still_checks_the_host_name(sender, tmp_path, monkeypatch):
+    import shutil
+    import ssl
+    import subprocess
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    import httpx
+
+    from app.webhooks import service
+
+    if not shutil.which("openssl"):
+        pytest.skip("needs the openssl command to make a certificate")
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out", str(cert),
+                    "-days", "1", "-subj", "/CN=receiver.test", "-addext", "subjectAltName=DNS:receiver.test"],
+                   check=True, capture_output=True, timeout=60)
+    hosts, names = [], []
+
+    class Handler(BaseHTTPRequestHandler):
+        def do_POST(self):  # noqa: N802 - http.server's naming
+            self.rfile.read(int(self.headers.get("content-length", 0)))
+            hosts.append(self.headers.get("host"))
+            self.send_response(200)
+            self.send_header("content-length", "0")
+            self.end_headers()
+
+        def log_message(self, *args):
+            pass
+
+    server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    context.load_cert_chain(cert, key)
+    context.sni_callback = lambda sock, name, ctx: names.append(name)
+    server.socket = context.wrap_socket(server.socket, server_side=True)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    port = server.server_address[1]
+    monkeypatch.setattr(service, "resolve", lambda host, port: ["127.0.0.1"])  # both names "resolve" to the server
+    sender._http.close()
+    sender._http = httpx.Client(verify=ssl.create_default_context(cafile=str(cert)), timeout=5, follow_redirects=False)
+    try:
+        assert sender.send(f"https://receiver.test:{port}/hooks", b"{}", {}) == (200, None)
+        status, error = sender.send(f"https://impostor.test:{port}/hooks", b"{}", {})
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert names == ["receiver.test", "impostor.test"] and hosts == [f"receiver.test:{port}"]
+    assert status is None and "impostor.test" in error and "CERTIFICATE_VERIFY_FAILED" in error
