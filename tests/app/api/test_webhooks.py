@@ -161,6 +161,7 @@ def test_one_webhook_whose_url_cannot_be_sent_to_does_not_hold_up_the_others(hoo
 
 @pytest.mark.parametrize(("url", "named"), [
     ("https://169.254.169.254/latest/meta-data/", "cloud metadata"), ("https://[::ffff:169.254.169.254]/x", "link-local"),
+    ("https://2852039166/x", "cloud metadata"), ("https://0xa9fea9fe/x", "cloud metadata"),  # 169.254.169.254 spelt as one number
     ("https://[::ffff:a9fe:a9fe]/x", "link-local"), ("https://[fe80::1]/x", "link-local"),
     ("https://10.1.2.3/x", "private"), ("https://192.168.0.10:8443/x", "private"), ("https://[fd00::1]/x", "private"),
     ("https://0.0.0.0:8443/x", "unspecified"), ("https://100.64.0.1/x", "non-public"), ("https://224.0.0.1/x", "multicast"),
