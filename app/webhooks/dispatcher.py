@@ -79,12 +79,26 @@ class Dispatcher:
             secret = vault.unseal(self.server_secret, c.secret)
             headers = {"content-type": "application/json",
                        **signing.sign_headers(secret, c.msg_id, int(time.time()), c.body)}
-            status, error = self.send(c.url, c.body, headers)
+            status, error = self.send_within(c.url, c.body, headers)
         except Exception as exc:  # noqa: BLE001 - a secret that does not unseal or decode, for one
             status, error = None, f"{type(exc).__name__}: {exc}"[:500]
         service.record_attempt(self.db, c, status_code=status, error=error, started_at=started, finished_at=utcnow(),
                                schedule=self.settings.webhook_retry_schedule_s, max_attempts=self.settings.webhook_max_attempts)
         log.info("webhook %s %s attempt %s → %s", c.event_type, c.msg_id, c.attempt, status or error)
+
+    def send_within(self, url: str, body: bytes, headers: dict[str, str]) -> tuple[int | None, str | None]:
+        """`send`, given up after IRMKG_WEBHOOK_TIMEOUT_S in all. httpx's timeout bounds each read, not the
+        attempt: a receiver dripping its answer a byte at a time would hold the dispatcher (and every other
+        receiver's deliveries) for hours. A send given up on finishes on its own daemon thread; its result is
+        dropped."""
+        result: list[tuple[int | None, str | None]] = []
+        worker = threading.Thread(target=lambda: result.append(self.send(url, body, headers)),
+                                  name="webhook-send", daemon=True)
+        worker.start()
+        worker.join(self.settings.webhook_timeout_s)
+        if not result:
+            return None, f"Timeout: no complete answer within {self.settings.webhook_timeout_s:g} s (IRMKG_WEBHOOK_TIMEOUT_S)"
+        return result[0]
 
     def send(self, url: str, body: bytes, headers: dict[str, str]) -> tuple[int | None, str | None]:
         """POST once to a receiver whose addresses are allowed, connecting to the address that was checked

@@ -15,10 +15,11 @@ from app.webhooks.dispatcher import ANSWER_BYTES, Dispatcher
 
 
 class RawServer:
-    """Accepts connections on 127.0.0.1, sends `head` and then `chunk` until the client goes (or 20 s pass)."""
+    """Accepts connections on 127.0.0.1, sends `head` (a byte every `drip_s` seconds if given) and then `chunk`
+    until the client goes (or 20 s pass)."""
 
-    def __init__(self, head: bytes, chunk: bytes = b"") -> None:
-        self.head, self.chunk, self.connections = head, chunk, 0
+    def __init__(self, head: bytes, chunk: bytes = b"", drip_s: float = 0.0) -> None:
+        self.head, self.chunk, self.drip_s, self.connections = head, chunk, drip_s, 0
         self.sock = socket.socket()
         self.sock.bind(("127.0.0.1", 0))
         self.sock.listen()
@@ -36,8 +37,15 @@ class RawServer:
                 conn.settimeout(5)
                 try:
                     conn.recv(65536)
-                    conn.sendall(self.head)
                     deadline = time.monotonic() + 20
+                    if self.drip_s:
+                        for byte in self.head:
+                            if time.monotonic() > deadline:
+                                break
+                            conn.sendall(bytes([byte]))
+                            time.sleep(self.drip_s)
+                    else:
+                        conn.sendall(self.head)
                     while self.chunk and time.monotonic() < deadline:
                         conn.sendall(self.chunk)
                 except OSError:
@@ -65,6 +73,20 @@ def test_an_endless_answer_is_cut_after_what_the_log_keeps(sender):
         server.close()
     assert status == 500 and took < 4, took
     assert error.startswith("the receiver answered 500: xxx") and len(error) <= ANSWER_BYTES + 40
+
+
+def test_a_receiver_dripping_its_answer_is_given_up_on_after_the_timeout_in_all(tmp_path):
+    sender = Dispatcher(None, Settings(data_dir=tmp_path, webhook_allow_networks=["127.0.0.0/8"], webhook_timeout_s=1.5))
+    server = RawServer(b"HTTP/1.1 200 OK\r\nContent-Length: 0\r\n\r\n", drip_s=0.3)  # each read well within 1.5 s
+    try:
+        started = time.monotonic()
+        status, error = sender.send_within(f"http://127.0.0.1:{server.port}/hooks", b"{}", {})
+        took = time.monotonic() - started
+    finally:
+        server.close()
+        sender._http.close()
+    assert status is None and error.startswith("Timeout: no complete answer within 1.5 s"), error
+    assert 1.4 < took < 3, took  # the whole answer would have taken 12 s
 
 
 def test_a_redirect_is_an_answer_not_followed(sender):
