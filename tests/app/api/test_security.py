@@ -40,6 +40,13 @@ def test_a_key_over_its_rate_gets_429_with_retry_after_and_other_keys_are_unaffe
     assert limited.get("/v1/schema", headers=limited.key("admin")).status_code == 200
 
 
+def test_forwarding_headers_do_not_give_a_key_a_fresh_bucket(limited):
+    spoofed = [{"X-Forwarded-For": f"192.0.2.{n}", "X-Real-IP": f"198.51.100.{n}", "Forwarded": f"for=203.0.113.{n}"}
+               for n in range(5)]
+    codes = [limited.get("/v1/schema", headers={**limited.key("client"), **h}).status_code for h in spoofed]
+    assert codes == [200, 200, 200, 429, 429]
+
+
 def test_the_bucket_refills_at_the_configured_rate():
     bucket = RateLimiter(2.0, 2)
     assert bucket.take(1, now=0.0) == 0 and bucket.take(1, now=0.0) == 0
