@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Literal
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 from sqlalchemy import select
 
@@ -46,10 +46,11 @@ def out(row: ApiKey) -> KeyOut:
 
 
 @router.post("", status_code=201, response_model=KeyCreated, summary="Create an API key")
-def create(body: KeyCreate, request: Request, db: DbDep, _: AdminKey):
+def create(body: KeyCreate, request: Request, response: Response, db: DbDep, _: AdminKey):
     """A new key with a role: admin (sessions, activation, keys), client (predictions, reads, jobs) or
-    worker (job claims and outcomes). The key is in this answer only."""
+    worker (job claims and outcomes). The key is in this answer only (sent with Cache-Control: no-store)."""
     row, key = keys.create_key(db, request.app.state.secret, body.role, body.name)
+    response.headers["Cache-Control"] = "no-store"  # no browser or proxy keeps a copy of the key
     return KeyCreated(**out(row).model_dump(), key=key)
 
 
@@ -62,9 +63,11 @@ def list_keys(db: DbDep, _: AdminKey):
 
 
 @router.delete("/{key_id}", status_code=204, summary="Revoke an API key")
-def revoke(key_id: int, db: DbDep, caller: AdminKey):
-    """Revoke a key; requests with it get 401 from now on. An admin cannot revoke the key it is using."""
+def revoke(key_id: int, request: Request, db: DbDep, caller: AdminKey):
+    """Revoke a key; requests with it get 401 from now on (in other API processes of the service within
+    IRMKG_KEY_CACHE_S, 5 s). An admin cannot revoke the key it is using."""
     if key_id == caller.id:
         raise ApiError(409, "cannot_revoke_own_key", "revoke this key with another admin key")
     if not keys.revoke(db, key_id):
         raise ApiError(404, "key_not_found", f"no live key with id {key_id}")
+    request.app.state.key_cache.forget(key_id)  # its next request here is looked up again
