@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 
 import torch
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from fastapi.routing import APIRoute
 
 from app.api import problems
@@ -104,7 +105,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             dispatcher.stop()
         db.dispose()
 
-    app = FastAPI(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION, lifespan=lifespan)
+    # /docs and /redoc load their scripts from this service, not from a CDN: the plant network has no internet.
+    app = FastAPIOffline(title="IRMKG manipulation-parameter service", version="1.0.0", description=DESCRIPTION,
+                         lifespan=lifespan)
     problems.install(app)
     app.state.metrics = Metrics(app)
     errors = problems.documented(401, 403, 404, 409, 413, 422, 429)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import shutil
 
 import pytest
@@ -154,3 +155,12 @@ def test_the_failure_window_slides():
     limiter.failed("a", now=60.0)
     assert limiter.wait("a", now=60.0) == pytest.approx(10.0)
     assert FailureLimiter(0, 60).wait("a") == 0  # 0 = no limit
+
+
+def test_the_interactive_docs_load_nothing_from_outside_the_service(api):
+    for page in ("/docs", "/redoc"):
+        html = api.get(page).text
+        sources = re.findall(r'(?:src|href)="([^"]+)"', html) + re.findall(r"url: ?'([^']+)'", html)
+        assert sources and all(s.startswith("/") for s in sources), (page, sources)  # no CDN: the plant has no internet
+        for s in sources:
+            assert api.get(s).status_code == 200, s
