@@ -135,7 +135,11 @@ def _same_origin(request: Request) -> bool:
 @router.post("/login", response_class=HTMLResponse)
 async def login(request: Request):
     """Check the key from the form; a client or admin key gets a session cookie and goes on to `next`."""
-    form = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=10)
+    try:
+        form = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=10)
+    except ValueError:  # more fields than the form has
+        return HTMLResponse(render("login.html", error="the form has more fields than it should", next=PREFIX,
+                                   viewer=None), 400)
     target = _safe_next((form.get("next") or [PREFIX])[0])
     if not _same_origin(request):
         return HTMLResponse(render("login.html", error="the form was sent from another site", next=target, viewer=None), 403)

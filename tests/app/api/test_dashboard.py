@@ -134,6 +134,12 @@ def test_login_never_redirects_off_the_dashboard_and_refuses_forms_from_other_si
     assert r.status_code == 403 and "set-cookie" not in r.headers
 
 
+def test_a_login_form_stuffed_with_fields_is_a_400_not_a_crash(api):
+    r = api.post("/dashboard/login", data={f"f{i}": "x" for i in range(50)} | {"api_key": api.tokens["client"]},
+                 follow_redirects=False)
+    assert r.status_code == 400 and "more fields" in r.text and "set-cookie" not in r.headers
+
+
 def test_pages_forbid_framing_and_foreign_scripts_and_are_not_cached(api):
     r = api.get("/dashboard", headers=api.key("client"))
     assert "script-src 'self'" in r.headers["content-security-policy"] and "frame-ancestors 'none'" in r.headers["content-security-policy"]
