@@ -1,9 +1,10 @@
 """Who may look at the dashboard: a client or admin API key, given once on the login form.
 
-The browser then holds a session cookie, never the key: `<key id>.<expiry>.<HMAC-SHA256 under the server
+The browser then holds a session cookie, never the key: `<key id>.<opened, ms>.<HMAC-SHA256 under the server
 secret>`, HttpOnly, SameSite=Strict, Path=/dashboard (Secure over https). Every page checks the signature,
-the expiry and that the key is still live and may read (client or admin), so revoking the key ends its
-dashboard sessions too. Scripts may send `Authorization: Bearer <key>` instead, as for the API."""
+that the session is under `SESSION_S` old, that the key is still live and may read (client or admin) — so
+revoking the key ends its dashboard sessions too — and that it was opened after the key last signed out:
+signing out ends every session of the key, also a copy of the cookie somewhere else. Scripts may send `Authorization: Bearer <key>` instead, as for the API."""
 
 from __future__ import annotations
 
@@ -12,11 +13,11 @@ import hmac
 import time
 from dataclasses import dataclass
 
-from sqlalchemy import select
+from sqlalchemy import select, update
 
 from app.auth import keys
 from app.db.engine import Database
-from app.db.models import ApiKey
+from app.db.models import ApiKey, utcnow
 
 COOKIE = "irmkg_dashboard"
 SESSION_S = 8 * 3600  # one working shift
@@ -49,19 +50,20 @@ def _sign(secret: bytes, payload: str) -> str:
 
 
 def session_cookie(secret: bytes, key_id: int, *, now: float | None = None) -> str:
-    payload = f"{key_id}.{int((now if now is not None else time.time()) + SESSION_S)}"
+    payload = f"{key_id}.{int((now if now is not None else time.time()) * 1000)}"
     return f"{payload}.{_sign(secret, payload)}"
 
 
-def session_key_id(secret: bytes, cookie: str, *, now: float | None = None) -> int | None:
-    """The key id of a genuine, unexpired session cookie; None otherwise."""
+def session_of(secret: bytes, cookie: str, *, now: float | None = None) -> tuple[int, float] | None:
+    """(key id, opened at, s since the epoch) of a genuine, unexpired session cookie; None otherwise."""
     parts = cookie.split(".")
     if len(parts) != 3 or not (parts[0].isdigit() and parts[1].isdigit()):
         return None
-    key_id, expires, signature = parts
-    if not hmac.compare_digest(signature.encode("utf-8", "surrogatepass"), _sign(secret, f"{key_id}.{expires}").encode()):
+    key_id, opened_ms, signature = parts
+    if not hmac.compare_digest(signature.encode("utf-8", "surrogatepass"), _sign(secret, f"{key_id}.{opened_ms}").encode()):
         return None
-    return int(key_id) if int(expires) > (now if now is not None else time.time()) else None
+    opened = int(opened_ms) / 1000
+    return (int(key_id), opened) if opened + SESSION_S > (now if now is not None else time.time()) else None
 
 
 def _viewer(row: ApiKey) -> Viewer:
@@ -79,11 +81,22 @@ def by_key(db: Database, secret: bytes, presented: str) -> Viewer:
 
 
 def by_cookie(db: Database, secret: bytes, cookie: str) -> Viewer:
-    key_id = session_key_id(secret, cookie)
-    if key_id is None:
+    found = session_of(secret, cookie)
+    if found is None:
         raise LoginRequired("the dashboard session expired; log in again")
+    key_id, opened = found
     with db.read() as session:
         row = session.scalars(select(ApiKey).where(ApiKey.id == key_id, ApiKey.revoked_at.is_(None))).first()
     if row is None:
         raise LoginRequired("the key of this session was revoked; log in again")
+    if row.signed_out_at is not None and opened <= row.signed_out_at.timestamp():
+        raise LoginRequired("this session was signed out; log in again")
     return _viewer(row)
+
+
+def sign_out(db: Database, secret: bytes, cookie: str) -> None:
+    """End every dashboard session the cookie's key opened until now (nothing for a cookie that is not genuine)."""
+    found = session_of(secret, cookie)
+    if found is not None:
+        with db.write() as session:
+            session.execute(update(ApiKey).where(ApiKey.id == found[0]).values(signed_out_at=utcnow()))

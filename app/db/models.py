@@ -126,6 +126,8 @@ class ApiKey(Base):
     name: Mapped[str] = mapped_column(String(200), default="")
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
     revoked_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # the dashboard's last sign-out with this key: it ends every dashboard session the key opened before it
+    signed_out_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
 
 
 class Entity(Base):

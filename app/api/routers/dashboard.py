@@ -16,6 +16,7 @@ import plotly
 from fastapi import APIRouter, Depends, Request, Response
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 from fastapi.routing import APIRoute
+from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import DbDep, MaybeModelDep, SchemaDep
 from app.dashboard import auth, pages
@@ -158,8 +159,11 @@ async def login(request: Request):
 
 @router.post("/logout")
 async def logout(request: Request):
+    """Sign out: ends every dashboard session of the key opened until now (a copied cookie too)."""
     response = RedirectResponse(f"{PREFIX}/login", status_code=303)
     if _same_origin(request):
+        if cookie := request.cookies.get(auth.COOKIE):
+            await run_in_threadpool(auth.sign_out, request.app.state.db, request.app.state.secret, cookie)
         response.delete_cookie(auth.COOKIE, path=PREFIX)
     return response
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from datetime import UTC, datetime, timedelta
 from html import unescape
 from pathlib import Path
@@ -123,6 +124,30 @@ def test_a_forged_expired_or_revoked_session_is_sent_back_to_the_login_form(api)
     assert api.get("/dashboard", follow_redirects=False).status_code == 200
     keys.revoke(api.app.state.db, key_id)
     assert api.get("/dashboard", follow_redirects=False).status_code == 303
+
+
+def test_signing_out_ends_the_keys_sessions_a_copied_cookie_too_and_a_new_sign_in_works(api):
+    def sign_in() -> str:
+        r = api.post("/dashboard/login", data={"api_key": api.tokens["client"]}, follow_redirects=False)
+        assert r.status_code == 303
+        return r.cookies[auth.COOKIE]
+
+    copied = sign_in()  # e.g. lifted from another browser
+    mine = sign_in()
+    api.cookies.clear()
+    api.cookies.set(auth.COOKIE, mine)
+    assert api.get("/dashboard", follow_redirects=False).status_code == 200
+    assert api.post("/dashboard/logout", follow_redirects=False).status_code == 303
+    for cookie in (mine, copied):
+        api.cookies.clear()
+        api.cookies.set(auth.COOKIE, cookie)
+        r = api.get("/dashboard", follow_redirects=False)
+        assert r.status_code == 303 and r.headers["location"].startswith("/dashboard/login")
+    api.cookies.clear()
+    time.sleep(0.01)
+    api.cookies.set(auth.COOKIE, sign_in())
+    assert api.get("/dashboard", follow_redirects=False).status_code == 200
+    assert api.get("/dashboard", headers=api.key("admin"), follow_redirects=False).status_code == 200  # another key
 
 
 def test_login_never_redirects_off_the_dashboard_and_refuses_forms_from_other_sites(api):
