@@ -127,11 +127,20 @@ def _check_explicit(schema: GraphSchema, spec: TaskSpec, chosen: Parameters | No
     return chosen
 
 
-def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, probabilities: dict | None = None) -> dict:
+def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, probabilities: dict | None = None,
+                warnings: Sequence[str] = ()) -> dict:
+    """The stored plan: what to execute and, for method irmkg, the prediction's probabilities and warnings."""
     sp = schema.setpoint(chosen.gripper, chosen.force)
     return {"gripper": chosen.gripper, "force": chosen.force,
             "setpoint": {"value": sp[0], "unit": sp[1]} if sp else None,
-            "component": chosen.component, "component_category": category, "probabilities": probabilities}
+            "component": chosen.component, "component_category": category, "probabilities": probabilities,
+            "warnings": list(warnings)}
+
+
+def warnings_of(job: Job) -> list[str]:
+    """What the prediction a job was planned from extrapolates beyond the graph (`Prediction.warnings`);
+    empty for methods rule and explicit, and for jobs stored before jobs kept them."""
+    return list((job.parameters or {}).get("warnings") or [])
 
 
 def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, max_attempts: int) -> Job:
@@ -156,7 +165,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
         probabilities = {"gripper": round(grip.probabilities[0], 6), "force": round(force.probabilities[0], 6),
                          "component": round(comp.probabilities[0], 6)}
         category = p.component_categories.get(chosen.component) or _category_of(spec, chosen.component)
-        parameters, model_version = _parameters(schema, chosen, category, probabilities), p.model_version
+        parameters, model_version = _parameters(schema, chosen, category, probabilities, p.warnings), p.model_version
     else:
         chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
         parameters = _parameters(schema, chosen, _category_of(spec, chosen.component))
@@ -306,6 +315,7 @@ def completed_event(job: Job, outcome: Outcome) -> dict:
             "object_instance": job.object_instance, "object_class": job.object_class, "method": job.method,
             "model_version": job.model_version, "tag": job.tag,
             "parameters": {k: p.get(k) for k in ("gripper", "force", "setpoint", "component")},
+            "warnings": warnings_of(job),
             "outcome": {"id": outcome.id, "success": outcome.success, "failure_reason": outcome.failure_reason,
                         "message": outcome.message, "attempt": outcome.attempt, "worker": outcome.worker,
                         "evidence": outcome.evidence}}

@@ -124,7 +124,7 @@ JOB_EXAMPLE = {
     "parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Medium", "setpoint": {"value": 25.0, "unit": "N"},
                    "component": "Saw_Handle", "component_category": "Handle",
                    "probabilities": {"gripper": 0.93, "force": 0.81, "component": 0.97}},
-    "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
+    "warnings": [], "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
     "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
     "finished_at": None, "last_error": None, "outcome": None}
 
@@ -143,6 +143,10 @@ class JobOut(BaseModel):
     object_class: str
     components: list[ComponentOut]
     parameters: JobParameters
+    warnings: list[str] = Field(description=(
+        "Method irmkg: the `warnings` of the prediction the parameters come from — what it extrapolates beyond the "
+        "graph (an object class the graph does not know; a task class no object of the class has, e.g. a Screw on a "
+        "plier). Empty otherwise."))
     model_version: int | None = Field(description="The model version that chose the parameters (method irmkg).")
     tag: str | None
     seed: int
@@ -178,7 +182,8 @@ def job_out(row: Job) -> JobOut:
     return JobOut(id=row.id, state=row.state, method=row.method, task_category=row.task_category,
                   task_instance=row.task_instance, object_instance=row.object_instance, object_class=row.object_class,
                   components=[ComponentOut.model_validate(c) for c in row.description],
-                  parameters=JobParameters.model_validate(row.parameters), model_version=row.model_version, tag=row.tag,
+                  parameters=JobParameters.model_validate(row.parameters), warnings=service.warnings_of(row),
+                  model_version=row.model_version, tag=row.tag,
                   seed=row.seed, attempts=row.attempts, max_attempts=row.max_attempts, worker=row.worker,
                   lease_expires_at=_utc(row.lease_expires_at), created_at=_utc(row.created_at),
                   claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,

@@ -127,6 +127,27 @@ def test_a_batch_accepts_or_refuses_each_item_on_its_own(api):
     assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
 
 
+PLIERS = {"class": "Plier", "components": [{"category": "Handle", "material": "Plastic"},
+                                         {"category": "Head", "material": "Metal"}]}
+GLUE = {"class": "Thread_Locker_Glue", "components": [{"category": "Body", "material": "Plastic"},
+                                                     {"category": "Lid", "material": "Plastic"}]}
+
+
+def test_a_job_planned_from_a_prediction_carries_the_predictions_warnings(api):
+    screw, glue = {"task": "Screw", "object": PLIERS}, {"task": "Grasp", "object": GLUE}
+    predicted = [api.post("/v1/predictions", json=b, headers=api.key("client")).json()["warnings"] for b in (screw, glue)]
+    assert all(len(w) == 1 for w in predicted)  # a Screw no plier has; a class the graph does not know
+    single = submit(api, {**screw, "method": "irmkg"})
+    assert single["warnings"] == predicted[0]
+    assert api.get(f"/v1/jobs/{single['id']}", headers=api.key("client")).json()["warnings"] == predicted[0]
+    r = api.post("/v1/jobs:batch", json={"items": [{**glue, "method": "irmkg"}, {"task_instance": "Lift_Plier_1"},
+                                                   {**screw, "method": "rule"}]}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    assert [i["job"]["warnings"] for i in r.json()["items"]] == [predicted[1], [], []]  # rule: no prediction
+    listed = api.get("/v1/jobs", headers=api.key("client")).json()["items"]
+    assert [j["warnings"] for j in listed] == [[], [], predicted[1], predicted[0]]  # newest first
+
+
 def test_a_worker_claims_heartbeats_and_records_the_outcome_once(api):
     job = submit(api, LIFT_SCREWDRIVER)
     r = claim(api, lease_seconds=30)

@@ -34,8 +34,8 @@ def register(api, url: str, events: list[str]) -> dict:
     return r.json()
 
 
-def complete_a_job(api, success: bool = True) -> int:
-    job_id = api.post("/v1/jobs", json=JOB, headers=api.key("client")).json()["id"]
+def complete_a_job(api, success: bool = True, job: dict = JOB) -> int:
+    job_id = api.post("/v1/jobs", json=job, headers=api.key("client")).json()["id"]
     lease = api.post("/v1/jobs/claim", json={"worker": "w"}, headers=api.key("worker")).json()
     assert lease["job"]["id"] == job_id
     r = api.post(f"/v1/jobs/{job_id}/outcome", headers=api.key("worker"), json={
@@ -79,6 +79,20 @@ def test_a_completed_job_is_signed_and_a_failed_attempt_is_retried_and_logged(ho
     assert (one["attempt"], one["status_code"], two["attempt"], two["status_code"]) == (1, 500, 2, 200)
     assert "500" in one["error"] and one["next_attempt_at"] is not None and two["error"] is None
     assert delivery["last_status_code"] == 200 and delivery["finished_at"] is not None
+
+
+def test_a_completed_job_planned_from_a_prediction_carries_its_warnings(hooks):
+    screw = {"task": "Screw", "object": {"class": "Plier", "components": [
+        {"category": "Handle", "material": "Plastic"}, {"category": "Head", "material": "Metal"}]}}
+    warnings = hooks.post("/v1/predictions", json=screw, headers=hooks.key("client")).json()["warnings"]
+    assert len(warnings) == 1  # no plier is screwed in the graph
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.completed"])["secret"]
+        complete_a_job(hooks, job={**screw, "method": "irmkg"})
+        complete_a_job(hooks)  # explicit parameters: no prediction, no warnings
+        got = receiver.wait_for(lambda r: len(r) == 2)
+    assert sorted((g["event"]["data"]["method"], g["event"]["data"]["warnings"]) for g in got) == \
+        [("explicit", []), ("irmkg", warnings)]
 
 
 def test_a_receiver_that_keeps_failing_is_given_up_after_the_last_attempt(hooks):
