@@ -14,9 +14,8 @@ def list_entities(db: Database, *, type_name: str | None, prefix: str | None, of
     where = []
     if type_name:
         where.append(Entity.type_name == type_name)
-    if prefix:
-        escaped = prefix.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
-        where.append(Entity.name.like(f"{escaped}%", escape="\\"))
+    if prefix:  # case-sensitive like every name lookup (LIKE ignores ASCII case on SQLite, not on PostgreSQL)
+        where.append(func.substr(Entity.name, 1, len(prefix)) == prefix)
     with db.read() as session:
         total = session.scalar(select(func.count()).select_from(Entity).where(*where)) or 0
         rows = session.execute(select(Entity.name, Entity.type_name, Entity.session_id).where(*where)

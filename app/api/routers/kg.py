@@ -12,6 +12,7 @@ from app.api.deps import ClientKey, DbDep, SchemaDep
 from app.api.problems import ApiError
 from app.kg import service as kg_service
 from app.kg.queries import entity_detail, list_entities, list_triples
+from app.predictions.service import shown
 
 router = APIRouter(prefix="/v1", tags=["knowledge graph"])
 
@@ -92,9 +93,11 @@ Limit = Annotated[int, Query(ge=1, le=1000)]
 @router.get("/entities", response_model=EntityPage, summary="List entities")
 def get_entities(db: DbDep, schema: SchemaDep, _: ClientKey, type: str | None = None,
                  prefix: Annotated[str | None, Query(max_length=200)] = None, offset: Offset = 0, limit: Limit = 100):
-    """Entities, optionally of one `type` and whose name starts with `prefix`; paginated (`items`, `total`)."""
+    """Entities, optionally of one `type` and whose name starts with `prefix`; paginated (`items`, `total`).
+    The prefix is case-sensitive, as names are everywhere (`/v1/entities/{name}`, `/v1/triples`, `/v1/links`):
+    `Plier` and `plier` would be two entities."""
     if type is not None and type not in schema.entity_types:
-        raise ApiError(422, "invalid_request", f"unknown entity type {type!r}", details=[f"known: {', '.join(schema.entity_types)}"])
+        raise ApiError(422, "invalid_request", f"unknown entity type {shown(type)}", details=[f"known: {', '.join(schema.entity_types)}"])
     items, total = list_entities(db, type_name=type, prefix=prefix, offset=offset, limit=limit)
     return EntityPage(items=[EntityOut(**i) for i in items], total=total)
 
@@ -104,7 +107,7 @@ def get_entity(name: str, db: DbDep, _: ClientKey):
     """An entity with its outgoing and incoming triples."""
     detail = entity_detail(db, name)
     if detail is None:
-        raise ApiError(404, "unknown_entity", f"unknown entity {name!r}")
+        raise ApiError(404, "unknown_entity", f"unknown entity {shown(name)}")
     return EntityDetail(**detail)
 
 

@@ -20,6 +20,23 @@ def test_entities_filter_by_type_and_prefix_with_one_pagination_shape(api):
     assert r.status_code == 422
 
 
+def test_a_prefix_is_case_sensitive_like_every_name_lookup(api):
+    get = lambda path, **params: api.get(path, params=params, headers=api.key("client"))  # noqa: E731
+    assert [i["name"] for i in get("/v1/entities", prefix="Cross_S").json()["items"]] == ["Cross_Saw"]
+    assert get("/v1/entities", prefix="cross_s").json() == {"items": [], "total": 0}
+    assert get("/v1/entities", prefix="CROSS_SAW").json()["total"] == 0
+    # the exact lookups the names found by prefix are used with
+    assert get("/v1/entities/cross_saw").status_code == 404 and get("/v1/triples", head="grasp_cross_saw").json()["total"] == 0
+    assert get("/v1/links", head="grasp_cross_saw", relation="Which_Gripper").status_code == 404
+
+
+def test_errors_quote_at_most_80_characters_of_a_name(api):
+    long = "N" * 300
+    for path, params, status in (("/v1/entities/" + long, {}, 404), ("/v1/entities", {"type": long}, 422)):
+        r = api.get(path, params=params, headers=api.key("client"))
+        assert r.status_code == status and "N" * 80 + "…" in r.json()["detail"] and "N" * 81 not in r.json()["detail"]
+
+
 def test_entity_detail_and_triples_filters(api):
     saw = api.get("/v1/entities/Cross_Saw", headers=api.key("client")).json()
     assert saw["type"] == "Object_Instance"
