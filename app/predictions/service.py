@@ -262,6 +262,12 @@ class PredictionService:
                 for name, sim in loaded.similar.top(query, k, exclude=own)]
 
 
+def predicted_gripper(loaded: Loaded, task_instance: str) -> str | None:
+    """The gripper the model ranks first for a task instance it knows: the one a force level's setpoint is for."""
+    ranked = loaded.predictor.predict(task_instance, ["Which_Gripper"])["Which_Gripper"]
+    return ranked.names[0] if ranked.names else None
+
+
 class UnknownEntity(IrmkgError):
     code = "unknown_entity"
 

@@ -16,7 +16,7 @@ from app.errors import IrmkgError
 from app.kg.schema import GraphSchema
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
 from app.kge.predict import Predictor, Ranked
-from app.predictions.service import Prediction, PredictionService, rank_links
+from app.predictions.service import Prediction, PredictionService, predicted_gripper, rank_links
 
 router = APIRouter(prefix="/v1", tags=["predictions"])
 NAME = r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$"
@@ -263,6 +263,9 @@ class Link(BaseModel):
     entity: str
     score: float
     probability: float
+    setpoint: Setpoint | None = Field(default=None, description=(
+        "Which_Force only: the force level's physical value on the gripper the model ranks first for the task "
+        "instance (the head, or this entity when ranking heads), as predictions give it; null otherwise."))
 
 
 class LinksResponse(BaseModel):
@@ -279,11 +282,20 @@ def links(loaded: ModelDep, schema: SchemaDep, _: ClientKey,
           head: Annotated[str | None, Query(max_length=200, examples=["Grasp_Cross_Saw"])] = None,
           tail: Annotated[str | None, Query(max_length=200)] = None, k: Annotated[int, Query(ge=1, le=100)] = 5):
     """Rank tails for (`head`, `relation`, ?) or heads for (?, `relation`, `tail`) among entities of the
-    relation's range or domain type (for Which_Component: the components of the task's object). A head
+    relation's range or domain type (for Which_Component: the components of the task's object); a
+    Which_Force answer carries each level's `setpoint` (N, MPa or Nm) on the task's predicted gripper. A head
     outside the relation's domain type, or a tail outside its range type, is refused (422
     `schema_violation`, naming the types)."""
     if (head is None) == (tail is None):
         raise ApiError(422, "invalid_request", "give exactly one of head and tail")
     ranked = rank_links(loaded, schema, relation, head=head, tail=tail, k=k)
+
+    def setpoint(entity: str) -> Setpoint | None:
+        if relation != "Which_Force":
+            return None
+        task, level = (head, entity) if head is not None else (entity, tail)
+        gripper = predicted_gripper(loaded, task)
+        return _setpoint(schema, gripper, level) if gripper else None
+
     return LinksResponse(model_version=loaded.version, head=head, relation=relation, tail=tail,
-                         items=[Link(entity=n, score=s, probability=p) for n, s, p in ranked])
+                         items=[Link(entity=n, score=s, probability=p, setpoint=setpoint(n)) for n, s, p in ranked])

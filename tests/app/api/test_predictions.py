@@ -92,6 +92,22 @@ def test_batch_items_are_answered_or_fail_on_their_own(api):
     assert r.status_code == 413
 
 
+def test_which_force_links_carry_the_setpoint_predictions_give(api):
+    client = api.key("client")
+    predicted = api.post("/v1/predictions", json={"task_instance": "Grasp_Cross_Saw"}, headers=client).json()
+    by_level = {a["name"]: a["setpoint"] for a in predicted["force"]["alternatives"]}
+    r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Which_Force", "k": 3}, headers=client)
+    assert r.status_code == 200, r.text
+    assert {i["entity"]: i["setpoint"] for i in r.json()["items"]} == by_level
+    assert all(s["unit"] and s["value"] > 0 for s in by_level.values())
+    heads = api.get("/v1/links", params={"tail": "Strong", "relation": "Which_Force", "k": 3}, headers=client).json()["items"]
+    for item in heads:  # ranking tasks: Strong on each task's own predicted gripper
+        answer = api.post("/v1/predictions", json={"task_instance": item["entity"]}, headers=client).json()
+        assert item["setpoint"] == next(a["setpoint"] for a in answer["force"]["alternatives"] if a["name"] == "Strong")
+    grippers = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Which_Gripper"}, headers=client).json()
+    assert [i["setpoint"] for i in grippers["items"]] == [None] * len(grippers["items"])
+
+
 def test_generic_link_prediction_both_directions(api):
     r = api.get("/v1/links", params={"head": "Grasp_Cross_Saw", "relation": "Which_Gripper", "k": 3}, headers=api.key("client"))
     assert r.status_code == 200 and len(r.json()["items"]) == 3
