@@ -20,9 +20,10 @@ PRESETS = {"24 h": timedelta(hours=24), "7 d": timedelta(days=7), "30 d": timede
 VERSION = re.compile(r"^v?([1-9][0-9]{0,8})$")  # a model version as the charts label it (v3) or bare (3)
 # The filter fields with the form's labels and the words for what an unknown value is not.
 FIELDS = {"since": "From (UTC)", "until": "Until (UTC)", "method": "Method", "task_category": "Task category",
-          "object_class": "Object class", "model_version": "Model version", "failure_reason": "Failure reason"}
+          "object_class": "Object class", "model_version": "Model version", "failure_reason": "Failure reason",
+          "task_instance": "Task instance"}
 KNOWN_AS = {"task_category": "a task category", "object_class": "an object class", "model_version": "a model version",
-            "failure_reason": "a failure reason of any outcome"}
+            "failure_reason": "a failure reason of any outcome", "task_instance": "a task instance"}
 # The filters each page applies (the outcomes page: all of them).
 PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
                 "/dashboard/graph": ("since", "until", "task_category", "object_class")}
@@ -31,8 +32,8 @@ PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
 @dataclass(frozen=True)
 class DashboardFilter:
     """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class,
-    model version (outcomes and jobs of the answers that version gave) and failure reason (failed outcomes
-    with that reason, and their jobs)."""
+    model version (outcomes and jobs of the answers that version gave), failure reason (failed outcomes
+    with that reason, and their jobs) and task instance (the jobs of that task and their outcomes)."""
 
     since: datetime | None = None
     until: datetime | None = None
@@ -41,6 +42,7 @@ class DashboardFilter:
     object_class: str | None = None
     model_version: int | None = None
     failure_reason: str | None = None
+    task_instance: str | None = None
     problems: tuple[str, ...] = field(default=(), compare=False)
 
     @classmethod
@@ -71,20 +73,20 @@ class DashboardFilter:
             else:
                 problems.append(f"model_version: {raw!r} is not a model version (1, 2, … or v1, v2, …); ignored")
         return cls(since, until, method, name("task_category"), name("object_class"), version, name("failure_reason"),
-                   tuple(problems))
+                   name("task_instance"), tuple(problems))
 
     def outcomes(self, **extra) -> OutcomeFilter:
         """The filter as the outcome service's (the one /v1/outcomes and /v1/outcomes/summary use)."""
         return OutcomeFilter(method=self.method, task_category=self.task_category, object_class=self.object_class,
                              model_version=self.model_version, failure_reason=self.failure_reason,
-                             since=self.since, until=self.until, **extra)
+                             task_instance=self.task_instance, since=self.since, until=self.until, **extra)
 
     def form(self) -> dict[str, str]:
         """The values the filter form shows (and the query a link carries)."""
         values = {"since": _form_time(self.since), "until": _form_time(self.until), "method": self.method,
                   "task_category": self.task_category, "object_class": self.object_class,
                   "model_version": str(self.model_version) if self.model_version is not None else None,
-                  "failure_reason": self.failure_reason}
+                  "failure_reason": self.failure_reason, "task_instance": self.task_instance}
         return {k: v for k, v in values.items() if v}
 
     def notes(self, options: Mapping[str, list[str]], path: str) -> list[str]:

@@ -61,6 +61,16 @@ def test_model_version_and_failure_reason_round_trip_and_reach_the_outcome_servi
     assert f.cleared(view="dimensions") == "?view=dimensions"
 
 
+def test_the_task_instance_round_trips_and_reaches_the_outcome_service():
+    f = DashboardFilter.parse({"task_instance": " Lift_Plier_1 ", "method": "rule"})
+    assert (f.task_instance, f.problems) == ("Lift_Plier_1", ())
+    assert f.query() == "?method=rule&task_instance=Lift_Plier_1"
+    assert DashboardFilter.parse(dict(parse_qsl(f.query()[1:]))) == f
+    assert f.outcomes().task_instance == "Lift_Plier_1" and f.cleared() == ""
+    bad = DashboardFilter.parse({"task_instance": "Lift Plier<1>"})
+    assert bad.task_instance is None and bad.problems == ("task_instance: 'Lift Plier<1>' is not a name; ignored",)
+
+
 def test_a_model_version_that_is_not_a_positive_number_is_dropped_with_a_note():
     for raw in ("0", "-1", "latest", "v"):
         f = DashboardFilter.parse({"model_version": raw})

@@ -85,6 +85,27 @@ def test_an_unknown_value_keeps_filtering_shows_itself_in_the_form_and_says_noth
     assert "No outcomes match the filters yet." in html and jobs(html) == 0
 
 
+def test_the_task_instance_in_the_url_filters_every_panel_like_the_outcomes_api(history):
+    run(history, {"task_instance": "Lift_Plier_1", "method": "rule"}, True)
+    html = page(history, task_instance="Lift_Plier_1")
+    api_view = history.get("/v1/outcomes/summary", params={"group_by": "method", "task_instance": "Lift_Plier_1"},
+                           headers=history.key("client")).json()
+    assert {m: cells["Total"] for m, cells in table4(html).items()} == \
+        {g["key"]["method"]: [g["success"], g["total"]] for g in api_view["groups"]} == {"rule": [1, 1]}
+    assert jobs(html) == 1 and notes(html) == []
+    assert 'name="task_instance" value="Lift_Plier_1"' in html
+    all_jobs = page(history, method="irmkg")  # each job's task instance links to its own view, other filters kept
+    assert f'<a href="/dashboard?method=irmkg&amp;task_instance={SAW}"' in all_jobs
+    assert table4(page(history, task_instance=SAW)) == {"irmkg": {"Grasp": [1, 2], "Total": [1, 2]},
+                                                          "rule": {"Grasp": [0, 2], "Total": [0, 2]}}
+    unknown = page(history, task_instance="Lift_Unicorn_1")
+    assert notes(unknown) == ["task_instance: 'Lift_Unicorn_1' is not a task instance the graph or the job history "
+                              "knows; nothing matches"]
+    assert 'value="Lift_Unicorn_1"' in unknown and "No outcomes match the filters yet." in unknown and jobs(unknown) == 0
+    graph = page(history, "/dashboard/graph", task_instance=SAW)
+    assert notes(graph) == [f"task_instance {SAW!r}: not used on this page; the outcomes page applies it"]
+
+
 def test_a_value_that_does_not_parse_or_that_the_page_does_not_use_is_noted(history):
     html = page(history, model_version="latest", failure_reason="slip")
     assert notes(html) == ["model_version: 'latest' is not a model version (1, 2, … or v1, v2, …); ignored"]
