@@ -10,7 +10,8 @@ What it does, in the order an MES integration would:
    request again as a network retry would: the service replays its first answer (the same job ids,
    `Idempotent-Replayed: true`) instead of queueing the tasks twice;
 4. waits until every job's `job.completed` (or `job.dead`) event has arrived, then prints a results table
-   (gripper, force and its setpoint, component, success, failure reason, lift height) and deletes the webhook.
+   (gripper, force and its setpoint, component, success, failure reason, lift height) and the jobs' warnings
+   (what a model-planned job extrapolates beyond the graph), and deletes the webhook.
 
 Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and prints
 an admin key on its first start; more keys: `irmkg keys create --role admin`):
@@ -151,7 +152,10 @@ def table(jobs: list[dict], ended: dict[int, dict]) -> str:
                      "" if lift is None else f"{lift:.3f}"])
     widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     line = lambda r: "  ".join(c.ljust(w) for c, w in zip(r, widths))  # noqa: E731
-    return "\n".join([line(head), line(["-" * w for w in widths]), *map(line, rows)])
+    # what a model-planned job extrapolates beyond the graph: worth a person's look before the cell runs it
+    warnings = [f"job {j['id']}: {w}" for j in jobs for w in j.get("warnings", [])]
+    return "\n".join([line(head), line(["-" * w for w in widths]), *map(line, rows),
+                      *(["", "warnings:", *warnings] if warnings else [])])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -79,6 +79,22 @@ def test_the_example_mes_client_runs_a_work_order(mes):
         assert hooks["total"] == 0  # the client cleaned up
 
 
+def test_the_example_prints_each_jobs_warnings_under_its_results():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mes_client", EXAMPLE)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    params = {"gripper": "Parallel_Jaw_Gripper", "force": "Medium", "setpoint": {"value": 25.0, "unit": "N"},
+              "component": "Plier_Handle"}
+    jobs = [{"id": 1, "task_instance": "Lift_Plier_1", "method": "irmkg", "parameters": params, "warnings": []},
+            {"id": 2, "task_instance": "Screw_Plier_X", "method": "irmkg", "parameters": params,
+             "warnings": ["the graph has no Screw_Plier: check that the task makes sense for the object"]}]
+    printed = example.table(jobs, {}).splitlines()
+    assert printed[-2:] == ["warnings:", "job 2: the graph has no Screw_Plier: check that the task makes sense for the object"]
+    assert "warnings:" not in example.table(jobs[:1], {})
+
+
 def test_sigterm_lets_the_request_in_flight_finish_and_stops_the_dispatcher(mes):
     """Last in this module: it stops the shared service."""
     service, _, client = mes
