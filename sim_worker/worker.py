@@ -16,6 +16,7 @@ import json
 import logging
 import multiprocessing as mp
 import os
+import queue
 import signal
 import socket
 import sys
@@ -223,12 +224,26 @@ def _json_object(r: httpx.Response) -> dict | None:
     return body if isinstance(body, dict) else None
 
 
+def stop_on_signals(stopping: threading.Event) -> None:
+    """SIGTERM and SIGINT set `stopping`. Not in the handler itself: it runs in the main thread between two
+    bytecodes, possibly while that thread holds the event's lock (inside `stopping.wait`), and `set` would then
+    wait for it forever. A SimpleQueue's put is safe in a signal handler; a thread sets the event."""
+    requests: queue.SimpleQueue[int] = queue.SimpleQueue()
+
+    def relay() -> None:
+        requests.get()
+        stopping.set()
+
+    threading.Thread(target=relay, name="stop-on-signal", daemon=True).start()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda signum, _frame: requests.put(signum))
+
+
 def _serve(config: WorkerConfig, index: int) -> int:
     """One worker process's life; its exit status: 0, or EXIT_REFUSED when the service refused its claims."""
     configure_logging()
     worker = Worker(WorkerConfig(**{**config.__dict__, "name": config.name and f"{config.name}-{index}"}))
-    signal.signal(signal.SIGTERM, lambda *_: worker.stopping.set())
-    signal.signal(signal.SIGINT, lambda *_: worker.stopping.set())
+    stop_on_signals(worker.stopping)
     try:
         worker.serve_forever()
     except ClaimRefused as exc:
@@ -251,7 +266,10 @@ def run_workers(config: WorkerConfig, concurrency: int) -> int:
     for p in procs:
         p.start()
 
+    stopped = []
+
     def _stop(*_):
+        stopped.append(True)
         for p in procs:
             if p.is_alive():
                 os.kill(p.pid, signal.SIGTERM)
@@ -260,7 +278,10 @@ def run_workers(config: WorkerConfig, concurrency: int) -> int:
     signal.signal(signal.SIGINT, _stop)
     for p in procs:
         p.join()
-    failed = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode != 0]
+    # A process the stop reached while it was still starting (before its own handler) ends by the signal:
+    # it had no episode to finish, so that is a clean stop too.
+    clean = (0, -signal.SIGTERM) if stopped else (0,)
+    failed = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode not in clean]
     for i, code in failed:
         if code != EXIT_REFUSED:  # a refused process has said why itself
             log.error("worker process %d exited with status %s", i, code)

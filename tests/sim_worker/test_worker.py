@@ -195,3 +195,49 @@ def test_the_job_seed_reaches_the_simulation():
     assert execute(job(), WORLD).evidence["placement_offset_m"] == [0.0, 0.0]
     seeded = execute(job(seed=12345), WORLD)
     assert seeded.success and seeded.evidence["seed"] == 12345 and seeded.evidence["placement_offset_m"] != [0.0, 0.0]
+
+
+def test_a_stop_signal_that_arrives_while_the_worker_holds_its_stop_events_lock_still_stops_it():
+    # The handler runs in the main thread between two bytecodes, e.g. inside `stopping.wait()` while the event's
+    # lock is held: setting the event from the handler itself would wait for that lock forever.
+    script = """if True:
+        import os, signal, threading, time
+        from sim_worker.worker import stop_on_signals
+        stopping = threading.Event()
+        stop_on_signals(stopping)
+        with stopping._cond:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)  # the handler runs here, with the lock held
+        print("stopped" if stopping.wait(10) else "not stopped")
+    """
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert (done.returncode, done.stdout.strip()) == (0, "stopped"), done.stderr
+
+
+@pytest.mark.parametrize("after_claims", [0, 4])
+def test_sigterm_stops_worker_processes_cleanly_while_starting_or_polling(after_claims):
+    import signal
+    import time
+
+    service = Scripted(EMPTY)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "IRMKG_SIM_API_KEY": "irmkg_w_test"}
+    proc = subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server", service.url, "--concurrency", "2"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        def children() -> int:
+            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as f:
+                return len(f.read().split())
+
+        deadline = time.monotonic() + 120
+        # 0: the worker processes are spawned but still starting (importing MuJoCo), so none polls yet
+        while (children() < 2 or len(service.requests) < after_claims) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        service.close()
+    assert len(service.requests) >= after_claims
+    assert proc.returncode == 0 and "exited with status" not in err, err
