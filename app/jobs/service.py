@@ -336,9 +336,10 @@ def get_job(db: Database, job_id: int) -> Job:
 
 
 def list_jobs(db: Database, *, state: str | None = None, method: str | None = None, tag: str | None = None,
-              task_category: str | None = None, offset: int = 0, limit: int = 50) -> tuple[list[Job], int]:
+              task_category: str | None = None, task_instance: str | None = None, offset: int = 0,
+              limit: int = 50) -> tuple[list[Job], int]:
     """Jobs newest first, with their outcomes; paginated."""
-    where = _equal(Job, state=state, method=method, tag=tag, task_category=task_category)
+    where = _equal(Job, state=state, method=method, tag=tag, task_category=task_category, task_instance=task_instance)
     with db.read() as session:
         total = session.scalar(select(func.count()).select_from(Job).where(*where)) or 0
         rows = session.scalars(select(Job).where(*where).order_by(Job.id.desc()).offset(offset).limit(limit)).all()

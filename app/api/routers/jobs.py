@@ -261,11 +261,13 @@ def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDe
 @router.get("", response_model=JobPage, summary="List simulation jobs")
 def list_jobs(db: DbDep, _: ClientKey, state: State | None = None, method: Method | None = None,
               tag: Annotated[str | None, Query(max_length=200)] = None, task_category: str | None = None,
+              task_instance: Annotated[str | None, Query(max_length=200, description="The job's task instance (as "
+                                                         "`/v1/outcomes?task_instance=`).")] = None,
               offset: Annotated[int, Query(ge=0)] = 0, limit: Annotated[int, Query(ge=1, le=500)] = 50):
-    """Jobs newest first, each with its outcome once completed; filter by `state`, `method`, `tag` and
-    `task_category`; paginated."""
+    """Jobs newest first, each with its outcome once completed; filter by `state`, `method`, `tag`,
+    `task_category` and `task_instance`; paginated."""
     rows, total = service.list_jobs(db, state=state, method=method, tag=tag, task_category=task_category,
-                                    offset=offset, limit=limit)
+                                    task_instance=task_instance, offset=offset, limit=limit)
     return JobPage(items=[job_out(r) for r in rows], total=total)
 
 

@@ -148,6 +148,17 @@ def test_a_job_planned_from_a_prediction_carries_the_predictions_warnings(api):
     assert [j["warnings"] for j in listed] == [[], [], predicted[1], predicted[0]]  # newest first
 
 
+def test_jobs_are_listed_by_task_instance_like_outcomes(api):
+    saw, plier = submit(api, {"task_instance": "Grasp_Cross_Saw"}), submit(api, {"task_instance": "Lift_Plier_1"})
+    described = submit(api, {**LIFT_SCREWDRIVER, "tag": None})
+    get = lambda name: api.get("/v1/jobs", params={"task_instance": name}, headers=api.key("client")).json()  # noqa: E731
+    assert [j["id"] for j in get("Lift_Plier_1")["items"]] == [plier["id"]] and get("Lift_Plier_1")["total"] == 1
+    assert [j["id"] for j in get(described["task_instance"])["items"]] == [described["id"]]
+    assert get("lift_plier_1") == {"items": [], "total": 0} and saw["id"] not in [j["id"] for j in get("Lift_Plier_1")["items"]]
+    r = api.get("/v1/jobs", params={"task_instance": "x" * 201}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["errors"][0].startswith("query.task_instance")
+
+
 def test_a_worker_claims_heartbeats_and_records_the_outcome_once(api):
     job = submit(api, LIFT_SCREWDRIVER)
     r = claim(api, lease_seconds=30)
