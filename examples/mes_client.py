@@ -16,13 +16,15 @@ What it does, in the order an MES integration would:
 Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and prints
 an admin key on its first start; more keys: `irmkg keys create --role admin`):
 
-    irmkg serve &
+    IRMKG_WEBHOOK_ALLOW_NETWORKS='["127.0.0.0/8"]' irmkg serve &   # the receiver below is on this host
     python examples/mes_client.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> \\
         [--client-key <CLIENT_KEY>] [--work-order WO-4711] [--method irmkg|rule] [--task Grasp_Cross_Saw ...]
 
 Keys may also come from IRMKG_ADMIN_KEY and IRMKG_CLIENT_KEY. When the service runs elsewhere (e.g. in
 Docker), let it reach the receiver: `--listen 0.0.0.0:9000 --callback-url http://<this host>:9000/hooks`
-(a non-loopback http:// URL needs IRMKG_WEBHOOK_ALLOW_HTTP=true on the service; use https in production).
+(a non-loopback http:// URL needs IRMKG_WEBHOOK_ALLOW_HTTP=true on the service; use https in production), and
+list this host's network in IRMKG_WEBHOOK_ALLOW_NETWORKS unless it has a public address (the service refuses
+receivers on loopback, private and link-local addresses by default).
 Exit status 0 when every task ended, 1 when some did not arrive in time (--timeout, default 300 s).
 Needs httpx and the standard library."""
 
