@@ -11,12 +11,13 @@ ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 RUN pip install --index-url "${TORCH_INDEX_URL}" torch==2.13.0
 
 WORKDIR /srv/irmkg
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY app ./app
 COPY sim_worker ./sim_worker
 COPY migrations ./migrations
+# Held to constraints.txt: the exact versions the test suite last passed with (torch above is its 2.13.0).
 # psycopg: for the optional PostgreSQL profile (IRMKG_DATABASE_URL=postgresql+psycopg://…).
-RUN pip install . "psycopg[binary]>=3.1"
+RUN pip install -c constraints.txt ".[postgres]"
 
 RUN useradd --system --uid 10001 --home-dir /data irmkg && mkdir -p /data && chown irmkg /data
 USER irmkg

@@ -48,3 +48,6 @@ def test_the_image_is_cpu_only_and_non_root_without_a_health_check_to_inherit():
     assert "download.pytorch.org/whl/cpu" in text and "torch==" in text
     assert "\nUSER irmkg" in text and "\nHEALTHCHECK" not in text
     assert "psycopg" in text and '"--no-worker"' in text
+    # the image is held to the same exact versions as `make` (constraints.txt), torch at the Makefile's pin
+    assert "COPY pyproject.toml README.md constraints.txt" in text and 'pip install -c constraints.txt ".[postgres]"' in text
+    assert "torch==2.13.0" in text and "torch==2.13.0" in (ROOT / "Makefile").read_text(encoding="utf-8")
