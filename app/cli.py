@@ -54,6 +54,7 @@ def _schema(settings: Settings) -> GraphSchema:
 def db_upgrade(revision: str = typer.Argument("head", help="Target revision.")) -> None:
     """Apply migrations up to REVISION (default: the newest)."""
     db = _open_db(get_settings(), upgrade=False)
+    migrate.check_known(migrate.current_revision(db), "the database")
     migrate.upgrade(db, revision)
     out.print(f"database at revision {migrate.current_revision(db)} ({db.url.render_as_string(hide_password=True)})")
 
@@ -62,6 +63,7 @@ def db_upgrade(revision: str = typer.Argument("head", help="Target revision.")) 
 def db_downgrade(revision: str = typer.Argument(..., help="Target revision, e.g. base or -1.")) -> None:
     """Revert migrations down to REVISION."""
     db = _open_db(get_settings(), upgrade=False)
+    migrate.check_known(migrate.current_revision(db), "the database")
     migrate.downgrade(db, revision)
     out.print(f"database at revision {migrate.current_revision(db)}")
 

@@ -86,3 +86,23 @@ def test_commands_that_need_no_model_start_without_loading_torch():
     probe = "import sys, app.cli; print(sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'mujoco')))"
     proc = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
     assert proc.stdout.strip() == "[]"
+
+
+def test_a_database_a_newer_version_migrated_is_refused_in_one_line(run, tmp_path):
+    import socket
+    import sqlite3
+
+    run("db", "upgrade")
+    conn = sqlite3.connect(tmp_path / "data" / "irmkg.sqlite3")
+    conn.execute("UPDATE alembic_version SET version_num = '0099_from_a_newer_release'")
+    conn.commit()
+    conn.close()
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = str(s.getsockname()[1])
+    for args in (("seed",), ("db", "upgrade"), ("serve", "--no-trainer", "--no-worker", "--port", port)):
+        proc = run(*args, check=False)
+        assert proc.returncode == 2, (args, proc.stdout, proc.stderr)
+        assert "Traceback" not in proc.stderr and "0099_from_a_newer_release" in proc.stderr
+        assert "newer version of irmkg" in proc.stderr
+    assert "current: 0099_from_a_newer_release" in run("db", "current").stdout  # nothing was changed
