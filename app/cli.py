@@ -68,6 +68,39 @@ def db_downgrade(revision: str = typer.Argument(..., help="Target revision, e.g.
     out.print(f"database at revision {migrate.current_revision(db)}")
 
 
+@db_cli.command("backup")
+def db_backup(
+    path: Annotated[Path, typer.Argument(help="The backup file to write.")],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite PATH if it exists.")] = False,
+) -> None:
+    """Take a consistent snapshot of the SQLite database while the service runs (verified, written atomically).
+
+    The file holds the whole state — the graph, model versions with their artifacts, sessions, jobs, outcomes,
+    API-key hashes. Keep the data directory's secret.key with it (unless IRMKG_SECRET_KEY is set): the keys are
+    hashed with it. On PostgreSQL use pg_dump."""
+    from app.db import backup
+
+    settings = get_settings()
+    contents = backup.backup(_open_db(settings, upgrade=False), path, force=force)
+    out.print(f"backup written: {contents.summary()}", highlight=False, soft_wrap=True)
+    if not settings.secret_key:
+        out.print(f"keep {settings.data_dir / 'secret.key'} with it: API keys are hashed with that secret",
+                  highlight=False, soft_wrap=True)
+
+
+@db_cli.command("restore")
+def db_restore(
+    path: Annotated[Path, typer.Argument(help="A backup written by `irmkg db backup`.")],
+    yes: Annotated[bool, typer.Option("--yes", help="Replace the database (stop the service first).")] = False,
+) -> None:
+    """Replace the SQLite database with a backup: verified first, refused while the database is in use; the
+    previous file is kept as <name>.before-restore and the restored one upgraded to the newest revision."""
+    from app.db import backup
+
+    contents = backup.restore(_open_db(get_settings(), upgrade=False), path, yes=yes)
+    out.print(f"restored: {contents.summary()}", highlight=False, soft_wrap=True)
+
+
 @db_cli.command("current")
 def db_current() -> None:
     """Print the database's revision and the newest one."""
