@@ -2,13 +2,29 @@
 
 from __future__ import annotations
 
+import difflib
+import os
+import tempfile
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings.exceptions import SettingsError
+
+from app.errors import IrmkgError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
+PREFIX = "IRMKG_"
+# IRMKG_* variables other programs of the project read (the sim worker, compose, the MES example, the tests).
+OTHER_VARIABLES = frozenset({"IRMKG_SIM_API_KEY", "IRMKG_PUBLISH", "IRMKG_ADMIN_KEY", "IRMKG_CLIENT_KEY",
+                             "IRMKG_TEST_POSTGRES"})
+
+
+class ConfigError(IrmkgError):
+    """A bad IRMKG_* setting; the message names the variable."""
+
+    code = "config"
 
 
 class Settings(BaseSettings):
@@ -23,7 +39,7 @@ class Settings(BaseSettings):
 
     # HTTP service
     host: str = "127.0.0.1"
-    port: int = 8000
+    port: int = Field(default=8000, ge=1, le=65535)
     web_workers: int = Field(default=1, ge=1, description="API worker processes `irmkg serve` runs (uvicorn workers); "
                              "each loads the active model and swaps it on its own.")
     keep_alive_s: int = Field(default=75, gt=0, description="How long an idle keep-alive connection stays open (s). "
@@ -75,6 +91,45 @@ class Settings(BaseSettings):
     metrics_allow_from: list[str] = Field(default=[], description="Networks (CIDR) allowed to scrape /metrics; "
                                                                   "empty: anyone. JSON list in the environment.")
 
+    @field_validator("database_url")
+    @classmethod
+    def _parseable_url(cls, value: str | None) -> str | None:
+        if not value:
+            return None
+        from sqlalchemy.engine import make_url
+        from sqlalchemy.exc import ArgumentError
+
+        try:
+            url = make_url(value)
+        except ArgumentError:
+            raise ValueError("not a database URL (e.g. sqlite:////data/irmkg.sqlite3 or "
+                             "postgresql+psycopg://user:password@host/db)") from None
+        if url.get_backend_name() not in ("sqlite", "postgresql"):
+            raise ValueError(f"unsupported database {url.get_backend_name()!r} (sqlite or postgresql)")
+        return value
+
+    @field_validator("metrics_allow_from")
+    @classmethod
+    def _networks(cls, value: list[str]) -> list[str]:
+        import ipaddress
+
+        for network in value:
+            try:
+                ipaddress.ip_network(network, strict=False)
+            except ValueError:
+                raise ValueError(f"{network!r} is not a network (CIDR, e.g. 10.0.0.0/8)") from None
+        return value
+
+    def check_data_dir(self) -> None:
+        """Create the data directory if needed and check that files can be written in it."""
+        try:
+            self.data_dir.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=self.data_dir):
+                pass
+        except OSError as exc:
+            raise ConfigError(f"IRMKG_DATA_DIR={self.data_dir}: not a writable directory "
+                              f"({exc.strerror or exc})") from None
+
     @property
     def heldout_path(self) -> Path:
         """Independent test task instances for the continual benchmark (generated beside the seed)."""
@@ -87,6 +142,27 @@ class Settings(BaseSettings):
         return f"sqlite:///{(self.data_dir / 'irmkg.sqlite3').resolve()}"
 
 
+def load_settings() -> Settings:
+    """The settings from the environment; a bad or unknown IRMKG_* variable is a ConfigError naming it."""
+    fields = {PREFIX + name.upper() for name in Settings.model_fields}
+    for var in sorted(os.environ):
+        if var.upper().startswith(PREFIX) and var.upper() not in fields | OTHER_VARIABLES:
+            close = difflib.get_close_matches(var.upper(), sorted(fields), n=1)
+            raise ConfigError(f"{var}: unknown setting" + (f" (did you mean {close[0]}?)" if close else ""))
+    try:
+        return Settings()
+    except SettingsError as exc:  # a list or other complex value that is not JSON
+        field = str(exc).split('"')[1] if str(exc).count('"') >= 2 else "*"
+        raise ConfigError(f"{PREFIX}{field.upper()}: not valid JSON (a list is written [1, 2])") from None
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        name = PREFIX + str(first["loc"][0]).upper() if first["loc"] else "IRMKG_*"
+        value = os.environ.get(name, "")
+        shown = f"={value[:80]!r}" if "DATABASE_URL" not in name and "SECRET" not in name else ""
+        more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
+        raise ConfigError(f"{name}{shown}: {first['msg'].removeprefix('Value error, ')}{more}") from None
+
+
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
-    return Settings()
+    return load_settings()

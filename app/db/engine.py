@@ -5,13 +5,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
+import os
 from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.config import Settings
+from app.config import ConfigError, Settings
 
 
 def _configure_sqlite(engine: Engine, busy_timeout_ms: int) -> None:
@@ -48,7 +49,18 @@ class Database:
 
     @classmethod
     def from_settings(cls, settings: Settings) -> Database:
-        return cls(settings.resolved_database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+        """The configured database; a data directory or SQLite file that cannot be written is a ConfigError."""
+        if not settings.database_url or not settings.secret_key:  # the SQLite file or secret.key live there
+            settings.check_data_dir()
+        try:
+            db = cls(settings.resolved_database_url, busy_timeout_ms=settings.sqlite_busy_timeout_ms)
+        except OSError as exc:  # the directory of an IRMKG_DATABASE_URL SQLite file
+            raise ConfigError(f"IRMKG_DATABASE_URL: cannot create the SQLite file's directory ({exc})") from None
+        path = Path(db.url.database) if db.is_sqlite and db.url.database not in (None, "", ":memory:") else None
+        if path is not None and (not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK))):
+            raise ConfigError(f"{path}: the SQLite database (or its directory) is not writable by this user "
+                              f"({'IRMKG_DATABASE_URL' if settings.database_url else 'IRMKG_DATA_DIR'})")
+        return db
 
     @contextmanager
     def read(self) -> Iterator[Session]:

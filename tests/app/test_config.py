@@ -1,0 +1,48 @@
+"""A bad IRMKG_* setting stops any command with one line naming the variable (exit 2), and writes nothing."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from app.config import ConfigError, Settings, load_settings
+
+
+@pytest.mark.parametrize(("variable", "value", "says"), [
+    ("IRMKG_PORT", "eighty", "IRMKG_PORT='eighty': Input should be a valid integer"),
+    ("IRMKG_PORT", "70000", "IRMKG_PORT='70000': Input should be less than or equal to 65535"),
+    ("IRMKG_DATABASE_URL", "localhost:5432/irmkg", "IRMKG_DATABASE_URL: not a database URL"),
+    ("IRMKG_DATABASE_URL", "mysql://u:p@h/db", "IRMKG_DATABASE_URL: unsupported database 'mysql'"),
+    ("IRMKG_SESION_STEPS", "10", "IRMKG_SESION_STEPS: unknown setting (did you mean IRMKG_SESSION_STEPS?)"),
+    ("IRMKG_WEBHOOK_RETRY_SCHEDULE_S", "5,30", "IRMKG_WEBHOOK_RETRY_SCHEDULE_S: not valid JSON"),
+    ("IRMKG_METRICS_ALLOW_FROM", '["plant-net"]', "IRMKG_METRICS_ALLOW_FROM='[\"plant-net\"]': 'plant-net' is not a network"),
+    ("IRMKG_DATA_DIR", "/sys/irmkg-data", "IRMKG_DATA_DIR=/sys/irmkg-data: not a writable directory"),
+])
+@pytest.mark.parametrize("command", [("db", "current"), ("kg", "stats", "--json")])
+def test_a_bad_setting_is_one_line_naming_the_variable(tmp_path, variable, value, says, command):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IRMKG_")}
+    env.update({"IRMKG_DATA_DIR": str(tmp_path / "data"), variable: value})
+    proc = subprocess.run([sys.executable, "-m", "app.cli", *command], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error [config]: {says}"), proc.stderr
+    assert not (tmp_path / "data").exists()  # nothing written
+
+
+def test_the_variables_other_programs_read_are_not_unknown_settings(monkeypatch):
+    monkeypatch.setenv("IRMKG_SIM_API_KEY", "irmkg_w_x")
+    monkeypatch.setenv("IRMKG_PUBLISH", "0.0.0.0")
+    assert load_settings().port == Settings().port
+    monkeypatch.setenv("IRMKG_PROT", "8001")
+    with pytest.raises(ConfigError, match="IRMKG_PROT: unknown setting .did you mean IRMKG_PORT"):
+        load_settings()
+
+
+def test_a_database_url_password_is_never_echoed(monkeypatch):
+    monkeypatch.setenv("IRMKG_DATABASE_URL", "oracle://irmkg:hunter2@db/irmkg")
+    with pytest.raises(ConfigError) as exc:
+        load_settings()
+    assert "hunter2" not in str(exc.value)
