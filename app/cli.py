@@ -319,6 +319,9 @@ def serve(
         # uvicorn drains on SIGTERM, then raises it again under the handler it found: make that one exit
         # through `finally`, so the trainer and the worker are stopped too, not orphaned.
         signal.signal(signal.SIGTERM, _exit_on_sigterm)
+        # The children have their own session, so a closed terminal's SIGHUP reaches only `serve`: exit
+        # through `finally` then too, stopping them, instead of dying and leaving them running.
+        signal.signal(signal.SIGHUP, _exit_on_sigterm)
         workers = workers or settings.web_workers
         # One process: the app object. Several: uvicorn imports the factory in each (same environment, so
         # the same settings); each loads the active model and follows activations on its own.

@@ -28,7 +28,11 @@ class Child:
     due_at: float | None = field(default=None)  # when a restart is due, after an exit
 
     def start(self) -> None:
-        self.proc = subprocess.Popen(list(self.argv), env=dict(self.env) if self.env is not None else None)
+        # Its own session: a Ctrl-C in the terminal (SIGINT to the whole foreground group) reaches only
+        # `serve`, which drains the API and then stops its children itself. Otherwise each child stopped on
+        # its own while the API drained (up to 20 s), was taken for a crash and restarted meanwhile.
+        self.proc = subprocess.Popen(list(self.argv), env=dict(self.env) if self.env is not None else None,
+                                     start_new_session=True)
         self.started_at, self.due_at = time.monotonic(), None
 
 

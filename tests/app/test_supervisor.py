@@ -47,3 +47,14 @@ def test_a_child_that_keeps_dying_is_restarted_with_a_growing_back_off():
         assert crasher.backoff_s >= 4.0  # 1 s, then 2 s, then 4 s
     finally:
         supervisor.stop(timeout_s=5)
+
+
+def test_children_run_in_their_own_session_so_a_terminal_ctrl_c_reaches_only_serve():
+    child = Child("trainer", SLEEPER)
+    supervisor = Supervisor([child], poll_s=0.05)
+    supervisor.start()
+    try:
+        assert os.getpgid(child.proc.pid) != os.getpgid(0) and os.getsid(child.proc.pid) == child.proc.pid
+    finally:
+        supervisor.stop(timeout_s=5)
+    assert child.proc.poll() is not None and child.restarts == 0
