@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -290,6 +291,8 @@ def serve(
 
     _configure_logging()
     settings = get_settings()
+    host, port = host or settings.host, port or settings.port
+    _check_can_listen(host, port)  # before minutes of migrating, seeding and training the first model
     db, schema = prepare(settings)
     with _train_bar("training the first model") as bar:
         task = bar.add_task("train", total=settings.initial_steps, loss="—")
@@ -305,7 +308,6 @@ def serve(
     children: list[Child] = []
     if with_trainer:
         children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer"]))
-    host, port = host or settings.host, port or settings.port
     if with_worker:
         # The sim worker is a separate program talking HTTP; its worker key lives only in its environment.
         key = keys.replace_named_key(db, secret, "worker", "local sim worker (irmkg serve)")
@@ -331,6 +333,27 @@ def serve(
                     access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
         supervisor.stop()
+
+
+class ServeError(IrmkgError):
+    code = "serve"
+
+
+def _check_can_listen(host: str, port: int) -> None:
+    """Refuse at once an address uvicorn could not bind (a port in use, a host not of this machine)."""
+    import socket
+
+    if not 1 <= port <= 65535:
+        raise ServeError(f"--port {port}: not a port (1-65535)")
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does
+            probe.bind(address)
+    except OSError as exc:
+        why = "in use by another process" if getattr(exc, "errno", None) == errno.EADDRINUSE else (exc.strerror or str(exc))
+        raise ServeError(f"cannot listen on {host}:{port}: {why} (choose another with --port / IRMKG_PORT, "
+                         "--host / IRMKG_HOST)") from None
 
 
 def _exit_on_sigterm(*_) -> None:
