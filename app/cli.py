@@ -216,9 +216,11 @@ OPENAPI_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
 
 
 def _configure_logging() -> None:
-    import logging
+    import logging.config
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from app.config import LOG_CONFIG
+
+    logging.config.dictConfig(LOG_CONFIG)
 
 
 def _train_bar(title: str):
@@ -286,6 +288,7 @@ def serve(
 
     from app.api.app import create_app, prepare
     from app.auth import keys
+    from app.config import LOG_CONFIG
     from app.supervisor import Child, Supervisor
     from app.trainer import ensure_initial_model
 
@@ -330,7 +333,7 @@ def serve(
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
         # access_log off: the service writes its own JSON line per request (request id, status, ms).
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
+                    log_config=LOG_CONFIG, access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
         supervisor.stop()
 

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import difflib
+import json
+import logging
 import os
 import tempfile
+from datetime import datetime, timezone
 from functools import lru_cache
 from pathlib import Path
 
@@ -166,3 +169,39 @@ def load_settings() -> Settings:
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
     return load_settings()
+
+
+class JsonLogFormatter(logging.Formatter):
+    """One JSON object per line: time (UTC), level, logger, message — or the fields of a message that is a
+    JSON object itself (the access log's request lines) — and the traceback of an exception."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        entry: dict = {"ts": datetime.fromtimestamp(record.created, timezone.utc).isoformat(timespec="milliseconds"),
+                       "level": record.levelname.lower(), "logger": record.name}
+        message = record.getMessage()
+        fields = None
+        if message.startswith("{"):
+            try:
+                fields = json.loads(message)
+            except ValueError:
+                pass
+        if isinstance(fields, dict):
+            entry.update(fields)
+        else:
+            entry["message"] = message
+        if record.exc_info:
+            entry["exception"] = self.formatException(record.exc_info)
+        return json.dumps(entry, default=str)
+
+
+# The service's logging, for dictConfig: JSON lines on stderr, uvicorn's loggers included. uvicorn applies
+# it itself in each of its worker processes (`irmkg serve --workers N`), which do not inherit it.
+LOG_CONFIG: dict = {
+    "version": 1,
+    "disable_existing_loggers": False,
+    "formatters": {"json": {"()": "app.config.JsonLogFormatter"}},
+    "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stderr"}},
+    "root": {"level": "INFO", "handlers": ["stderr"]},
+    "loggers": {name: {"level": "INFO", "handlers": [], "propagate": True}
+                for name in ("uvicorn", "uvicorn.error", "uvicorn.access")},
+}

@@ -40,3 +40,62 @@ def test_a_port_in_use_is_refused_at_once_before_anything_is_written(tmp_path):
     assert proc.stderr.strip() == (f"error [serve]: cannot listen on 127.0.0.1:{port}: in use by another process "
                                    "(choose another with --port / IRMKG_PORT, --host / IRMKG_HOST)")
     assert not (tmp_path / "data" / "irmkg.sqlite3").exists()  # no migrating, seeding or training first
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_serve_logs_json_lines_without_keys_and_stops_with_its_trainer(tmp_path, how):
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-worker", "--port", str(port)],
+                            env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # its own group, as a shell gives a foreground job
+    secret = "irmkg_c_ThisIsNotARealKeyButMustNotBeLogged"
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.5)
+        else:
+            raise AssertionError(f"serve did not get ready: {proc.poll()}")
+        answer = httpx.get(f"http://127.0.0.1:{port}/v1/schema", timeout=5,
+                           headers={"Authorization": f"Bearer {secret}", "X-Request-ID": "ops-test-1"})
+        assert answer.status_code == 401 and answer.headers["x-request-id"] == "ops-test-1"
+        children = _children(proc.pid)
+        assert len(children) == 1  # the trainer
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends to the foreground job
+        else:
+            proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate(timeout=10)
+    assert proc.returncode == 0, stderr[-2000:]
+    assert not any(_alive(c) for c in children)
+    assert secret not in stdout + stderr
+    records = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
+    assert not [line for line in stderr.splitlines() if line.startswith(("INFO:", "WARNING:", "ERROR:"))]
+    assert any(r.get("request_id") == "ops-test-1" and r.get("status") == 401 and r["logger"] == "irmkg.access"
+               for r in records)
+    assert any(r["logger"].startswith("uvicorn") and "startup complete" in r.get("message", "") for r in records)
+    assert all({"ts", "level", "logger"} <= set(r) for r in records)
+    assert not [r for r in records if "exited with code" in r.get("message", "")]  # no child taken for a crash
