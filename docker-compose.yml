@@ -16,6 +16,10 @@
 
 x-irmkg: &irmkg
   image: irmkg:latest
+  # A minimal init (tini) as PID 1 forwards SIGTERM and reaps zombies. Python as PID 1 ignores every signal
+  # it has no handler for: `serve` has none while it migrates, seeds and trains the first model, so a
+  # `docker compose stop` then waited out the grace period and ended in SIGKILL.
+  init: true
   environment: &env
     IRMKG_DATA_DIR: /data
     IRMKG_DATABASE_URL: ${IRMKG_DATABASE_URL:-}            # empty: the SQLite file on the volume

@@ -48,3 +48,9 @@ def test_the_image_is_cpu_only_and_non_root_without_a_health_check_to_inherit():
     assert "download.pytorch.org/whl/cpu" in text and "torch==" in text
     assert "\nUSER irmkg" in text and "\nHEALTHCHECK" not in text
     assert "psycopg" in text and '"--no-worker"' in text
+
+
+def test_every_service_of_the_image_runs_under_an_init_that_forwards_signals():
+    services = compose()["services"]
+    for name in ("api", "trainer", "sim-worker"):
+        assert services[name].get("init") is True, name
