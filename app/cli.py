@@ -368,11 +368,21 @@ def _client_host(bind: str) -> str:
 
 
 def main() -> None:
+    from sqlalchemy.exc import OperationalError
+
     try:
         cli()
     except IrmkgError as exc:
         sys.stderr.write(f"error [{exc.code}]: {exc}\n")
         sys.exit(2)
+    except OperationalError as exc:  # the database cannot be reached or used: say so in one line
+        why = str(exc.orig).strip().splitlines()[0] if exc.orig is not None else "unknown error"
+        try:
+            where = Database.from_settings(get_settings()).url.render_as_string(hide_password=True)
+        except Exception:  # noqa: BLE001 - only for the message
+            where = "the database"
+        sys.stderr.write(f"error [database]: {where}: {why}\n")
+        sys.exit(3)
 
 
 if __name__ == "__main__":

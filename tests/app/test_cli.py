@@ -106,3 +106,14 @@ def test_a_database_a_newer_version_migrated_is_refused_in_one_line(run, tmp_pat
         assert "Traceback" not in proc.stderr and "0099_from_a_newer_release" in proc.stderr
         assert "newer version of irmkg" in proc.stderr
     assert "current: 0099_from_a_newer_release" in run("db", "current").stdout  # nothing was changed
+
+
+def test_a_database_that_cannot_be_reached_is_one_line_without_the_password(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IRMKG_")}
+    env.update(IRMKG_DATA_DIR=str(tmp_path / "data"),
+               IRMKG_DATABASE_URL="postgresql+psycopg://irmkg:hunter2@127.0.0.1:1/irmkg")
+    for args in (("db", "current"), ("seed",)):
+        proc = subprocess.run([sys.executable, "-m", "app.cli", *args], env=env, capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 3, proc.stderr
+        assert proc.stderr.splitlines() == [proc.stderr.strip()] and "hunter2" not in proc.stderr
+        assert proc.stderr.startswith("error [database]: postgresql+psycopg://irmkg:***@127.0.0.1:1/irmkg: connection")
