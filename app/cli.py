@@ -84,7 +84,7 @@ def db_backup(
     settings = get_settings()
     contents = backup.backup(_open_db(settings, upgrade=False), path, force=force)
     out.print(f"backup written: {contents.summary()}", highlight=False, soft_wrap=True)
-    if not settings.secret_key:
+    if not settings.secret_key and (settings.data_dir / "secret.key").exists():
         out.print(f"keep {settings.data_dir / 'secret.key'} with it: API keys are hashed with that secret",
                   highlight=False, soft_wrap=True)
 
