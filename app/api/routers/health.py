@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy import text
 
 router = APIRouter(tags=["health"])
+log = logging.getLogger("irmkg.health")
 
 
 class Health(BaseModel):
@@ -36,7 +39,12 @@ def readyz(request: Request):
             session.execute(text("SELECT 1"))
     except Exception:  # noqa: BLE001 - any failure means not ready
         db_ok = False
-    loaded = request.app.state.models.current() if db_ok else None
+    loaded = None
+    if db_ok:
+        try:  # may load a newly activated version; a version that cannot be loaded means not ready, not a 500
+            loaded = request.app.state.models.current()
+        except Exception:  # noqa: BLE001
+            log.exception("readyz: the active model version cannot be loaded")
     body = Ready(status="ready" if db_ok and loaded else "not ready", database=db_ok,
                  model_version=loaded.version if loaded else None)
     return JSONResponse(body.model_dump(), status_code=200 if body.status == "ready" else 503)
