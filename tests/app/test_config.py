@@ -46,3 +46,18 @@ def test_a_database_url_password_is_never_echoed(monkeypatch):
     with pytest.raises(ConfigError) as exc:
         load_settings()
     assert "hunter2" not in str(exc.value)
+
+
+def test_serve_on_a_read_only_data_dir_stops_in_one_line_before_anything_else(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IRMKG_")}
+    import socket
+
+    env.update(IRMKG_DATA_DIR="/sys/irmkg-data")  # read-only even for root
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = str(s.getsockname()[1])
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port", port],
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [
+        "error [config]: IRMKG_DATA_DIR=/sys/irmkg-data: not a writable directory (Operation not permitted)"]
