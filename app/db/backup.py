@@ -41,10 +41,12 @@ class Contents:
 
 def _sqlite_path(db: Database, doing: str) -> Path:
     if not db.is_sqlite:
-        tool = "pg_dump" if doing == "back up" else "pg_restore (or psql for a plain dump)"
+        url = db.url.set(drivername="postgresql").render_as_string(hide_password=True)
+        how = (f"pg_dump -Fc -f irmkg.dump '{url}'" if doing == "back up" else
+               f"stop the service, then pg_restore --clean -d '{url}' irmkg.dump")
         raise BackupError(f"`irmkg db {'backup' if doing == 'back up' else 'restore'}` handles the SQLite file only; "
-                          f"this installation uses {db.url.get_backend_name()}: {doing} with {tool} "
-                          f"(e.g. pg_dump -Fc -f irmkg.dump '{db.url.render_as_string(hide_password=True)}')")
+                          f"this installation uses {db.url.get_backend_name()}: {doing} with "
+                          f"{'pg_dump' if doing == 'back up' else 'pg_restore'} ({how})")
     if not db.url.database or db.url.database == ":memory:":
         raise BackupError("the database is in memory: there is no file to back up or restore")
     return Path(db.url.database)
