@@ -16,8 +16,11 @@ import threading
 import time
 from dataclasses import replace
 
+from sqlalchemy import update
+
 from app.config import Settings
 from app.db.engine import Database
+from app.db.models import LearningSession
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
@@ -95,7 +98,21 @@ def what_to_learn(parent: ModelState, graph: list[Triple], uploaded: list[Triple
     return own, backlog, removed
 
 
-def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int) -> None:
+class Stopping(Exception):
+    """The trainer was told to stop while a session trained."""
+
+
+def requeue_interrupted(db: Database, session_id: int) -> None:
+    """Put a session this trainer stopped back at the head of the queue; the stop is not one of its attempts."""
+    with db.write() as session:
+        session.execute(update(LearningSession)
+                        .where(LearningSession.id == session_id, LearningSession.status == "running")
+                        .values(status="queued", attempts=LearningSession.attempts - 1,
+                                error="trainer stopped; requeued"))
+
+
+def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int,
+                stop: threading.Event | None = None) -> None:
     row = sessions.get_session(db, session_id)
     parent_version = registry.active_version(db)
     if parent_version is None:
@@ -117,6 +134,8 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     last = [0.0]
 
     def on_progress(p: Progress) -> None:
+        if stop is not None and stop.is_set():
+            raise Stopping
         curve.append([p.step, p.loss])
         if time.monotonic() - last[0] > 1.0 or p.step == p.steps:
             last[0] = time.monotonic()
@@ -125,6 +144,10 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     config = replace(parent.training, steps=settings.session_steps, seed=parent.training.seed + session_id)
     try:
         child = continue_session(parent, train_part, config, removed=removed, progress=on_progress)
+    except Stopping:
+        requeue_interrupted(db, session_id)
+        log.info("session %s: stopped while training; back in the queue, it runs first on the next start", session_id)
+        return
     except Exception as exc:  # noqa: BLE001 - a failed session must not take the trainer down
         log.exception("session %s failed", session_id)
         sessions.finish(db, session_id, status="failed", error=f"{type(exc).__name__}: {exc}", loss_curve=curve)
@@ -152,7 +175,10 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
 
 
 def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: threading.Event | None = None) -> None:
-    """Claim and run sessions until stopped (SIGTERM/SIGINT finish the current one first)."""
+    """Claim and run sessions until stopped. SIGTERM/SIGINT interrupt a session in training at its next
+    progress report and put it back at the head of the queue (a session can train for longer than the
+    supervisor's or the container's stop grace period: killed, it stayed 'running' until its heartbeat went
+    stale, and the kill counted as one of its attempts)."""
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):
@@ -166,7 +192,7 @@ def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: t
             stop.wait(settings.trainer_poll_s)
             continue
         log.info("running learning session %s", session_id)
-        run_session(db, schema, settings, session_id)
+        run_session(db, schema, settings, session_id, stop)
 
 
 def default_configs(settings: Settings) -> tuple[HakeConfig, TrainConfig]:
