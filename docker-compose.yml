@@ -11,8 +11,9 @@
 #   IRMKG_DATABASE_URL=postgresql+psycopg://irmkg:irmkg@postgres:5432/irmkg docker compose --profile postgres up -d
 #
 # Stopping: each service gets SIGTERM and a grace period longer than its own drain — the API finishes
-# requests in flight (20 s) and the webhook attempt in flight; the trainer its session; a worker posts the
-# outcome of its current episode (an unfinished lease would simply expire and the job run again).
+# requests in flight (20 s) and the webhook attempt in flight; the trainer puts the session it was training
+# back at the head of the queue (it runs first on the next start); a worker posts the outcome of its current
+# episode (an unfinished lease would simply expire and the job run again).
 
 x-irmkg: &irmkg
   image: irmkg:latest
