@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -54,6 +55,7 @@ def _schema(settings: Settings) -> GraphSchema:
 def db_upgrade(revision: str = typer.Argument("head", help="Target revision.")) -> None:
     """Apply migrations up to REVISION (default: the newest)."""
     db = _open_db(get_settings(), upgrade=False)
+    migrate.check_known(migrate.current_revision(db), "the database")
     migrate.upgrade(db, revision)
     out.print(f"database at revision {migrate.current_revision(db)} ({db.url.render_as_string(hide_password=True)})")
 
@@ -62,8 +64,42 @@ def db_upgrade(revision: str = typer.Argument("head", help="Target revision.")) 
 def db_downgrade(revision: str = typer.Argument(..., help="Target revision, e.g. base or -1.")) -> None:
     """Revert migrations down to REVISION."""
     db = _open_db(get_settings(), upgrade=False)
+    migrate.check_known(migrate.current_revision(db), "the database")
     migrate.downgrade(db, revision)
     out.print(f"database at revision {migrate.current_revision(db)}")
+
+
+@db_cli.command("backup")
+def db_backup(
+    path: Annotated[Path, typer.Argument(help="The backup file to write.")],
+    force: Annotated[bool, typer.Option("--force", help="Overwrite PATH if it exists.")] = False,
+) -> None:
+    """Take a consistent snapshot of the SQLite database while the service runs (verified, written atomically).
+
+    The file holds the whole state — the graph, model versions with their artifacts, sessions, jobs, outcomes,
+    API-key hashes. Keep the data directory's secret.key with it (unless IRMKG_SECRET_KEY is set): the keys are
+    hashed with it. On PostgreSQL use pg_dump."""
+    from app.db import backup
+
+    settings = get_settings()
+    contents = backup.backup(_open_db(settings, upgrade=False), path, force=force)
+    out.print(f"backup written: {contents.summary()}", highlight=False, soft_wrap=True)
+    if not settings.secret_key and (settings.data_dir / "secret.key").exists():
+        out.print(f"keep {settings.data_dir / 'secret.key'} with it: API keys are hashed with that secret",
+                  highlight=False, soft_wrap=True)
+
+
+@db_cli.command("restore")
+def db_restore(
+    path: Annotated[Path, typer.Argument(help="A backup written by `irmkg db backup`.")],
+    yes: Annotated[bool, typer.Option("--yes", help="Replace the database (stop the service first).")] = False,
+) -> None:
+    """Replace the SQLite database with a backup: verified first, refused while the database is in use; the
+    previous file is kept as <name>.before-restore and the restored one upgraded to the newest revision."""
+    from app.db import backup
+
+    contents = backup.restore(_open_db(get_settings(), upgrade=False), path, yes=yes)
+    out.print(f"restored: {contents.summary()}", highlight=False, soft_wrap=True)
 
 
 @db_cli.command("current")
@@ -180,9 +216,11 @@ OPENAPI_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
 
 
 def _configure_logging() -> None:
-    import logging
+    import logging.config
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    from app.config import LOG_CONFIG
+
+    logging.config.dictConfig(LOG_CONFIG)
 
 
 def _train_bar(title: str):
@@ -250,11 +288,14 @@ def serve(
 
     from app.api.app import create_app, prepare
     from app.auth import keys
+    from app.config import LOG_CONFIG
     from app.supervisor import Child, Supervisor
     from app.trainer import ensure_initial_model
 
     _configure_logging()
     settings = get_settings()
+    host, port = host or settings.host, port or settings.port
+    _check_can_listen(host, port)  # before minutes of migrating, seeding and training the first model
     db, schema = prepare(settings)
     with _train_bar("training the first model") as bar:
         task = bar.add_task("train", total=settings.initial_steps, loss="—")
@@ -270,7 +311,6 @@ def serve(
     children: list[Child] = []
     if with_trainer:
         children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer"]))
-    host, port = host or settings.host, port or settings.port
     if with_worker:
         # The sim worker is a separate program talking HTTP; its worker key lives only in its environment.
         key = keys.replace_named_key(db, secret, "worker", "local sim worker (irmkg serve)")
@@ -284,15 +324,39 @@ def serve(
         # uvicorn drains on SIGTERM, then raises it again under the handler it found: make that one exit
         # through `finally`, so the trainer and the worker are stopped too, not orphaned.
         signal.signal(signal.SIGTERM, _exit_on_sigterm)
+        # The children have their own session, so a closed terminal's SIGHUP reaches only `serve`: exit
+        # through `finally` then too, stopping them, instead of dying and leaving them running.
+        signal.signal(signal.SIGHUP, _exit_on_sigterm)
         workers = workers or settings.web_workers
         # One process: the app object. Several: uvicorn imports the factory in each (same environment, so
         # the same settings); each loads the active model and follows activations on its own.
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
         # access_log off: the service writes its own JSON line per request (request id, status, ms).
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
+                    log_config=LOG_CONFIG, access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
     finally:
         supervisor.stop()
+
+
+class ServeError(IrmkgError):
+    code = "serve"
+
+
+def _check_can_listen(host: str, port: int) -> None:
+    """Refuse at once an address uvicorn could not bind (a port in use, a host not of this machine)."""
+    import socket
+
+    if not 1 <= port <= 65535:
+        raise ServeError(f"--port {port}: not a port (1-65535)")
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+        with socket.socket(family, kind, proto) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does
+            probe.bind(address)
+    except OSError as exc:
+        why = "in use by another process" if getattr(exc, "errno", None) == errno.EADDRINUSE else (exc.strerror or str(exc))
+        raise ServeError(f"cannot listen on {host}:{port}: {why} (choose another with --port / IRMKG_PORT, "
+                         "--host / IRMKG_HOST)") from None
 
 
 def _exit_on_sigterm(*_) -> None:
@@ -304,11 +368,21 @@ def _client_host(bind: str) -> str:
 
 
 def main() -> None:
+    from sqlalchemy.exc import OperationalError
+
     try:
         cli()
     except IrmkgError as exc:
         sys.stderr.write(f"error [{exc.code}]: {exc}\n")
         sys.exit(2)
+    except OperationalError as exc:  # the database cannot be reached or used: say so in one line
+        why = str(exc.orig).strip().splitlines()[0] if exc.orig is not None else "unknown error"
+        try:
+            where = Database.from_settings(get_settings()).url.render_as_string(hide_password=True)
+        except Exception:  # noqa: BLE001 - only for the message
+            where = "the database"
+        sys.stderr.write(f"error [database]: {where}: {why}\n")
+        sys.exit(3)
 
 
 if __name__ == "__main__":

@@ -51,3 +51,9 @@ def test_the_image_is_cpu_only_and_non_root_without_a_health_check_to_inherit():
     # the image is held to the same exact versions as `make` (constraints.txt), torch at the Makefile's pin
     assert "COPY pyproject.toml README.md constraints.txt" in text and 'pip install -c constraints.txt ".[postgres]"' in text
     assert "torch==2.13.0" in text and "torch==2.13.0" in (ROOT / "Makefile").read_text(encoding="utf-8")
+
+
+def test_every_service_of_the_image_runs_under_an_init_that_forwards_signals():
+    services = compose()["services"]
+    for name in ("api", "trainer", "sim-worker"):
+        assert services[name].get("init") is True, name
