@@ -25,6 +25,9 @@ x-irmkg: &irmkg
     IRMKG_DATA_DIR: /data
     IRMKG_DATABASE_URL: ${IRMKG_DATABASE_URL:-}            # empty: the SQLite file on the volume
     IRMKG_WEBHOOK_ALLOW_HTTP: ${IRMKG_WEBHOOK_ALLOW_HTTP:-false}
+    # webhook receivers on private networks (the MES subnet, this compose network) must be listed: '["10.20.0.0/16"]'
+    IRMKG_WEBHOOK_ALLOW_NETWORKS: ${IRMKG_WEBHOOK_ALLOW_NETWORKS:-[]}
+    IRMKG_COOKIE_SECURE: ${IRMKG_COOKIE_SECURE:-false}                # true behind a TLS proxy
   volumes:
     - irmkg-data:/data
   restart: unless-stopped
