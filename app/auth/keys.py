@@ -6,6 +6,7 @@ import hashlib
 import hmac
 import os
 import secrets
+import tempfile
 import time
 from pathlib import Path
 
@@ -25,10 +26,21 @@ def load_secret(explicit: str | None, data_dir: Path) -> bytes:
         return explicit.encode()
     path = data_dir / "secret.key"
     if not path.exists():
+        # Written whole to a temporary file, then linked into place (which never replaces a file): a process
+        # reading at the same moment sees no file or the whole secret, and of two processes creating it at
+        # once, both end up with the one that was linked first.
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-        with os.fdopen(fd, "w") as f:
-            f.write(secrets.token_hex(32))
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".secret.key.")  # mode 0600
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(secrets.token_hex(32))
+                f.flush()
+                os.fsync(f.fileno())
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+        finally:
+            os.unlink(tmp)
     return path.read_text().strip().encode()
 
 

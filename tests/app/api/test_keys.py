@@ -9,6 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.api.app import create_app
+from app.auth import keys
 from app.auth.keys import VerifiedKeys
 from app.config import get_settings
 from tests.app.api.conftest import SMALL
@@ -85,3 +86,17 @@ def test_forgetting_a_key_drops_only_its_entries():
     cache.put("irmkg_c_two", Row(2))
     cache.forget(1)
     assert cache.get("irmkg_c_one") is None and cache.get("irmkg_c_two").id == 2
+
+
+def test_the_server_secret_is_created_once_whole_and_private_even_by_processes_racing(tmp_path):
+    import os
+    import stat
+    from concurrent.futures import ProcessPoolExecutor
+
+    data = tmp_path / "data"
+    with ProcessPoolExecutor(4) as pool:
+        got = list(pool.map(keys.load_secret, [None] * 8, [data] * 8))
+    assert len(set(got)) == 1 and len(got[0]) == 64  # every process has the same, whole secret
+    assert stat.S_IMODE(os.stat(data / "secret.key").st_mode) == 0o600
+    assert sorted(p.name for p in data.iterdir()) == ["secret.key"]  # no temporary file left behind
+    assert keys.load_secret(None, data) == got[0] and keys.load_secret("explicit", data) == b"explicit"
