@@ -69,3 +69,38 @@ def api(service_dir, tmp_path, monkeypatch):
     get_settings.cache_clear()
     if copy:
         pg.drop_database(copy)
+
+
+@pytest.fixture
+def service_with(service_dir, tmp_path, monkeypatch):
+    """A factory: the service on a copy of the seeded SQLite file with extra settings (`IRMKG_*` values), as
+    TestClients from given client addresses. SQLite only: what it is for (rate limits, key caches, middleware)
+    lives in the process, which one database run covers."""
+    import shutil
+
+    src, tokens, template = service_dir
+    if template:
+        pytest.skip("per-process behaviour; one database run is enough")
+    shutil.copytree(src, tmp_path / "data")
+    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
+    clients = []
+
+    def make(env: dict[str, str], addresses=(("203.0.113.7", 40000),)):
+        for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), **env}.items():
+            monkeypatch.setenv(k, v)
+        get_settings.cache_clear()
+        app = create_app(get_settings())
+        made = []
+        for address in addresses:
+            client = TestClient(app, client=address)
+            client.__enter__()
+            client.tokens = tokens
+            client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
+            clients.append(client)
+            made.append(client)
+        return made
+
+    yield make
+    for client in reversed(clients):
+        client.__exit__(None, None, None)
+    get_settings.cache_clear()

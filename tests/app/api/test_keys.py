@@ -2,34 +2,19 @@
 
 from __future__ import annotations
 
-import shutil
 import time
 
 import pytest
-from fastapi.testclient import TestClient
 
-from app.api.app import create_app
 from app.auth import keys
 from app.auth.keys import VerifiedKeys
-from app.config import get_settings
-from tests.app.api.conftest import SMALL
 
 
 @pytest.fixture
-def cached(service_dir, tmp_path, monkeypatch):
+def cached(service_with):
     """The service with the production-like key cache (verified keys trusted for a minute)."""
-    src, tokens, template = service_dir
-    if template:
-        pytest.skip("the key cache is per process; one database run is enough")
-    shutil.copytree(src, tmp_path / "data")
-    for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), "IRMKG_KEY_CACHE_S": "60"}.items():
-        monkeypatch.setenv(k, v)
-    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
-    get_settings.cache_clear()
-    with TestClient(create_app(get_settings())) as client:
-        client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
-        yield client
-    get_settings.cache_clear()
+    [client] = service_with({"IRMKG_KEY_CACHE_S": "60"})
+    return client
 
 
 def test_create_use_and_revoke_a_key(api):

@@ -4,32 +4,16 @@ from __future__ import annotations
 
 import logging
 import re
-import shutil
 
 import pytest
-from fastapi.testclient import TestClient
 
-from app.api.app import create_app
 from app.auth.ratelimit import RateLimiter
-from app.config import get_settings
-from tests.app.api.conftest import SMALL
 
 
 @pytest.fixture
-def limited(service_dir, tmp_path, monkeypatch):
-    src, tokens, template = service_dir
-    if template:
-        pytest.skip("the rate limiter is per process; one database run is enough")
-    shutil.copytree(src, tmp_path / "data")
-    for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), "IRMKG_RATE_LIMIT_PER_S": "0.5",
-                 "IRMKG_RATE_LIMIT_BURST": "3"}.items():
-        monkeypatch.setenv(k, v)
-    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
-    get_settings.cache_clear()
-    with TestClient(create_app(get_settings())) as client:
-        client.key = lambda role: {"Authorization": f"Bearer {tokens[role]}"}
-        yield client
-    get_settings.cache_clear()
+def limited(service_with):
+    [client] = service_with({"IRMKG_RATE_LIMIT_PER_S": "0.5", "IRMKG_RATE_LIMIT_BURST": "3"})
+    return client
 
 
 def test_a_key_over_its_rate_gets_429_with_retry_after_and_other_keys_are_unaffected(limited):
@@ -74,36 +58,6 @@ def test_api_keys_never_reach_the_logs(api, caplog):
 
 
 # ------------------------------------------------------------------------------------------ headers, cookies, logins
-
-@pytest.fixture
-def service_with(service_dir, tmp_path, monkeypatch):
-    """A factory: the service with extra settings, as TestClients from given client addresses."""
-    src, tokens, template = service_dir
-    if template:
-        pytest.skip("per-process middleware; one database run is enough")
-    shutil.copytree(src, tmp_path / "data")
-    monkeypatch.delenv("IRMKG_DATABASE_URL", raising=False)
-    clients = []
-
-    def make(env: dict[str, str], addresses=(("203.0.113.7", 40000),)):
-        for k, v in {**SMALL, "IRMKG_DATA_DIR": str(tmp_path / "data"), **env}.items():
-            monkeypatch.setenv(k, v)
-        get_settings.cache_clear()
-        app = create_app(get_settings())
-        made = []
-        for address in addresses:
-            client = TestClient(app, client=address)
-            client.__enter__()
-            client.tokens = tokens
-            clients.append(client)
-            made.append(client)
-        return made
-
-    yield make
-    for client in reversed(clients):
-        client.__exit__(None, None, None)
-    get_settings.cache_clear()
-
 
 def test_every_answer_forbids_sniffing_and_framing(api):
     for path, headers in (("/healthz", {}), ("/v1/schema", {}), ("/v1/schema", api.key("client")), ("/docs", {}),
