@@ -264,10 +264,17 @@ def openapi_text(app) -> str:
 
 
 @cli.command("trainer")
-def trainer() -> None:
+def trainer(
+    stop_when_stdin_closes: Annotated[bool, typer.Option(help="Stop as on SIGTERM when stdin closes (how `irmkg "
+                                                              "serve` ties its trainer to itself).")] = False,
+) -> None:
     """Run queued learning sessions one at a time, in order, until stopped (SIGTERM/SIGINT)."""
     from app.trainer import serve_forever
 
+    if stop_when_stdin_closes:
+        from app.supervisor import lifeline
+
+        lifeline()
     _configure_logging()
     settings = get_settings()
     db = _open_db(settings)
@@ -310,13 +317,13 @@ def serve(
         out.print(key, soft_wrap=True, highlight=False)  # on a line of its own, never wrapped: `grep -A1` finds it
     children: list[Child] = []
     if with_trainer:
-        children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer"]))
+        children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer", "--stop-when-stdin-closes"]))
     if with_worker:
         # The sim worker is a separate program talking HTTP; its worker key lives only in its environment.
         key = keys.replace_named_key(db, secret, "worker", "local sim worker (irmkg serve)")
         env = {**os.environ, "IRMKG_SIM_API_KEY": key}
-        children.append(Child("sim worker", [sys.executable, "-m", "sim_worker", "work", "--server",
-                                             f"http://{_client_host(host)}:{port}"], env=env))
+        children.append(Child("sim worker", [sys.executable, "-m", "sim_worker", "work", "--stop-when-stdin-closes",
+                                             "--server", f"http://{_client_host(host)}:{port}"], env=env))
     supervisor = Supervisor(children)
     supervisor.start()
     out.print(f"serving on http://{host}:{port}  (docs: http://{host}:{port}/docs)")

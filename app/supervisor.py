@@ -2,12 +2,19 @@
 
 A child that exits while the service runs — killed, out of memory, crashed — is started again after a
 back-off (1 s, doubling to 30 s; back to 1 s once it has run for a minute), and each exit is logged with
-its code. Without this a dead trainer left its session "running" and every later upload queued for good."""
+its code. Without this a dead trainer left its session "running" and every later upload queued for good.
+
+Each child's stdin is a pipe whose other end only `serve` holds (`lifeline`): when `serve` dies, even by
+SIGKILL (the OOM killer), the pipe closes and the child stops as on SIGTERM. Running in their own session,
+the children would otherwise live on, and the next `serve` would start a second trainer and worker."""
 
 from __future__ import annotations
 
 import logging
+import os
+import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -31,9 +38,23 @@ class Child:
         # Its own session: a Ctrl-C in the terminal (SIGINT to the whole foreground group) reaches only
         # `serve`, which drains the API and then stops its children itself. Otherwise each child stopped on
         # its own while the API drained (up to 20 s), was taken for a crash and restarted meanwhile.
+        if self.proc is not None and self.proc.stdin is not None:
+            self.proc.stdin.close()  # the lifeline of the run that exited
         self.proc = subprocess.Popen(list(self.argv), env=dict(self.env) if self.env is not None else None,
-                                     start_new_session=True)
+                                     start_new_session=True, stdin=subprocess.PIPE)
         self.started_at, self.due_at = time.monotonic(), None
+
+
+def lifeline() -> None:
+    """In a supervised child (`--stop-when-stdin-closes`): stop as on SIGTERM once stdin reaches end of file,
+    which is when the supervisor exits, however it died. (The sim worker has its own copy: app and sim_worker
+    share no code.)"""
+    def watch() -> None:
+        while sys.stdin.buffer.read(4096):
+            pass
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="lifeline", daemon=True).start()
 
 
 class Supervisor:

@@ -103,9 +103,14 @@ def work(
     name: Annotated[str, typer.Option(help="Worker name in the job records (default host-pid).")] = "",
     max_jobs: Annotated[int | None, typer.Option(help="Stop after this many jobs (per process).")] = None,
     idle_exit: Annotated[float | None, typer.Option(help="Stop after this many seconds with an empty queue.")] = None,
+    stop_when_stdin_closes: Annotated[bool, typer.Option(help="Stop as on SIGTERM when stdin closes (how `irmkg "
+                                                              "serve` ties its local worker to itself).")] = False,
 ) -> None:
     """Poll the service for task jobs, execute them in MuJoCo and post the outcomes (until SIGTERM)."""
-    from sim_worker.worker import WorkerConfig, configure_logging, run_workers
+    from sim_worker.worker import WorkerConfig, configure_logging, lifeline, run_workers
+
+    if stop_when_stdin_closes:
+        lifeline()
 
     key = api_key or os.environ.get(KEY_ENV)
     if not key:

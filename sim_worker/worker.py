@@ -256,6 +256,18 @@ def _process_main(config: WorkerConfig, index: int) -> None:
     sys.exit(_serve(config, index))
 
 
+def lifeline() -> None:
+    """Under a supervisor (`--stop-when-stdin-closes`): stop as on SIGTERM — finishing the episode in hand —
+    once stdin reaches end of file, which is when the supervisor exits, however it died. (The service has its
+    own copy, `app.supervisor.lifeline`: app and sim_worker share no code.)"""
+    def watch() -> None:
+        while sys.stdin.buffer.read(4096):
+            pass
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, name="lifeline", daemon=True).start()
+
+
 def run_workers(config: WorkerConfig, concurrency: int) -> int:
     """Run `concurrency` worker processes (one episode at a time each) until they stop. Returns 0 when all
     stopped cleanly, else the first failed process's exit status (1 for a crash)."""

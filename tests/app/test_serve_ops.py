@@ -99,3 +99,35 @@ def test_serve_logs_json_lines_without_keys_and_stops_with_its_trainer(tmp_path,
     assert any(r["logger"].startswith("uvicorn") and "startup complete" in r.get("message", "") for r in records)
     assert all({"ts", "level", "logger"} <= set(r) for r in records)
     assert not [r for r in records if "exited with code" in r.get("message", "")]  # no child taken for a crash
+
+
+def test_a_killed_serve_takes_its_trainer_and_sim_worker_with_it(tmp_path):
+    # SIGKILL (the OOM killer) gives serve no chance to stop its children, which run in their own session: they
+    # see their stdin close and stop, instead of living on beside the next serve's trainer and worker.
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], env=_env(tmp_path),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            try:
+                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.5)
+        else:
+            raise AssertionError(f"serve did not get ready: {proc.poll()}")
+        children = _children(proc.pid)
+        assert len(children) == 2  # the trainer and the sim worker
+        proc.kill()
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 60
+        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(c) for c in children), [Path(f"/proc/{c}/cmdline").read_bytes() for c in children if _alive(c)]
+    finally:
+        for c in _children(proc.pid) if proc.poll() is None else []:
+            os.kill(c, signal.SIGKILL)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
