@@ -14,7 +14,6 @@ import logging
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -50,7 +49,9 @@ def lifeline() -> None:
     which is when the supervisor exits, however it died. (The sim worker has its own copy: app and sim_worker
     share no code.)"""
     def watch() -> None:
-        while sys.stdin.buffer.read(4096):
+        # The file descriptor itself, not sys.stdin: a daemon thread blocked in a buffered read holds the
+        # buffer's lock, and the interpreter aborts on it at exit ("could not acquire lock for <stdin>").
+        while os.read(0, 4096):
             pass
         os.kill(os.getpid(), signal.SIGTERM)
 

@@ -91,6 +91,7 @@ def test_serve_logs_json_lines_without_keys_and_stops_with_its_trainer(tmp_path,
             proc.communicate(timeout=10)
     assert proc.returncode == 0, stderr[-2000:]
     assert not any(_alive(c) for c in children)
+    assert "Fatal Python error" not in stderr and "Traceback" not in stderr, stderr[-2000:]  # the children's too
     assert secret not in stdout + stderr
     records = [json.loads(line) for line in stderr.splitlines() if line.startswith("{")]
     assert not [line for line in stderr.splitlines() if line.startswith(("INFO:", "WARNING:", "ERROR:"))]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
 
@@ -58,3 +59,29 @@ def test_children_run_in_their_own_session_so_a_terminal_ctrl_c_reaches_only_ser
     finally:
         supervisor.stop(timeout_s=5)
     assert child.proc.poll() is not None and child.restarts == 0
+
+
+def _lifeline_child(code: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "from app.supervisor import lifeline; lifeline()\n" + code],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_a_child_on_a_lifeline_exits_cleanly_while_its_supervisor_lives():
+    # the watching thread is still blocked on stdin when the child ends: the interpreter must not abort on it
+    child = _lifeline_child("import time; time.sleep(0.3); print('done')")
+    child.wait(timeout=30)  # stdin stays open: the supervisor lives on
+    out, err = child.stdout.read(), child.stderr.read()
+    child.stdin.close()
+    assert child.returncode == 0 and out == "done\n" and err == "", err
+
+
+def test_a_child_on_a_lifeline_stops_as_on_sigterm_when_its_supervisor_goes():
+    child = _lifeline_child("import signal, sys, time\n"
+                            "signal.signal(signal.SIGTERM, lambda *_: (print('stopping'), sys.exit(0)))\n"
+                            "print('ready', flush=True)\ntime.sleep(60)")
+    assert child.stdout.readline() == "ready\n"
+    started = time.monotonic()
+    child.stdin.close()  # what the kernel does when the supervisor dies, however it died
+    child.wait(timeout=30)
+    out, err = child.stdout.read(), child.stderr.read()
+    assert child.returncode == 0 and out == "stopping\n" and err == "" and time.monotonic() - started < 10, err
