@@ -57,6 +57,18 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _wait_ready(proc: subprocess.Popen, port: int) -> None:
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.5)
+    raise AssertionError(f"serve did not get ready: {proc.poll()}")
+
+
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_serve_logs_json_lines_without_keys_and_stops_with_its_trainer(tmp_path, how):
     port = _free_port()
@@ -65,16 +77,7 @@ def test_serve_logs_json_lines_without_keys_and_stops_with_its_trainer(tmp_path,
                             start_new_session=True)  # its own group, as a shell gives a foreground job
     secret = "irmkg_c_ThisIsNotARealKeyButMustNotBeLogged"
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and proc.poll() is None:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.5)
-        else:
-            raise AssertionError(f"serve did not get ready: {proc.poll()}")
+        _wait_ready(proc, port)
         answer = httpx.get(f"http://127.0.0.1:{port}/v1/schema", timeout=5,
                            headers={"Authorization": f"Bearer {secret}", "X-Request-ID": "ops-test-1"})
         assert answer.status_code == 401 and answer.headers["x-request-id"] == "ops-test-1"
@@ -109,16 +112,7 @@ def test_a_killed_serve_takes_its_trainer_and_sim_worker_with_it(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", str(port)], env=_env(tmp_path),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline and proc.poll() is None:
-            try:
-                if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.5)
-        else:
-            raise AssertionError(f"serve did not get ready: {proc.poll()}")
+        _wait_ready(proc, port)
         children = _children(proc.pid)
         assert len(children) == 2  # the trainer and the sim worker
         proc.kill()
