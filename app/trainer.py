@@ -17,11 +17,8 @@ import threading
 import time
 from dataclasses import replace
 
-from sqlalchemy import update
-
 from app.config import Settings
 from app.db.engine import Database
-from app.db.models import LearningSession
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
@@ -131,15 +128,6 @@ class Stopping(Exception):
     """The trainer was told to stop while a session trained."""
 
 
-def requeue_interrupted(db: Database, session_id: int) -> None:
-    """Put a session this trainer stopped back at the head of the queue; the stop is not one of its attempts."""
-    with db.write() as session:
-        session.execute(update(LearningSession)
-                        .where(LearningSession.id == session_id, LearningSession.status == "running")
-                        .values(status="queued", attempts=LearningSession.attempts - 1,
-                                error="trainer stopped; requeued"))
-
-
 def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int,
                 stop: threading.Event | None = None) -> None:
     row = sessions.get_session(db, session_id)
@@ -174,7 +162,7 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     try:
         child = continue_session(parent, train_part, config, removed=removed, progress=on_progress)
     except Stopping:
-        requeue_interrupted(db, session_id)
+        sessions.requeue_interrupted(db, session_id)
         log.info("session %s: stopped while training; back in the queue, it runs first on the next start", session_id)
         return
     except Exception as exc:  # noqa: BLE001 - a failed session must not take the trainer down

@@ -39,9 +39,6 @@ from app.kg.service import validate_triples
 from app.kg.triples_io import SourcedTriple
 from app.kg.views import PARAMETER_RELATIONS
 
-FIELDS = dict(zip(PARAMETER_RELATIONS, ("gripper", "force", "component")))
-
-
 @dataclass(frozen=True)
 class Demonstration:
     task_instance: str

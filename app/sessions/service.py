@@ -136,6 +136,15 @@ def finished_event(session_id: int, status: str, model_version: int | None, metr
     return {"session_id": session_id, "status": status, "model_version": model_version, "metrics": metrics, "error": error}
 
 
+def requeue_interrupted(db: Database, session_id: int) -> None:
+    """Put a session its trainer stopped (SIGTERM mid-session) back at the head of the queue; the stop is not one of its attempts."""
+    with db.write() as session:
+        session.execute(update(LearningSession)
+                        .where(LearningSession.id == session_id, LearningSession.status == "running")
+                        .values(status="queued", attempts=LearningSession.attempts - 1,
+                                error="trainer stopped; requeued"))
+
+
 def requeue_stale(db: Database, *, stale_after_s: float, max_attempts: int) -> list[int]:
     """Sessions whose trainer stopped heart-beating go back to the queue (or fail after too many tries)."""
     cutoff = utcnow() - timedelta(seconds=stale_after_s)

@@ -11,12 +11,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import AdminKey, DbDep, SchemaDep
+from app.api.routers.jobs import Method
 from app.api.routers.sessions import TripleIn
 from app.jobs.service import OutcomeFilter
 from app.sessions import demonstrations as demos
 
 router = APIRouter(prefix="/v1/demonstrations", tags=["learning sessions"])
-Method = Literal["irmkg", "rule", "explicit"]
 
 
 class DemonstrationOut(BaseModel):
