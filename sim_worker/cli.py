@@ -162,6 +162,9 @@ def evaluate_cmd(
     seed: Annotated[int, typer.Option(min=0, max=2**31 - 1, help="Every episode's seed: 0 (the default) places "
                                       "each object at the table centre, others up to "
                                       f"{PLACEMENT_JITTER_M * 1000:g} mm off.")] = 0,
+    retries: Annotated[int, typer.Option(min=0, max=5, help="Method irmkg: after a physical failure, try the "
+                                         "model's next alternatives up to this many times (Table 4 still counts "
+                                         "the first choices; the tasks recovered are listed).")] = 0,
 ) -> None:
     """Reproduce the paper's Table 4: submit the suite as jobs per method, wait for the outcomes, compare."""
     from sim_worker import evaluate
@@ -186,13 +189,17 @@ def evaluate_cmd(
         with _bar("outcomes") as bar:
             t = bar.add_task("jobs", total=None)
             ev = evaluate.ServiceEvaluation(server.rstrip("/"), key, timeout,
-                                            progress=lambda i, n: bar.update(t, completed=i, total=n), seed=seed)
+                                            progress=lambda i, n: bar.update(t, completed=i, total=n), seed=seed,
+                                            retries=retries)
             result = ev.run(doc, wanted)
     typer.echo(evaluate.render(result, wanted))
     for f in result.get("failures", []):
         job = f" (job {f['job_id']})" if f.get("job_id") is not None else ""
         typer.echo(f"FAIL {f.get('method', 'expert')} {f.get('task_instance') or f.get('task_category')}{job}: "
                    f"{f['failure_reason']} — {f['message']}")
+    for r in result.get("recovered", []):
+        typer.echo(f"RECOVERED irmkg {r['task_instance']} (job {r['job_id']}, alternative {r['alternative']}): "
+                   f"{r['gripper']}, {r['force']}, {r['component']}")
     typer.echo(f"wall time {result['wall_seconds']} s")
     if json_path:
         json_path.write_text(json.dumps(result, indent=1) + "\n")

@@ -37,9 +37,10 @@ def load_suite(name: str) -> dict:
         raise SystemExit(f"error: unknown suite {name!r} (known: {', '.join(SUITES)}, or a path)") from None
 
 
-def job_request(task: dict, method: str, tag: str, seed: int = 0) -> dict:
+def job_request(task: dict, method: str, tag: str, seed: int = 0, retries: int = 0) -> dict:
     """A suite task as a job submission: the task on the object as the Recognition step describes it."""
-    return {"task": task["task"], "method": method, "tag": tag, "seed": seed, "object": {
+    return {"task": task["task"], "method": method, "tag": tag, "seed": seed, **({"retries": retries} if retries else {}),
+            "object": {
         "class": task["object_class"], "name": task["object_instance"],
         "components": [{"category": c["category"], "material": c["material"], "component_class": c["class"]}
                        for c in task["components"]]}}
@@ -55,6 +56,8 @@ def table(counts: dict[str, Counter], totals: dict[str, Counter]) -> dict:
 
 
 def render(result: dict, methods: Iterable[str]) -> str:
+    """Table 4 (the first choices) beside the paper's; with retries, a line per method for the tasks that
+    succeeded within them."""
     methods = list(methods)
     head = f"{'task':<8}" + "".join(f"{m + ' (sim)':>16}{m + ' (paper)':>16}" for m in methods)
     lines = [head]
@@ -67,6 +70,10 @@ def render(result: dict, methods: Iterable[str]) -> str:
             rate = f" {cell['success'] / cell['total']:.3f}" if cell and cell["total"] else ""
             row += f"{sim + rate:>16}{('' if paper is None else str(paper)):>16}"
         lines.append(row)
+    for m, within in result.get("within_retries", {}).items():
+        total = within["Total"]
+        lines.append(f"{m} within {result['retries']} retries: {total['success']}/{total['total']} tasks, "
+                     f"{total['tries']} tries executed")
     return "\n".join(lines)
 
 
@@ -77,6 +84,7 @@ class ServiceEvaluation:
     timeout_s: float = 900.0
     progress: Callable[[int, int], None] | None = None
     seed: int = 0  # every job's seed (0: the objects at their nominal placement)
+    retries: int = 0  # method irmkg: alternatives to try after a physical failure (`retries` of a job)
 
     def run(self, suite: dict, methods: list[str]) -> dict:
         tag = f"{suite['name']}-{uuid.uuid4().hex[:8]}"
@@ -85,7 +93,8 @@ class ServiceEvaluation:
         with httpx.Client(base_url=self.server, headers=headers, timeout=120.0) as client:
             submitted, instances = 0, {}  # job id → task instance, for the failures' report
             for method in methods:
-                items = [job_request(t, method, tag, self.seed) for t in suite["tasks"]]
+                items = [job_request(t, method, tag, self.seed, self.retries if method == "irmkg" else 0)
+                         for t in suite["tasks"]]
                 r = client.post("/v1/jobs:batch", json={"items": items})
                 if r.status_code != 200:
                     raise SystemExit(f"error: the service refused the jobs: HTTP {r.status_code} {r.text[:400]}")
@@ -95,14 +104,18 @@ class ServiceEvaluation:
                     raise SystemExit(f"error: {len(failed)} {method} jobs were refused, first: {failed[0]['error']}")
                 submitted += body["accepted"]
                 instances.update({i["job"]["id"]: i["job"].get("task_instance") for i in body["items"] if i.get("job")})
-            params = {"tag": tag, "group_by": "method,task_category"}
-            while True:
+            params = {"tag": tag, "group_by": "method,task_category,alternative"}
+
+            def jobs(state: str) -> int:
+                return client.get("/v1/jobs", params={"tag": tag, "state": state, "limit": 1}).json()["total"]
+
+            while True:  # until every job (a retry is queued with the failure it follows) has finished
                 summary = client.get("/v1/outcomes/summary", params=params).json()
                 done = summary["overall"]["total"] + summary["overall"].get("not_run", 0)  # never tried: done too
-                dead = client.get("/v1/jobs", params={"tag": tag, "state": "dead", "limit": 1}).json()["total"]
+                dead, pending = jobs("dead"), jobs("queued") + jobs("leased")
                 if self.progress:
-                    self.progress(done + dead, submitted)
-                if done + dead >= submitted:
+                    self.progress(done + dead, done + dead + pending)
+                if pending == 0:
                     break
                 if time.monotonic() - started > self.timeout_s:
                     raise SystemExit(f"error: only {done} of {submitted} outcomes after {self.timeout_s:.0f} s "
@@ -110,11 +123,30 @@ class ServiceEvaluation:
                 time.sleep(1.0)
             counts: dict[str, Counter] = defaultdict(Counter)
             totals: dict[str, Counter] = defaultdict(Counter)
+            within: dict[str, Counter] = defaultdict(Counter)  # a chain of tries succeeds at most once
+            tries: dict[str, Counter] = defaultdict(Counter)
             for g in summary["groups"]:
-                counts[g["key"]["method"]][g["key"]["task_category"]] += g["success"]
-                totals[g["key"]["method"]][g["key"]["task_category"]] += g["total"]
-            failures = client.get("/v1/outcomes", params={"tag": tag, "success": "false", "limit": 500}).json()
+                method, task = g["key"]["method"], g["key"]["task_category"]
+                within[method][task] += g["success"]
+                tries[method][task] += g["total"]
+                if g["key"]["alternative"] == 0:  # Table 4 counts the first choices
+                    counts[method][task] += g["success"]
+                    totals[method][task] += g["total"]
+            failures = client.get("/v1/outcomes", params={"tag": tag, "success": "false", "alternative": 0,
+                                                          "limit": 500}).json()
+            recovered = client.get("/v1/outcomes", params={"tag": tag, "success": "true", "limit": 500}).json()["items"]
+            recovered = [client.get(f"/v1/jobs/{o['job_id']}").json() for o in recovered if o["alternative"] > 0]
         result = table({m: counts[m] for m in methods}, {m: totals[m] for m in methods})
+        if self.retries:
+            result["retries"] = self.retries
+            result["within_retries"] = {
+                "irmkg": {**{t: {"success": within["irmkg"][t], "total": totals["irmkg"][t], "tries": tries["irmkg"][t]}
+                             for t in TASKS if totals["irmkg"][t]},
+                          "Total": {"success": sum(within["irmkg"].values()), "total": sum(totals["irmkg"].values()),
+                                    "tries": sum(tries["irmkg"].values())}}} if "irmkg" in methods else {}
+            result["recovered"] = [{"task_instance": j["task_instance"], "job_id": j["id"], "alternative": j["alternative"],
+                                    **{k: j["parameters"][k] for k in ("gripper", "force", "component")}}
+                                   for j in recovered]
         result["tag"] = tag
         result["dead_jobs"] = dead
         result["wall_seconds"] = round(time.monotonic() - started, 1)

@@ -170,6 +170,12 @@ class Job(Base):
     seed: Mapped[int] = mapped_column(Integer, default=0)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     max_attempts: Mapped[int] = mapped_column(Integer)
+    # A chain of tries (`app.jobs.retries`): 0 = the model's first choice, n = its n-th alternative; how many
+    # alternatives may still follow this one; the job this one retries, and the job that retried this one.
+    alternative: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    retries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    retry_of: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"), nullable=True)
+    retried_as: Mapped[int | None] = mapped_column(ForeignKey("jobs.id"), nullable=True)
     lease_token: Mapped[str | None] = mapped_column(String(64), nullable=True)
     lease_expires_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
@@ -182,7 +188,7 @@ class Job(Base):
 
 class Outcome(Base):
     """What happened when a worker executed a job: one per job, with the worker's measured evidence. The
-    job's method, task category, model version, object class and tag are copied for cheap grouping."""
+    job's method, task category, model version, object class, tag and alternative are copied for cheap grouping."""
 
     __tablename__ = "outcomes"
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
@@ -200,6 +206,7 @@ class Outcome(Base):
     model_version: Mapped[int | None] = mapped_column(Integer, nullable=True)
     object_class: Mapped[str] = mapped_column(String(200))
     tag: Mapped[str | None] = mapped_column(String(200), nullable=True, index=True)
+    alternative: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
 
 class IdempotencyKey(Base):

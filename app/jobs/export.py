@@ -24,7 +24,7 @@ SETPOINT_UNITS = ("N", "MPa", "Nm")
 COLUMNS = ("outcome_id", "job_id", "recorded_at_utc", "method", "task_category", "task_instance", "object_instance",
            "object_class", "model_version", "tag", "gripper", "force_level",
            *(f"setpoint_{u}" for u in SETPOINT_UNITS), "component", "component_category", "success", "failure_reason",
-           "message", "worker", "attempt", *EVIDENCE, "peak_force_N", "peak_force_component", "evidence_json")
+           "message", "worker", "attempt", "alternative", *EVIDENCE, "peak_force_N", "peak_force_component", "evidence_json")
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 PAGE = 500
 
@@ -67,7 +67,7 @@ def _row(o: Outcome, task_instance: str, object_instance: str | None, parameters
         **{f"setpoint_{u}": setpoint.get("value") if setpoint.get("unit") == u else None for u in SETPOINT_UNITS},
         "component": parameters.get("component"), "component_category": parameters.get("component_category"),
         "success": o.success, "failure_reason": o.failure_reason, "message": o.message, "worker": o.worker,
-        "attempt": o.attempt, **{k: ev.get(k) for k in EVIDENCE},
+        "attempt": o.attempt, "alternative": o.alternative, **{k: ev.get(k) for k in EVIDENCE},
         "peak_force_N": peaks[peak_component] if peak_component else None, "peak_force_component": peak_component,
         "evidence_json": json.dumps(_finite(ev), sort_keys=True, separators=(",", ":"), allow_nan=False) if ev else None,
     }

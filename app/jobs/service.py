@@ -9,7 +9,12 @@ Leases: a claim hands out a random token and an expiry. Only the holder of a job
 extend its lease or record its outcome; a lease that expired but was not yet taken away is still the
 holder's. The next claim after an expiry returns the job to the queue, or makes it `dead` once it has
 been claimed `max_attempts` times. A job gets at most one outcome (a unique key); posting the same outcome
-again under the same token is a harmless replay, a different one a conflict."""
+again under the same token is a harmless replay, a different one a conflict.
+
+Retries: a method-irmkg job submitted with `retries` keeps the model's ranked alternatives; when its outcome
+is a manipulation failure, the same transaction that records it queues a follow-up job with the best
+alternative the failure leaves (`app.jobs.retries`), which may retry once fewer. Each try is a job of its
+own with one outcome, so the history counts every execution; `alternative` numbers the tries."""
 
 from __future__ import annotations
 
@@ -24,7 +29,7 @@ from app.baselines.rule import rule_parameters
 from app.db.engine import Database
 from app.db.models import Job, Outcome, utcnow
 from app.errors import IrmkgError
-from app.jobs import outcomes
+from app.jobs import outcomes, retries
 from app.jobs.outcomes import OutcomeConflict
 from app.kg import views
 from app.kg.describe import task_triples
@@ -38,7 +43,7 @@ from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
 STATES = ("queued", "leased", "completed", "dead")
-GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag")
+GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag", "alternative")
 
 
 class JobNotFound(IrmkgError):
@@ -72,6 +77,7 @@ class JobRequest:
     parameters: Parameters | None = None  # method explicit only
     tag: str | None = None
     seed: int = 0
+    retries: int = 0  # method irmkg only: how many of the model's alternatives to try after physical failures
 
 
 def _now(now: datetime | None) -> datetime:
@@ -150,6 +156,11 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
     if request.method != "explicit" and request.parameters is not None:
         raise InvalidParameters("parameters are given only with method explicit",
                                 details=[f"parameters: not allowed with method {request.method}"])
+    if request.retries and request.method != "irmkg":
+        raise InvalidQuery("retries need method irmkg (the model's ranked alternatives)",
+                           details=[f"retries: not allowed with method {request.method}"])
+    if not 0 <= request.retries <= retries.MAX_RETRIES:
+        raise InvalidQuery(f"retries must be 0 to {retries.MAX_RETRIES}", details=[f"retries: {request.retries}"])
     spec = _task(db, schema, request)
     task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
     model_version = None
@@ -164,8 +175,14 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
         chosen = Parameters(grip.names[0], force.names[0], comp.names[0])
         probabilities = {"gripper": round(grip.probabilities[0], 6), "force": round(force.probabilities[0], 6),
                          "component": round(comp.probabilities[0], 6)}
-        category = p.component_categories.get(chosen.component) or _category_of(spec, chosen.component)
-        parameters, model_version = _parameters(schema, chosen, category, probabilities, p.warnings), p.model_version
+        def category_of(component: str) -> str | None:
+            return p.component_categories.get(component) or _category_of(spec, component)
+
+        parameters = _parameters(schema, chosen, category_of(chosen.component), probabilities, p.warnings)
+        if request.retries:
+            parameters["alternatives"] = [{**a, "component_category": category_of(a["component"])}
+                                          for a in retries.ranked(grip, force, comp)]
+        model_version = p.model_version
     else:
         chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
         parameters = _parameters(schema, chosen, _category_of(spec, chosen.component))
@@ -173,7 +190,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
     return Job(state="queued", method=request.method, task_category=spec.task, task_instance=task_instance,
                object_instance=spec.object.name, object_class=spec.object.object_class, description=components,
                parameters=parameters, model_version=model_version, tag=request.tag, seed=request.seed, attempts=0,
-               max_attempts=max_attempts, created_at=utcnow(), outcome=None)
+               max_attempts=max_attempts, alternative=0, retries=request.retries, created_at=utcnow(), outcome=None)
 
 
 def submit(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, *, max_attempts: int = 3) -> Job:
@@ -266,8 +283,10 @@ def _refusal(job: Job | None, job_id: int) -> IrmkgError:
 
 def record_outcome(db: Database, job_id: int, token: str, *, success: bool, failure_reason: str | None = None,
                    message: str = "", evidence: dict | None = None, worker: str | None = None,
-                   now: datetime | None = None) -> tuple[Outcome, bool]:
-    """Store the job's outcome and complete it, in one transaction: (outcome, True). Posting the same
+                   schema: GraphSchema | None = None, now: datetime | None = None) -> tuple[Outcome, bool]:
+    """Store the job's outcome and complete it, in one transaction: (outcome, True); a manipulation failure
+    of a job with retries left queues its follow-up in that transaction (`schema` orders the force levels
+    for it, so it is needed then). Posting the same
     outcome again under the token it was recorded with returns the stored one and writes nothing:
     (outcome, False); posting a different one under that token raises OutcomeConflict. An outcome that
     does not fit the vocabulary or the evidence rules raises InvalidOutcome (`app.jobs.outcomes.check`)."""
@@ -289,13 +308,42 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
         outcome = Outcome(job_id=job.id, success=success, failure_reason=failure_reason, message=message,
                           evidence=evidence or {}, worker=worker or job.worker, attempt=job.attempts, lease_token=token,
                           created_at=now, method=job.method, task_category=job.task_category,
-                          model_version=job.model_version, object_class=job.object_class, tag=job.tag)
+                          model_version=job.model_version, object_class=job.object_class, tag=job.tag,
+                          alternative=job.alternative)
         session.add(outcome)
         job.outcome = outcome
         job.state, job.finished_at, job.lease_token, job.lease_expires_at = "completed", now, None, None
+        follow_up = _follow_up(job, schema, failure_reason, now) if not success else None
+        if follow_up is not None:
+            session.add(follow_up)
+            session.flush()
+            job.retried_as = follow_up.id
         session.flush()
         emit(session, "job.completed", completed_event(job, outcome), now=now)
     return outcome, True
+
+
+def _follow_up(job: Job, schema: GraphSchema | None, reason: str | None, now: datetime) -> Job | None:
+    """The next try after a manipulation failure of `job`: the best alternative the failure leaves, or None
+    (no retries left, nothing left to try, or a task that was never tried)."""
+    if job.retries <= 0 or reason not in outcomes.MANIPULATION_FAILURES:
+        return None
+    if schema is None:
+        raise ValueError("recording a failure of a job with retries needs the schema")
+    p = job.parameters
+    failed = Parameters(p["gripper"], p["force"], p["component"])
+    left = retries.remaining(schema, p.get("alternatives") or [], failed, reason)
+    if not left:
+        return None
+    nxt, rest = left[0], left[1:]
+    parameters = _parameters(schema, Parameters(nxt["gripper"], nxt["force"], nxt["component"]), nxt["component_category"],
+                             nxt["probabilities"], warnings_of(job))
+    parameters["alternatives"] = rest
+    return Job(state="queued", method=job.method, task_category=job.task_category, task_instance=job.task_instance,
+               object_instance=job.object_instance, object_class=job.object_class, description=job.description,
+               parameters=parameters, model_version=job.model_version, tag=job.tag, seed=job.seed, attempts=0,
+               max_attempts=job.max_attempts, alternative=job.alternative + 1, retries=job.retries - 1,
+               retry_of=job.id, created_at=now, outcome=None)
 
 
 def _differences(stored: Outcome, **posted) -> list[tuple[str, object, object]]:
@@ -315,7 +363,8 @@ def completed_event(job: Job, outcome: Outcome) -> dict:
             "object_instance": job.object_instance, "object_class": job.object_class, "method": job.method,
             "model_version": job.model_version, "tag": job.tag,
             "parameters": {k: p.get(k) for k in ("gripper", "force", "setpoint", "component")},
-            "warnings": warnings_of(job),
+            "warnings": warnings_of(job), "alternative": job.alternative, "retry_of": job.retry_of,
+            "retried_as": job.retried_as,
             "outcome": {"id": outcome.id, "success": outcome.success, "failure_reason": outcome.failure_reason,
                         "message": outcome.message, "attempt": outcome.attempt, "worker": outcome.worker,
                         "evidence": outcome.evidence}}
@@ -365,13 +414,15 @@ class OutcomeFilter:
     failure_reason: str | None = None
     tag: str | None = None
     task_instance: str | None = None
+    alternative: int | None = None  # 0: the model's first choices only
     since: datetime | None = None
     until: datetime | None = None
     tried_only: bool = False  # leave out the outcomes of tasks never tried (`outcomes.NOT_RUN`)
 
     def where(self) -> list:
         where = _equal(Outcome, method=self.method, task_category=self.task_category, model_version=self.model_version,
-                       object_class=self.object_class, success=self.success, failure_reason=self.failure_reason, tag=self.tag)
+                       object_class=self.object_class, success=self.success, failure_reason=self.failure_reason, tag=self.tag,
+                       alternative=self.alternative)
         if self.task_instance is not None:
             where.append(Outcome.job_id.in_(select(Job.id).where(Job.task_instance == self.task_instance)))
         if self.tried_only:

@@ -49,8 +49,8 @@ def _ok(body: dict) -> list[tuple[int, str, str]]:
 
 def test_a_service_failure_line_names_the_task_instance_and_the_job(tmp_path):
     job = {"id": 41, "task_instance": "Lift_Stepper_Motor_NEMA23_76", "method": "rule", "task_category": "Lift"}
-    group = {"key": {"method": "rule", "task_category": "Lift"}, "success": 0, "total": 1, "rate": 0.0}
-    outcome = {"job_id": 41, "method": "rule", "task_category": "Lift", "failure_reason": "slip",
+    group = {"key": {"method": "rule", "task_category": "Lift", "alternative": 0}, "success": 0, "total": 1, "rate": 0.0}
+    outcome = {"job_id": 41, "method": "rule", "task_category": "Lift", "alternative": 0, "failure_reason": "slip",
                "message": "the object slipped in the grip"}
     service = Scripted(routes={
         "/v1/jobs:batch": _ok({"items": [{"index": 0, "ok": True, "job": job, "error": None}], "accepted": 1, "failed": 0}),

@@ -15,7 +15,7 @@ from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError, Problem, parse_item, problem_of
 from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
 from app.db.models import Job, Outcome
-from app.jobs import outcomes, service
+from app.jobs import outcomes, retries, service
 from app.jobs.export import COLUMNS, outcome_csv
 from app.jobs.service import as_utc
 from app.kg.semantics import Parameters
@@ -55,11 +55,18 @@ class JobIn(PredictionRequest):
     tag: str | None = Field(default=None, max_length=200, examples=["eval-1"],
                             description="Groups jobs, e.g. one evaluation run.")
     seed: int = Field(default=0, ge=0, le=2**31 - 1, description="The simulation's random seed.")
+    retries: int = Field(default=0, ge=0, le=retries.MAX_RETRIES, description=(
+        "Method irmkg: after a manipulation failure (slip, damage, no_seal, …) queue a follow-up job with the model's "
+        "next-best joint choice that the failure has not ruled out (a crush rules out the same grip at the same or a "
+        "stronger level, a slip the same or a weaker one, a wrong tool that tool), up to this many times. Each try is "
+        "a job of its own (`retry_of`, `retried_as`, `alternative`)."))
 
     @model_validator(mode="after")
     def _parameters_only_with_explicit(self):
         if (self.method == "explicit") != (self.parameters is not None):
             raise ValueError("parameters are required with method explicit and allowed only with it")
+        if self.retries and self.method != "irmkg":
+            raise ValueError("retries need method irmkg (the model's ranked alternatives)")
         return self
 
     def request(self) -> service.JobRequest:
@@ -67,7 +74,7 @@ class JobIn(PredictionRequest):
         return service.JobRequest(method=self.method, task_instance=self.task_instance,
                                   spec=None if self.task_instance else self.spec(),
                                   parameters=Parameters(p.gripper, p.force, p.component) if p else None,
-                                  tag=self.tag, seed=self.seed)
+                                  tag=self.tag, seed=self.seed, retries=self.retries)
 
 
 class ComponentOut(BaseModel):
@@ -94,7 +101,7 @@ OUTCOME_EXAMPLE = {
     "evidence": {"lift_height_m": 0.12, "tilt_deg": 1.5, "peak_force_N": {"Saw_Handle": 25.0}, "sim_time_s": 2.4,
                  "steps": 1200, "wall_time_s": 0.08},
     "worker": "host-123", "attempt": 1, "created_at": "2026-12-13T08:00:03Z", "method": "irmkg", "task_category": "Grasp",
-    "model_version": 1, "object_class": "Saw", "tag": "eval-1"}
+    "model_version": 1, "object_class": "Saw", "tag": "eval-1", "alternative": 0}
 
 
 class OutcomeOut(BaseModel):
@@ -114,6 +121,7 @@ class OutcomeOut(BaseModel):
     model_version: int | None
     object_class: str
     tag: str | None
+    alternative: int = Field(description="The job's place in its chain of tries: 0 = the model's first choice.")
 
 
 JOB_EXAMPLE = {
@@ -126,7 +134,8 @@ JOB_EXAMPLE = {
                    "probabilities": {"gripper": 0.93, "force": 0.81, "component": 0.97}},
     "warnings": [], "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
     "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
-    "finished_at": None, "last_error": None, "outcome": None}
+    "finished_at": None, "last_error": None, "alternative": 0, "retries": 0, "retry_of": None, "retried_as": None,
+    "outcome": None}
 
 
 class JobOut(BaseModel):
@@ -158,6 +167,12 @@ class JobOut(BaseModel):
     claimed_at: datetime | None
     finished_at: datetime | None
     last_error: str | None
+    alternative: int = Field(description="0: the model's first choice; n: its n-th alternative, tried after the jobs "
+                                         "before it in the chain failed.")
+    retries: int = Field(description="How many more alternatives may follow this job after a manipulation failure.")
+    retry_of: int | None = Field(description="The failed job this one retries.")
+    retried_as: int | None = Field(description="The follow-up job queued when this one failed: follow it for the "
+                                               "task's result.")
     outcome: OutcomeOut | None
 
 
@@ -175,7 +190,8 @@ def outcome_out(row: Outcome) -> OutcomeOut:
     return OutcomeOut(id=row.id, job_id=row.job_id, success=row.success, failure_reason=row.failure_reason,
                       message=row.message, evidence=row.evidence or {}, worker=row.worker, attempt=row.attempt,
                       created_at=_utc(row.created_at), method=row.method, task_category=row.task_category,
-                      model_version=row.model_version, object_class=row.object_class, tag=row.tag)
+                      model_version=row.model_version, object_class=row.object_class, tag=row.tag,
+                      alternative=row.alternative)
 
 
 def job_out(row: Job) -> JobOut:
@@ -187,6 +203,7 @@ def job_out(row: Job) -> JobOut:
                   seed=row.seed, attempts=row.attempts, max_attempts=row.max_attempts, worker=row.worker,
                   lease_expires_at=_utc(row.lease_expires_at), created_at=_utc(row.created_at),
                   claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,
+                  alternative=row.alternative, retries=row.retries, retry_of=row.retry_of, retried_as=row.retried_as,
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
 
 
@@ -347,7 +364,7 @@ class OutcomeIn(BaseModel):
                                                                "recorded under this token."},
                         422: {"model": Problem, "description": "`invalid_outcome`: the failure reason or the evidence "
                                                                "does not fit (the errors name each field)."}})
-def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, _: WorkerKey):
+def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, schema: SchemaDep, _: WorkerKey):
     """Record what happened and complete the job (201). A success has `failure_reason` null; a failure
     has one of the failure reasons (listed on the field), and outcomes whose reason says the task was never
     tried (`object_not_in_cell`, `simulator_error`) are counted apart in summaries (`not_run`). Anything
@@ -356,10 +373,13 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
     Posting the same outcome again under the same lease token is harmless: the stored outcome comes back
     with 200 and nothing changes; a *different* outcome under that token is refused (409
     `outcome_conflict`, naming the fields that differ). 409 `stale_lease` when the token is not the job's
-    current lease (nothing is written): a job never gets two outcomes."""
+    current lease (nothing is written): a job never gets two outcomes.
+
+    A manipulation failure of a job with `retries` left queues its follow-up in the same transaction (the
+    job's `retried_as`)."""
     outcome, created = service.record_outcome(db, job_id, body.lease_token, success=body.success,
                                               failure_reason=body.failure_reason, message=body.message,
-                                              evidence=body.evidence, worker=body.worker)
+                                              evidence=body.evidence, worker=body.worker, schema=schema)
     if not created:
         response.status_code = 200
     return outcome_out(outcome)
@@ -382,12 +402,14 @@ def outcome_filter(method: Method | None = None, task_category: str | None = Non
                    failure_reason: Annotated[str | None, Query(max_length=64)] = None,
                    tag: Annotated[str | None, Query(max_length=200)] = None,
                    task_instance: Annotated[str | None, Query(max_length=200, description="The job's task instance.")] = None,
+                   alternative: Annotated[int | None, Query(ge=0, description="The try in a chain of retries: 0 = the "
+                                                            "model's first choices only.")] = None,
                    since: Annotated[datetime | None, Query(description="Recorded at or after (ISO 8601; naive = UTC).")] = None,
                    until: Annotated[datetime | None, Query(description="Recorded before (ISO 8601; naive = UTC).")] = None,
                    ) -> service.OutcomeFilter:
     return service.OutcomeFilter(method=method, task_category=task_category, model_version=model_version,
                                  object_class=object_class, success=success, failure_reason=failure_reason, tag=tag,
-                                 task_instance=task_instance, since=since, until=until)
+                                 task_instance=task_instance, alternative=alternative, since=since, until=until)
 
 
 OutcomeFilterDep = Annotated[service.OutcomeFilter, Depends(outcome_filter)]

@@ -239,3 +239,15 @@ def test_the_database_keeps_the_signing_secret_sealed_and_old_plain_rows_still_d
         [got] = receiver.wait_for(lambda r: len(r) == 1)
         [got_legacy] = legacy.wait_for(lambda r: len(r) == 1)
     assert got["invalid"] is None and got_legacy["invalid"] is None
+
+
+def test_the_completed_event_of_a_failed_job_with_retries_names_its_follow_up(hooks):
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.completed"])["secret"]
+        job_id = complete_a_job(hooks, success=False, job={"task_instance": "Grasp_Cross_Saw", "method": "irmkg",
+                                                            "retries": 1})
+        got = receiver.wait_for(lambda r: len(r) >= 1)
+    follow_up = hooks.get(f"/v1/jobs/{job_id}", headers=hooks.key("client")).json()["retried_as"]
+    data = got[0]["event"]["data"]
+    assert follow_up is not None and got[0]["invalid"] is None
+    assert (data["job_id"], data["alternative"], data["retry_of"], data["retried_as"]) == (job_id, 0, None, follow_up)
