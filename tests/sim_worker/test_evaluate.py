@@ -68,3 +68,39 @@ def test_a_service_failure_line_names_the_task_instance_and_the_job(tmp_path):
     (batch,) = service.bodies["/v1/jobs:batch"]
     assert [i["seed"] for i in json.loads(batch)["items"]] == [7]
     assert "FAIL rule Lift_Stepper_Motor_NEMA23_76 (job 41): slip — the object slipped in the grip" in done.stdout.splitlines()
+
+
+def test_with_retries_table4_counts_the_first_choices_and_the_recovered_tasks_are_listed(tmp_path):
+    job = {"id": 41, "task_instance": "Lift_Stepper_Motor_NEMA23_76", "method": "irmkg", "task_category": "Lift"}
+    retry = {**job, "id": 42, "alternative": 1, "parameters": {
+        "gripper": "Parallel_Jaw_Gripper", "force": "Strong", "component": "Stepper_Motor_Body"}}
+    key = {"method": "irmkg", "task_category": "Lift"}
+    groups = [{"key": {**key, "alternative": 0}, "success": 0, "total": 1, "rate": 0.0},
+              {"key": {**key, "alternative": 1}, "success": 1, "total": 1, "rate": 1.0}]
+    failed = {"job_id": 41, "method": "irmkg", "task_category": "Lift", "alternative": 0, "success": False,
+              "failure_reason": "slip", "message": "the object slipped in the grip"}
+    recovered = {**failed, "job_id": 42, "alternative": 1, "success": True, "failure_reason": None, "message": "lifted"}
+    service = Scripted(routes={
+        "/v1/jobs:batch": _ok({"items": [{"index": 0, "ok": True, "job": job, "error": None}], "accepted": 1, "failed": 0}),
+        "/v1/outcomes/summary": _ok({"groups": groups, "overall": {"success": 1, "total": 2, "rate": 0.5}}),
+        "/v1/jobs": _ok({"items": [], "total": 0}),
+        "/v1/jobs/42": _ok(retry),
+        "/v1/outcomes": [*_ok({"items": [failed], "total": 1}), *_ok({"items": [recovered], "total": 1})]})
+    suite = tmp_path / "motor.json"
+    suite.write_text(json.dumps({"name": "motor", "tasks": [suite_task("Weak")]}))
+    try:
+        done = evaluate("--suite", str(suite), "--methods", "irmkg", "--server", service.url, "--api-key", "irmkg_c_x",
+                        "--retries", "2", "--json", str(tmp_path / "out.json"))
+    finally:
+        service.close()
+    assert done.returncode == 0, done.stderr
+    (batch,) = service.bodies["/v1/jobs:batch"]
+    assert [i["retries"] for i in json.loads(batch)["items"]] == [2]
+    lines = done.stdout.splitlines()
+    assert any(line.split()[:2] == ["Lift", "0/1"] for line in lines), done.stdout
+    assert "irmkg within 2 retries: 1/1 tasks, 2 tries executed" in lines
+    assert "RECOVERED irmkg Lift_Stepper_Motor_NEMA23_76 (job 42, alternative 1): Parallel_Jaw_Gripper, Strong, " \
+           "Stepper_Motor_Body" in lines
+    out = json.loads((tmp_path / "out.json").read_text())
+    assert out["irmkg"]["Total"] == {"success": 0, "total": 1}
+    assert out["within_retries"]["irmkg"]["Total"] == {"success": 1, "total": 1, "tries": 2}
