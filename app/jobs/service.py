@@ -175,6 +175,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
         chosen = Parameters(grip.names[0], force.names[0], comp.names[0])
         probabilities = {"gripper": round(grip.probabilities[0], 6), "force": round(force.probabilities[0], 6),
                          "component": round(comp.probabilities[0], 6)}
+
         def category_of(component: str) -> str | None:
             return p.component_categories.get(component) or _category_of(spec, component)
 

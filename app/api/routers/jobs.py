@@ -397,12 +397,13 @@ class OutcomePage(BaseModel):
     total: int
 
 
-def outcome_filter(method: Method | None = None, task_category: str | None = None, model_version: int | None = None,
+def outcome_filter(method: Method | None = None, task_category: str | None = None,
+                   model_version: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
                    object_class: str | None = None, success: bool | None = None,
                    failure_reason: Annotated[str | None, Query(max_length=64)] = None,
                    tag: Annotated[str | None, Query(max_length=200)] = None,
                    task_instance: Annotated[str | None, Query(max_length=200, description="The job's task instance.")] = None,
-                   alternative: Annotated[int | None, Query(ge=0, description="The try in a chain of retries: 0 = the "
+                   alternative: Annotated[int | None, Query(ge=0, le=retries.MAX_RETRIES, description="The try in a chain of retries: 0 = the "
                                                             "model's first choices only.")] = None,
                    since: Annotated[datetime | None, Query(description="Recorded at or after (ISO 8601; naive = UTC).")] = None,
                    until: Annotated[datetime | None, Query(description="Recorded before (ISO 8601; naive = UTC).")] = None,

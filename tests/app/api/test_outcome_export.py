@@ -67,3 +67,12 @@ def test_the_export_takes_the_listing_filters(api):
     bad = api.get("/v1/outcomes/export", params={"format": "xlsx"}, headers=api.key("client"))
     assert bad.status_code == 422
     assert api.get("/v1/outcomes/export").status_code == 401
+
+
+def test_a_filter_number_the_database_cannot_hold_is_refused_before_the_stream_starts(api):
+    """Found by the fuzz test: past 64 bits the database driver fails inside the streamed body, which the
+    client saw as a broken chunked response."""
+    for params in ({"model_version": 2**63}, {"alternative": 2**63}):
+        for path in ("/v1/outcomes/export", "/v1/outcomes", "/v1/outcomes/summary"):
+            r = api.get(path, params=params, headers=api.key("client"))
+            assert r.status_code == 422 and next(iter(params)) in r.text, (path, r.text)
