@@ -2,7 +2,8 @@
 # a named volume (WAL mode; sessions, jobs and webhook deliveries are claimed with atomic updates).
 #
 #   docker compose up -d api                                  # first start: migrates, seeds, trains the first
-#   docker compose logs api | grep -A1 "admin API key"        #   model; its log shows the admin key once
+#   docker compose exec api cat /data/initial-admin.key       #   model; the first admin key is in this file (0600,
+#   docker compose exec api rm /data/initial-admin.key        #   never in the log): store it, then delete the file
 #   docker compose exec api irmkg keys create --role worker   # → IRMKG_SIM_API_KEY=… in ./.env
 #   docker compose up -d --scale sim-worker=3                 # trainer + three workers
 #   open http://localhost:8000/docs  ·  /dashboard  ·  /metrics

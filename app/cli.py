@@ -289,8 +289,8 @@ def serve(
     with_worker: Annotated[bool, typer.Option("--worker/--no-worker", help="Start a local MuJoCo sim worker.")] = True,
     workers: Annotated[int | None, typer.Option(min=1, help="API worker processes (default IRMKG_WEB_WORKERS, 1).")] = None,
 ) -> None:
-    """Migrate, seed on first start, train the first model if there is none, start the trainer and a local
-    sim worker, serve."""
+    """Migrate, seed on first start, write the first admin key to <data dir>/initial-admin.key, train the first
+    model if there is none, start the trainer and a local sim worker, serve."""
     import uvicorn
 
     from app.api.app import create_app, prepare
@@ -304,17 +304,14 @@ def serve(
     host, port = host or settings.host, port or settings.port
     _check_can_listen(host, port)  # before minutes of migrating, seeding and training the first model
     db, schema = prepare(settings)
+    secret = keys.load_secret(settings.secret_key, settings.data_dir)
+    _first_admin_key(db, secret, settings)  # before training the first model: a refusal comes at once
     with _train_bar("training the first model") as bar:
         task = bar.add_task("train", total=settings.initial_steps, loss="—")
         version = ensure_initial_model(db, schema, settings,
                                        progress=lambda p: bar.update(task, completed=p.step, loss=f"{p.loss:.4f}"))
     if version:
         out.print(f"model version {version} trained and active")
-    secret = keys.load_secret(settings.secret_key, settings.data_dir)
-    if keys.count_keys(db) == 0:
-        _, key = keys.create_key(db, secret, "admin", "created on first start")
-        out.print("admin API key (shown once, stored only as a hash):")
-        out.print(key, soft_wrap=True, highlight=False)  # on a line of its own, never wrapped: `grep -A1` finds it
     children: list[Child] = []
     if with_trainer:
         children.append(Child("trainer", [sys.executable, "-m", "app.cli", "trainer", "--stop-when-stdin-closes"]))
@@ -347,6 +344,31 @@ def serve(
 
 class ServeError(IrmkgError):
     code = "serve"
+
+
+ADMIN_KEY_FILE = "initial-admin.key"
+
+
+def _first_admin_key(db: Database, secret: bytes, settings: Settings) -> None:
+    """With no API key yet, create an admin key into a new 0600 file in the data directory — never on stdout,
+    which a container's logs keep — and say where it is; remind the operator while that file is left."""
+    from app.auth import keys
+
+    path = (settings.data_dir / ADMIN_KEY_FILE).resolve()
+    if keys.count_keys(db) > 0:
+        if path.exists():
+            out.print(f"{path} still holds the first admin key: store the key and delete the file", highlight=False,
+                      soft_wrap=True)
+        return
+    try:
+        keys.create_key_file(db, secret, path, "created on first start")
+    except FileExistsError:
+        raise ServeError(f"{path}: already exists, but the database has no API key (left from another database?): "
+                         "delete or move it, then start again") from None
+    out.print(f"admin API key written to {path} (mode 0600; the service keeps only its hash)", highlight=False,
+              soft_wrap=True)
+    out.print("store the key somewhere safe (a password manager or secret store), then delete that file",
+              highlight=False, soft_wrap=True)
 
 
 def _check_can_listen(host: str, port: int) -> None:

@@ -13,7 +13,8 @@ What it does, as a knowledge engineer would:
 It prints each answer, each job's outcome, the demonstrations and the session; `--json PATH` also writes
 them as JSON.
 
-Usage, against a running service with its sim worker (`irmkg serve` prints an admin key on first start):
+Usage, against a running service with its sim worker (`irmkg serve` writes an admin key to
+data/initial-admin.key on first start):
 
     python examples/learn_from_robot.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> [--tag wo-34]
 

@@ -13,8 +13,8 @@ What it does, in the order an MES integration would:
    (gripper, force and its setpoint, component, success, failure reason, lift height) and the jobs' warnings
    (what a model-planned job extrapolates beyond the graph), and deletes the webhook.
 
-Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and prints
-an admin key on its first start; more keys: `irmkg keys create --role admin`):
+Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and on its
+first start writes an admin key to data/initial-admin.key; more keys: `irmkg keys create --role admin`):
 
     IRMKG_WEBHOOK_ALLOW_NETWORKS='["127.0.0.0/8"]' irmkg serve &   # the receiver below is on this host
     python examples/mes_client.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> \\

@@ -26,22 +26,28 @@ def load_secret(explicit: str | None, data_dir: Path) -> bytes:
         return explicit.encode()
     path = data_dir / "secret.key"
     if not path.exists():
-        # Written whole to a temporary file, then linked into place (which never replaces a file): a process
-        # reading at the same moment sees no file or the whole secret, and of two processes creating it at
-        # once, both end up with the one that was linked first.
+        # Of two processes creating it at once, both end up with the one that was linked first.
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".secret.key.")  # mode 0600
         try:
-            with os.fdopen(fd, "w") as f:
-                f.write(secrets.token_hex(32))
-                f.flush()
-                os.fsync(f.fileno())
-            os.link(tmp, path)
+            write_new_file(path, secrets.token_hex(32))
         except FileExistsError:
             pass
-        finally:
-            os.unlink(tmp)
     return path.read_text().strip().encode()
+
+
+def write_new_file(path: Path, text: str) -> None:
+    """Create `path` (mode 0600) holding `text`: written whole to a temporary file, then linked into place,
+    which never replaces a file (FileExistsError if `path` exists) — a process reading at the same moment
+    sees no file or the whole text."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")  # mode 0600
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.link(tmp, path)
+    finally:
+        os.unlink(tmp)
 
 
 def hash_key(secret: bytes, key: str) -> str:
@@ -51,11 +57,31 @@ def hash_key(secret: bytes, key: str) -> str:
 def create_key(db: Database, secret: bytes, role: str, name: str = "") -> tuple[ApiKey, str]:
     if role not in ROLES:
         raise ValueError(f"unknown role {role!r} (roles: {', '.join(ROLES)})")
-    key = f"irmkg_{role[0]}_{secrets.token_urlsafe(24)}"
+    key = _new_key(role)
+    return _store(db, secret, key, role, name), key
+
+
+def _new_key(role: str) -> str:
+    return f"irmkg_{role[0]}_{secrets.token_urlsafe(24)}"
+
+
+def _store(db: Database, secret: bytes, key: str, role: str, name: str) -> ApiKey:
     row = ApiKey(prefix=key[:12], key_hash=hash_key(secret, key), role=role, name=name)
     with db.write() as session:
         session.add(row)
-    return row, key
+    return row
+
+
+def create_key_file(db: Database, secret: bytes, path: Path, name: str) -> None:
+    """A new admin key, written only to the new file `path` (mode 0600; FileExistsError if it exists) and then
+    stored as a hash: it never appears on stdout or in a log. If storing fails, the file goes again."""
+    key = _new_key("admin")
+    write_new_file(path, key + "\n")
+    try:
+        _store(db, secret, key, "admin", name)
+    except BaseException:
+        path.unlink(missing_ok=True)
+        raise
 
 
 def verify(db: Database, secret: bytes, presented: str) -> ApiKey | None:

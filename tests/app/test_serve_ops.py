@@ -1,5 +1,5 @@
-"""`irmkg serve` as an operator meets it: a port in use, JSON log lines, Ctrl-C / SIGTERM stopping it and its
-trainer (a real process on 127.0.0.1 and a real SQLite file)."""
+"""`irmkg serve` as an operator meets it: a port in use, the first admin key in a file, JSON log lines, Ctrl-C /
+SIGTERM stopping it and its trainer (a real process on 127.0.0.1 and a real SQLite file)."""
 
 from __future__ import annotations
 
@@ -126,3 +126,52 @@ def test_a_killed_serve_takes_its_trainer_and_sim_worker_with_it(tmp_path):
             os.kill(c, signal.SIGKILL)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _serve_until_ready(tmp_path) -> tuple[int, str, str]:
+    """Start serve (no trainer, no worker), wait until ready, check the first admin key from its file has admin
+    rights, stop it; its exit status, stdout and stderr."""
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port",
+                             str(port)], env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_ready(proc, port)
+        key = (tmp_path / "data" / "initial-admin.key").read_text().strip()
+        r = httpx.get(f"http://127.0.0.1:{port}/v1/keys", headers={"Authorization": f"Bearer {key}"}, timeout=10)
+        assert r.status_code == 200, r.text  # an admin route
+        proc.terminate()
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    return proc.returncode, stdout, stderr
+
+
+def test_the_first_admin_key_goes_to_a_0600_file_never_to_the_output(tmp_path):
+    key_file = (tmp_path / "data" / "initial-admin.key").resolve()
+    code, stdout, stderr = _serve_until_ready(tmp_path)
+    key = key_file.read_text().strip()
+    assert code == 0, stderr[-2000:]
+    assert key.startswith("irmkg_a_") and key not in stdout + stderr
+    assert key_file.stat().st_mode & 0o777 == 0o600
+    assert f"admin API key written to {key_file} (mode 0600" in stdout and "then delete that file" in stdout
+    # The next start creates no other key and leaves the file alone, reminding the operator of it.
+    code, stdout, stderr = _serve_until_ready(tmp_path)
+    assert code == 0, stderr[-2000:]
+    assert key_file.read_text().strip() == key and "admin API key written" not in stdout
+    assert f"{key_file} still holds the first admin key: store the key and delete the file" in stdout
+
+
+def test_a_key_file_left_from_another_database_is_never_overwritten(tmp_path):
+    key_file = (tmp_path / "data" / "initial-admin.key").resolve()
+    key_file.parent.mkdir()
+    key_file.write_text("irmkg_a_from-an-earlier-database\n")
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port",
+                           str(_free_port())], env=_env(tmp_path), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert [line for line in proc.stderr.splitlines() if not line.startswith("{")] == [  # besides the JSON log
+        f"error [serve]: {key_file}: already exists, but the database has no API key (left from another "
+        "database?): delete or move it, then start again"]
+    assert key_file.read_text() == "irmkg_a_from-an-earlier-database\n"
+    assert "training" not in proc.stdout + proc.stderr  # refused before training the first model

@@ -5,10 +5,10 @@ and a killed trainer; `irmkg serve` restarts a trainer that dies."""
 from __future__ import annotations
 
 import os
-import re
 import signal
 import threading
 import time
+from pathlib import Path
 
 import httpx
 
@@ -24,10 +24,8 @@ UPLOAD = "head\trelation\ttail\n" + "".join(
 
 
 def admin_key(service) -> str:
-    service.log.seek(0)
-    found = re.search(r"(irmkg_a_[A-Za-z0-9_\-]+)", service.log.read())
-    assert found, "serve did not print the admin key"
-    return found.group(1)
+    """The first admin key, from the file `serve` writes it to on first start."""
+    return (Path(service.env["IRMKG_DATA_DIR"]) / "initial-admin.key").read_text().strip()
 
 
 def poll_session(client, sid, headers, until=("succeeded", "failed"), timeout=240):
