@@ -29,6 +29,8 @@ x-irmkg: &irmkg
     # webhook receivers on private networks (the MES subnet, this compose network) must be listed: '["10.20.0.0/16"]'
     IRMKG_WEBHOOK_ALLOW_NETWORKS: ${IRMKG_WEBHOOK_ALLOW_NETWORKS:-[]}
     IRMKG_COOKIE_SECURE: ${IRMKG_COOKIE_SECURE:-false}                # true behind a TLS proxy
+    # peers whose X-Forwarded-For/-Proto count (the sign-in limit's client address): a reverse proxy's address
+    IRMKG_FORWARDED_ALLOW_IPS: ${IRMKG_FORWARDED_ALLOW_IPS:-127.0.0.1,::1}
   volumes:
     - irmkg-data:/data
   restart: unless-stopped

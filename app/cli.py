@@ -337,7 +337,8 @@ def serve(
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
         # access_log off: the service writes its own JSON line per request (request id, status, ms).
         uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    log_config=LOG_CONFIG, access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20)
+                    log_config=LOG_CONFIG, access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20,
+                    forwarded_allow_ips=settings.forwarded_allow_list)
     finally:
         supervisor.stop()
 

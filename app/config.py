@@ -64,6 +64,10 @@ class Settings(BaseSettings):
     login_max_failures: int = Field(default=10, ge=0, description="Failed dashboard logins allowed per client address "
                                     "within IRMKG_LOGIN_FAILURE_WINDOW_S; beyond them 429 with Retry-After (0: no limit).")
     login_failure_window_s: float = Field(default=600.0, gt=0, description="The window failed logins are counted in (s).")
+    forwarded_allow_ips: str = Field(default="127.0.0.1,::1", description="Peers trusted to set X-Forwarded-For and "
+                                     "X-Forwarded-Proto (the client address of the sign-in limit and "
+                                     "IRMKG_METRICS_ALLOW_FROM, the scheme): comma-separated addresses and networks "
+                                     "(CIDR), e.g. the reverse proxy's; empty: none; *: any peer.")
 
     # Training and the trainer process
     dim: int = 100
@@ -134,6 +138,31 @@ class Settings(BaseSettings):
                 raise ValueError(f"{network!r} is not a network (CIDR, e.g. 10.0.0.0/8)") from None
         return value
 
+    @field_validator("forwarded_allow_ips")
+    @classmethod
+    def _peers(cls, value: str) -> str:
+        import ipaddress
+
+        items = [item.strip() for item in value.split(",") if item.strip()]
+        if items == ["*"]:
+            return "*"
+        for item in items:
+            if item == "*":
+                raise ValueError("* (any peer) cannot be combined with addresses")
+            try:
+                ipaddress.ip_network(item) if "/" in item else ipaddress.ip_address(item)
+            except ValueError as exc:
+                if "host bits" in str(exc):
+                    raise ValueError(f"{item!r} has host bits set (the network is "
+                                     f"{ipaddress.ip_network(item, strict=False)})") from None
+                raise ValueError(f"{item!r} is not an IP address or network (e.g. 127.0.0.1,10.0.0.0/8 or *)") from None
+        return ",".join(items)
+
+    @property
+    def forwarded_allow_list(self) -> list[str] | str:
+        """`forwarded_allow_ips` as uvicorn takes it: "*" or a list of addresses and networks."""
+        return "*" if self.forwarded_allow_ips == "*" else [i for i in self.forwarded_allow_ips.split(",") if i]
+
     def check_data_dir(self) -> None:
         """Create the data directory if needed and check that files can be written in it."""
         try:
@@ -163,6 +192,9 @@ def load_settings() -> Settings:
         if var.upper().startswith(PREFIX) and var.upper() not in fields | OTHER_VARIABLES:
             close = difflib.get_close_matches(var.upper(), sorted(fields), n=1)
             raise ConfigError(f"{var}: unknown setting" + (f" (did you mean {close[0]}?)" if close else ""))
+    if "FORWARDED_ALLOW_IPS" in os.environ and PREFIX + "FORWARDED_ALLOW_IPS" not in os.environ:
+        # uvicorn's own variable, which `serve` no longer lets through: refused rather than silently ignored.
+        raise ConfigError("FORWARDED_ALLOW_IPS: not read by irmkg; set IRMKG_FORWARDED_ALLOW_IPS (the same list) instead")
     try:
         return Settings()
     except SettingsError as exc:  # a list or other complex value that is not JSON

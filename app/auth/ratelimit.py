@@ -2,8 +2,8 @@
 burst of `burst`); an empty bucket answers 429 with Retry-After. Off when the rate is 0.
 
 Failed dashboard logins are counted per client address (`FailureLimiter`): the socket's peer as the server
-sees it — uvicorn takes X-Forwarded-For only from the proxies it trusts (by default 127.0.0.1), so a header
-a remote client makes up changes nothing."""
+sees it — uvicorn takes X-Forwarded-For only from the proxies IRMKG_FORWARDED_ALLOW_IPS trusts (by default
+127.0.0.1 and ::1), so a header a remote client makes up changes nothing."""
 
 from __future__ import annotations
 

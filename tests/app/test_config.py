@@ -20,6 +20,9 @@ from app.config import ConfigError, Settings, load_settings
     ("IRMKG_WEBHOOK_RETRY_SCHEDULE_S", "5,30", "IRMKG_WEBHOOK_RETRY_SCHEDULE_S: not valid JSON"),
     ("IRMKG_METRICS_ALLOW_FROM", '["plant-net"]', "IRMKG_METRICS_ALLOW_FROM='[\"plant-net\"]': 'plant-net' is not a network"),
     ("IRMKG_DATA_DIR", "/sys/irmkg-data", "IRMKG_DATA_DIR=/sys/irmkg-data: not a writable directory"),
+    ("IRMKG_FORWARDED_ALLOW_IPS", "10.0.0.1,proxy", "IRMKG_FORWARDED_ALLOW_IPS='10.0.0.1,proxy': 'proxy' is not an IP address or network"),
+    ("IRMKG_FORWARDED_ALLOW_IPS", "10.0.0.1/8", "IRMKG_FORWARDED_ALLOW_IPS='10.0.0.1/8': '10.0.0.1/8' has host bits set (the network is 10.0.0.0/8)"),
+    ("FORWARDED_ALLOW_IPS", "10.0.0.1", "FORWARDED_ALLOW_IPS: not read by irmkg; set IRMKG_FORWARDED_ALLOW_IPS"),
 ])
 @pytest.mark.parametrize("command", [("db", "current"), ("kg", "stats", "--json")])
 def test_a_bad_setting_is_one_line_naming_the_variable(tmp_path, variable, value, says, command):
@@ -61,3 +64,14 @@ def test_serve_on_a_read_only_data_dir_stops_in_one_line_before_anything_else(tm
     assert proc.returncode == 2
     assert proc.stderr.splitlines() == [
         "error [config]: IRMKG_DATA_DIR=/sys/irmkg-data: not a writable directory (Operation not permitted)"]
+
+
+def test_serve_refuses_an_untrustworthy_forwarded_allow_ips_in_one_line(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IRMKG_")}
+    env.update(IRMKG_DATA_DIR=str(tmp_path / "data"), IRMKG_FORWARDED_ALLOW_IPS="127.0.0.1, proxy.local")
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port", "1"],
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == ["error [config]: IRMKG_FORWARDED_ALLOW_IPS='127.0.0.1, proxy.local': "
+                                        "'proxy.local' is not an IP address or network (e.g. 127.0.0.1,10.0.0.0/8 or *)"]
+    assert not (tmp_path / "data").exists()

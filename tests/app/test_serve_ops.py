@@ -3,6 +3,7 @@ SIGTERM stopping it and its trainer (a real process on 127.0.0.1 and a real SQLi
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -128,39 +129,40 @@ def test_a_killed_serve_takes_its_trainer_and_sim_worker_with_it(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
 
 
-def _serve_until_ready(tmp_path) -> tuple[int, str, str]:
-    """Start serve (no trainer, no worker), wait until ready, check the first admin key from its file has admin
-    rights, stop it; its exit status, stdout and stderr."""
+@contextlib.contextmanager
+def _serving(tmp_path, run: str, **env):
+    """`serve` (no trainer, no worker) on the data directory under tmp_path, ready; its port. Stopped (SIGTERM)
+    after the block, which must exit 0; its stdout and stderr are in tmp_path/<run>.out and .err."""
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port",
-                             str(port)], env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        _wait_ready(proc, port)
-        key = (tmp_path / "data" / "initial-admin.key").read_text().strip()
-        r = httpx.get(f"http://127.0.0.1:{port}/v1/keys", headers={"Authorization": f"Bearer {key}"}, timeout=10)
-        assert r.status_code == 200, r.text  # an admin route
-        proc.terminate()
-        stdout, stderr = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate(timeout=10)
-    return proc.returncode, stdout, stderr
+    with open(tmp_path / f"{run}.out", "w") as out, open(tmp_path / f"{run}.err", "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--no-trainer", "--no-worker", "--port",
+                                 str(port)], env={**_env(tmp_path), **env}, stdout=out, stderr=err)
+        try:
+            _wait_ready(proc, port)
+            yield port
+            proc.terminate()
+            assert proc.wait(timeout=90) == 0, (tmp_path / f"{run}.err").read_text()[-2000:]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
 
 
 def test_the_first_admin_key_goes_to_a_0600_file_never_to_the_output(tmp_path):
     key_file = (tmp_path / "data" / "initial-admin.key").resolve()
-    code, stdout, stderr = _serve_until_ready(tmp_path)
-    key = key_file.read_text().strip()
-    assert code == 0, stderr[-2000:]
-    assert key.startswith("irmkg_a_") and key not in stdout + stderr
-    assert key_file.stat().st_mode & 0o777 == 0o600
-    assert f"admin API key written to {key_file} (mode 0600" in stdout and "then delete that file" in stdout
+    for run in ("first", "second"):
+        with _serving(tmp_path, run) as port:
+            key = key_file.read_text().strip()
+            r = httpx.get(f"http://127.0.0.1:{port}/v1/keys", headers={"Authorization": f"Bearer {key}"}, timeout=10)
+            assert r.status_code == 200, r.text  # an admin route
+    first, second = ((tmp_path / f"{run}.out").read_text() for run in ("first", "second"))
+    assert key.startswith("irmkg_a_") and key_file.stat().st_mode & 0o777 == 0o600
+    assert not [f for f in tmp_path.glob("*.*") if key in f.read_text()]  # neither on stdout nor on stderr
+    assert f"admin API key written to {key_file} (mode 0600" in first and "then delete that file" in first
     # The next start creates no other key and leaves the file alone, reminding the operator of it.
-    code, stdout, stderr = _serve_until_ready(tmp_path)
-    assert code == 0, stderr[-2000:]
-    assert key_file.read_text().strip() == key and "admin API key written" not in stdout
-    assert f"{key_file} still holds the first admin key: store the key and delete the file" in stdout
+    assert [k["name"] for k in r.json()["items"]] == ["created on first start"]
+    assert "admin API key written" not in second
+    assert f"{key_file} still holds the first admin key: store the key and delete the file" in second
 
 
 def test_a_key_file_left_from_another_database_is_never_overwritten(tmp_path):
@@ -175,3 +177,15 @@ def test_a_key_file_left_from_another_database_is_never_overwritten(tmp_path):
         "database?): delete or move it, then start again"]
     assert key_file.read_text() == "irmkg_a_from-an-earlier-database\n"
     assert "training" not in proc.stdout + proc.stderr  # refused before training the first model
+
+
+@pytest.mark.parametrize(("setting", "trusted"), [(None, True), ("", False), ("10.0.0.0/8", False), ("127.0.0.0/8", True)])
+def test_x_forwarded_for_counts_only_from_the_peers_irmkg_forwarded_allow_ips_trusts(tmp_path, setting, trusted):
+    # The sign-in limit counts failures per client address: with a trusted peer (this test, on 127.0.0.1) it is
+    # the one X-Forwarded-For names, so two forwarded clients fail separately; otherwise both are 127.0.0.1.
+    env = {"IRMKG_LOGIN_MAX_FAILURES": "1"} | ({} if setting is None else {"IRMKG_FORWARDED_ALLOW_IPS": setting})
+    with _serving(tmp_path, "serve", **env) as port:
+        codes = [httpx.post(f"http://127.0.0.1:{port}/dashboard/login", data={"api_key": "irmkg_c_wrong-key"},
+                            headers={"X-Forwarded-For": client}, timeout=10).status_code
+                 for client in ("192.0.2.1", "192.0.2.2", "192.0.2.1")]
+    assert codes == ([401, 401, 429] if trusted else [401, 429, 429])
