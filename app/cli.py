@@ -361,6 +361,7 @@ def _first_admin_key(db: Database, secret: bytes, settings: Settings) -> None:
             out.print(f"{path} still holds the first admin key: store the key and delete the file", highlight=False,
                       soft_wrap=True)
         return
+    settings.check_data_dir()  # on PostgreSQL with IRMKG_SECRET_KEY nothing else needs it
     try:
         keys.create_key_file(db, secret, path, "created on first start")
     except FileExistsError:
