@@ -2,7 +2,8 @@
 # a named volume (WAL mode; sessions, jobs and webhook deliveries are claimed with atomic updates).
 #
 #   docker compose up -d api                                  # first start: migrates, seeds, trains the first
-#   docker compose logs api | grep -A1 "admin API key"        #   model; its log shows the admin key once
+#   docker compose exec api cat /data/initial-admin.key       #   model; the first admin key is in this file (0600,
+#   docker compose exec api rm /data/initial-admin.key        #   never in the log): store it, then delete the file
 #   docker compose exec api irmkg keys create --role worker   # → IRMKG_SIM_API_KEY=… in ./.env
 #   docker compose up -d --scale sim-worker=3                 # trainer + three workers
 #   open http://localhost:8000/docs  ·  /dashboard  ·  /metrics
@@ -28,6 +29,8 @@ x-irmkg: &irmkg
     # webhook receivers on private networks (the MES subnet, this compose network) must be listed: '["10.20.0.0/16"]'
     IRMKG_WEBHOOK_ALLOW_NETWORKS: ${IRMKG_WEBHOOK_ALLOW_NETWORKS:-[]}
     IRMKG_COOKIE_SECURE: ${IRMKG_COOKIE_SECURE:-false}                # true behind a TLS proxy
+    # peers whose X-Forwarded-For/-Proto count (the sign-in limit's client address): a reverse proxy's address
+    IRMKG_FORWARDED_ALLOW_IPS: ${IRMKG_FORWARDED_ALLOW_IPS:-127.0.0.1,::1}
   volumes:
     - irmkg-data:/data
   restart: unless-stopped
