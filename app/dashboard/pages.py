@@ -98,6 +98,7 @@ def _job(job) -> dict:
         "created_at": as_utc(job.created_at), "gripper": p.get("gripper"), "force": p.get("force"),
         "setpoint": f"{setpoint['value']:g} {setpoint['unit']}" if setpoint.get("value") is not None else None,
         "component": p.get("component"), "last_error": job.last_error,
+        "alternative": job.alternative, "retry_of": job.retry_of, "retried_as": job.retried_as,
         "outcome": None if o is None else {"success": o.success, "failure_reason": o.failure_reason,
                                            "message": o.message, "evidence": describe(o.evidence), "worker": o.worker},
     }

@@ -323,3 +323,12 @@ def test_while_the_first_model_trains_the_pages_still_answer(api, monkeypatch):
     assert "No model version is active yet" in page(api, "/dashboard/graph")
     page(api, "/dashboard/learning")
     page(api, "/dashboard")
+
+
+def test_a_retried_job_and_its_follow_up_say_so_in_the_jobs_table(api):
+    first = run(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "retries": 1}, False, "slip")
+    follow_up = api.get(f"/v1/jobs/{first}", headers=api.key("client")).json()["retried_as"]
+    html = unescape(page(api, "/dashboard"))
+    rows = {int(m.group(1)): m.group(0) for m in re.finditer(r'<tr data-job="(\d+)">.*?</tr>', html, re.DOTALL)}
+    assert f"retried as job {follow_up}" in rows[first] and "retrying job" not in rows[first]
+    assert f"alternative 1, retrying job {first}" in rows[follow_up] and "retried as" not in rows[follow_up]
