@@ -109,10 +109,11 @@ class ServiceEvaluation:
             def jobs(state: str) -> int:
                 return client.get("/v1/jobs", params={"tag": tag, "state": state, "limit": 1}).json()["total"]
 
-            while True:  # until every job (a retry is queued with the failure it follows) has finished
+            while True:  # until every job has finished; a retry is queued in the transaction of the failure it
+                # follows, so once nothing is pending nothing changes: the summary read after that is final
+                dead, pending = jobs("dead"), jobs("queued") + jobs("leased")
                 summary = client.get("/v1/outcomes/summary", params=params).json()
                 done = summary["overall"]["total"] + summary["overall"].get("not_run", 0)  # never tried: done too
-                dead, pending = jobs("dead"), jobs("queued") + jobs("leased")
                 if self.progress:
                     self.progress(done + dead, done + dead + pending)
                 if pending == 0:
