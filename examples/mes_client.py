@@ -11,14 +11,18 @@ What it does, in the order an MES integration would:
    `Idempotent-Replayed: true`) instead of queueing the tasks twice;
 4. waits until every job's `job.completed` (or `job.dead`) event has arrived, then prints a results table
    (gripper, force and its setpoint, component, success, failure reason, lift height) and the jobs' warnings
-   (what a model-planned job extrapolates beyond the graph), and deletes the webhook.
+   (what a model-planned job extrapolates beyond the graph), and deletes the webhook. With `--retries N`
+   (method irmkg) a task whose try fails physically is tried again with the model's next alternative: the
+   event names the follow-up job (`retried_as`), the client waits for that one, and the table shows the
+   try that ended the task and how many it took.
 
 Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and on its
 first start writes an admin key to data/initial-admin.key; more keys: `irmkg keys create --role admin`):
 
     IRMKG_WEBHOOK_ALLOW_NETWORKS='["127.0.0.0/8"]' irmkg serve &   # the receiver below is on this host
     python examples/mes_client.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> \\
-        [--client-key <CLIENT_KEY>] [--work-order WO-4711] [--method irmkg|rule] [--task Grasp_Cross_Saw ...]
+        [--client-key <CLIENT_KEY>] [--work-order WO-4711] [--method irmkg|rule] [--retries 0-5] \\
+        [--task Grasp_Cross_Saw ...]
 
 Keys may also come from IRMKG_ADMIN_KEY and IRMKG_CLIENT_KEY. When the service runs elsewhere (e.g. in
 Docker), let it reach the receiver: `--listen 0.0.0.0:9000 --callback-url http://<this host>:9000/hooks`
@@ -117,14 +121,29 @@ def submit(http: httpx.Client, items: list[dict], key: str) -> list[dict]:
 
 
 def wait_for_events(receiver: WebhookReceiver, http: httpx.Client, jobs: list[dict], timeout: float) -> dict[int, dict]:
-    """job id → its event data, from webhooks; jobs that had already ended (a replayed order) are read back."""
-    waiting = {j["id"] for j in jobs}
+    """submitted job id → the event data of the try that ended its task (a job retried after a failure is
+    followed to its `retried_as`, and `tries` counts them), from webhooks; tries that had already ended (a
+    replayed order) are read back."""
+    waiting = {j["id"]: j["id"] for j in jobs}  # the try waited for → the submitted job it continues
+    tries = {j["id"]: 1 for j in jobs}
     ended: dict[int, dict] = {}
+
+    def finished(job_id: int, data: dict, dead: bool) -> None:
+        root = waiting.pop(job_id)
+        if data.get("retried_as"):
+            waiting[data["retried_as"]] = root
+            tries[root] += 1
+            return
+        ended[root] = {**data, "dead": dead, "tries": tries[root]}
+
     for job_id in list(waiting):
-        job = check(http.get(f"/v1/jobs/{job_id}"), 200).json()
-        if job["state"] in ("completed", "dead"):
-            ended[job_id] = {"job_id": job_id, "outcome": job["outcome"], "dead": job["state"] == "dead"}
-            waiting.discard(job_id)
+        while job_id in waiting:
+            job = check(http.get(f"/v1/jobs/{job_id}"), 200).json()
+            if job["state"] not in ("completed", "dead"):
+                break
+            finished(job_id, {"job_id": job_id, "outcome": job["outcome"], "parameters": job["parameters"],
+                              "retried_as": job["retried_as"]}, job["state"] == "dead")
+            job_id = job["retried_as"]
     deadline = time.monotonic() + timeout
     while waiting and time.monotonic() < deadline:
         try:
@@ -133,9 +152,9 @@ def wait_for_events(receiver: WebhookReceiver, http: httpx.Client, jobs: list[di
             break
         data = event["data"]
         if data.get("job_id") in waiting:
-            ended[data["job_id"]] = {**data, "dead": event["type"] == "job.dead"}
-            waiting.discard(data["job_id"])
-            print(f"  {event['type']}: job {data['job_id']} ({len(ended)}/{len(jobs)})")
+            finished(data["job_id"], data, event["type"] == "job.dead")
+            then = f", retried as job {data['retried_as']}" if data.get("retried_as") else f" ({len(ended)}/{len(jobs)})"
+            print(f"  {event['type']}: job {data['job_id']}{then}")
     return ended
 
 
@@ -143,11 +162,14 @@ def table(jobs: list[dict], ended: dict[int, dict]) -> str:
     head = ["job", "task instance", "method", "gripper", "force", "setpoint", "component", "result", "lift_height_m"]
     rows = []
     for j in jobs:
-        p, e = j["parameters"], ended.get(j["id"])
+        e = ended.get(j["id"])
+        p = (e or {}).get("parameters") or j["parameters"]  # the parameters of the try that ended the task
         sp = p.get("setpoint") or {}
         outcome = (e or {}).get("outcome") or {}
         result = "—" if e is None else "dead" if e["dead"] else "ok" if outcome.get("success") else \
             f"failed: {outcome.get('failure_reason')}"
+        if e is not None and e.get("tries", 1) > 1:
+            result += f" (try {e['tries']})"
         lift = (outcome.get("evidence") or {}).get("lift_height_m")
         rows.append([str(j["id"]), j["task_instance"], j["method"], p["gripper"], p["force"],
                      f"{sp.get('value')} {sp.get('unit')}" if sp else "", p["component"], result,
@@ -167,6 +189,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--client-key", default=os.environ.get("IRMKG_CLIENT_KEY"), help="Submits jobs (default: the admin key).")
     ap.add_argument("--work-order", default="WO-4711")
     ap.add_argument("--method", default="irmkg", choices=["irmkg", "rule"])
+    ap.add_argument("--retries", type=int, default=0, choices=range(6), metavar="0-5",
+                    help="Method irmkg: after a physical failure, try the model's next alternatives up to N times.")
     ap.add_argument("--task", action="append", dest="tasks", help="A task instance (repeat); default: a small work order.")
     ap.add_argument("--idempotency-key", help="Default: the work order and a random suffix.")
     ap.add_argument("--listen", default="127.0.0.1:0", help="host:port of the webhook receiver.")
@@ -175,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not args.admin_key:
         ap.error("an admin key is needed (--admin-key or IRMKG_ADMIN_KEY)")
+    if args.retries and args.method != "irmkg":
+        ap.error("--retries needs --method irmkg (the model's ranked alternatives)")
     host, _, port = args.listen.rpartition(":")
     receiver = WebhookReceiver(host or "127.0.0.1", int(port))
     admin = httpx.Client(base_url=args.server, headers={"Authorization": f"Bearer {args.admin_key}"}, timeout=60)
@@ -186,9 +212,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"webhook {hook['id']} → {hook['url']}")
     try:
         tag = args.work_order
-        items = [{"task_instance": t, "method": args.method, "tag": tag} for t in (args.tasks or DEFAULT_TASKS)]
+        extra = {"retries": args.retries} if args.retries else {}
+        items = [{"task_instance": t, "method": args.method, "tag": tag, **extra} for t in (args.tasks or DEFAULT_TASKS)]
         if not args.tasks:
-            items.append({**NEW_MOTOR, "method": args.method, "tag": tag})
+            items.append({**NEW_MOTOR, "method": args.method, "tag": tag, **extra})
         jobs = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
         ended = wait_for_events(receiver, client, jobs, args.timeout)
         print(f"\nwork order {args.work_order}: {sum(1 for e in ended.values() if (e.get('outcome') or {}).get('success'))}"

@@ -96,6 +96,25 @@ def test_the_example_prints_each_jobs_warnings_under_its_results():
     assert "warnings:" not in example.table(jobs[:1], {})
 
 
+def test_with_retries_the_example_follows_a_failed_try_to_the_one_that_ended_the_task(mes):
+    """With the tests' model the jaw at Medium slips on the NEMA 34 motor (1.98 kg, not in the graph); the
+    next alternative the slip leaves lifts it."""
+    service, admin, client = mes
+    run = subprocess.run([sys.executable, str(EXAMPLE), "--server", service.url, "--admin-key", admin,
+                          "--client-key", client, "--work-order", "WO-RETRY", "--retries", "3", "--timeout", "240"],
+                         capture_output=True, text=True, timeout=300, env=service.env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    [motor] = [line for line in run.stdout.splitlines() if "Lift_Stepper_Motor_NEMA34" in line]
+    assert " ok (try 2)" in motor, run.stdout
+    assert "retried as job" in run.stdout
+    with httpx.Client(base_url=service.url, timeout=60) as http:
+        jobs = http.get("/v1/jobs", params={"tag": "WO-RETRY", "task_instance": "Lift_Stepper_Motor_NEMA34"},
+                        headers={"Authorization": f"Bearer {client}"}).json()["items"]
+    first, second = sorted(jobs, key=lambda j: j["id"])
+    assert first["outcome"]["failure_reason"] == "slip" and second["retry_of"] == first["id"]
+    assert second["parameters"]["gripper"] in motor and second["outcome"]["success"] is True
+
+
 def test_sigterm_lets_the_request_in_flight_finish_and_stops_the_dispatcher(mes):
     """Last in this module: it stops the shared service."""
     service, _, client = mes
@@ -128,3 +147,4 @@ def test_sigterm_lets_the_request_in_flight_finish_and_stops_the_dispatcher(mes)
     service.log.seek(0)
     log = service.log.read()
     assert "webhook dispatcher stopped" in log and "Application shutdown complete" in log
+
