@@ -155,7 +155,8 @@ class Job(Base):
     semantics and the parameters to execute (resolved at submission by the job's method)."""
 
     __tablename__ = "jobs"
-    __table_args__ = (Index("ix_jobs_state_id", "state", "id"),)  # the claim: oldest queued first
+    __table_args__ = (Index("ix_jobs_state_id", "state", "id"),  # the claim: oldest queued first,
+                      Index("ix_jobs_state_alternative", "state", "alternative"))  # queued retries before them
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead
     method: Mapped[str] = mapped_column(String(16))  # irmkg | rule | explicit

@@ -240,20 +240,27 @@ def _expire_leases(session, now: datetime) -> None:
 
 
 def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = None) -> tuple[Job, str] | None:
-    """Lease the oldest queued job to `worker` for `lease_s` seconds: (the job, its lease token), or None
-    when nothing is queued. Expired leases are requeued (or made dead) first, in the same transaction."""
+    """Lease the oldest queued retry, else the oldest queued job, to `worker` for `lease_s` seconds: (the
+    job, its lease token), or None when nothing is queued. A retry goes first because its task is already
+    under way: a client waits for it, and it would otherwise queue behind everything submitted since.
+    Expired leases are requeued (or made dead) first, in the same transaction."""
     now = _now(now)
     token = secrets.token_urlsafe(24)
     values = {"state": "leased", "lease_token": token, "lease_expires_at": now + timedelta(seconds=lease_s),
               "attempts": Job.attempts + 1, "worker": worker, "claimed_at": now}
+    # Each on an index of its own (ix_jobs_state_alternative, ix_jobs_state_id): no sort over the queue.
+    retry = select(Job.id).where(Job.state == "queued", Job.alternative > 0).order_by(Job.id).limit(1)
     oldest = select(Job.id).where(Job.state == "queued").order_by(Job.id).limit(1)
     with db.write() as session:
         _expire_leases(session, now)
         if db.engine.dialect.name == "sqlite":  # one UPDATE … RETURNING under the immediate transaction's lock
-            job_id = session.execute(update(Job).where(Job.id == oldest.scalar_subquery(), Job.state == "queued")
+            first = func.coalesce(retry.scalar_subquery(), oldest.scalar_subquery())
+            job_id = session.execute(update(Job).where(Job.id == first, Job.state == "queued")
                                      .values(**values).returning(Job.id).execution_options(synchronize_session=False)).scalar()
         else:  # concurrent claimers skip each other's locked rows instead of queueing on them
-            job_id = session.scalar(oldest.with_for_update(skip_locked=True))
+            job_id = session.scalar(retry.with_for_update(skip_locked=True))
+            if job_id is None:
+                job_id = session.scalar(oldest.with_for_update(skip_locked=True))
             if job_id is not None:
                 session.execute(update(Job).where(Job.id == job_id).values(**values)
                                 .execution_options(synchronize_session=False))

@@ -24,6 +24,7 @@ def upgrade() -> None:
         batch_op.add_column(sa.Column('retried_as', sa.Integer(), nullable=True))
         batch_op.create_foreign_key(batch_op.f('fk_jobs_retry_of_jobs'), 'jobs', ['retry_of'], ['id'])
         batch_op.create_foreign_key(batch_op.f('fk_jobs_retried_as_jobs'), 'jobs', ['retried_as'], ['id'])
+        batch_op.create_index(batch_op.f('ix_jobs_state_alternative'), ['state', 'alternative'], unique=False)
     with op.batch_alter_table('outcomes', schema=None) as batch_op:
         batch_op.add_column(sa.Column('alternative', sa.Integer(), server_default='0', nullable=False))
 
@@ -32,6 +33,7 @@ def downgrade() -> None:
     with op.batch_alter_table('outcomes', schema=None) as batch_op:
         batch_op.drop_column('alternative')
     with op.batch_alter_table('jobs', schema=None) as batch_op:
+        batch_op.drop_index(batch_op.f('ix_jobs_state_alternative'))
         batch_op.drop_constraint(batch_op.f('fk_jobs_retried_as_jobs'), type_='foreignkey')
         batch_op.drop_constraint(batch_op.f('fk_jobs_retry_of_jobs'), type_='foreignkey')
         batch_op.drop_column('retried_as')

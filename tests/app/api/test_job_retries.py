@@ -97,3 +97,12 @@ def test_the_history_counts_every_try_and_tells_first_choices_from_alternatives(
     csv = api.get("/v1/outcomes/export", params={"tag": "chain"}, headers=api.key("client")).text.splitlines()
     header = csv[0].split(",")
     assert [row.split(",")[header.index("alternative")] for row in csv[1:]] == ["0", "1"]
+
+
+def test_a_retry_is_claimed_before_the_jobs_submitted_after_its_task_began(api):
+    first = submit(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "retries": 2})
+    later = [submit(api, {"task_instance": "Grasp_Cross_Saw", "method": "rule"})["id"] for _ in range(3)]
+    follow_up = fail(api, first["id"], "slip")["retried_as"]
+    assert follow_up > max(later)
+    order = [claim(api).json()["job"]["id"] for _ in range(4)]
+    assert order == [follow_up, *later]
