@@ -306,7 +306,8 @@ class ClaimOut(BaseModel):
 @router.post("/claim", response_model=ClaimOut, summary="Lease the next job (workers)",
              responses={204: {"description": "Nothing is queued; poll again later."}})
 def claim(body: ClaimIn, request: Request, db: DbDep, _: WorkerKey):
-    """Atomically lease the oldest queued job: the job, a lease token and the lease's expiry. Send
+    """Atomically lease the oldest queued retry (a task already under way), else the oldest queued job: the
+    job, a lease token and the lease's expiry. Send
     heartbeats before it expires; an expired lease puts the job back in the queue (after `max_attempts`
     claims it is `dead`). 204 with no body when nothing is queued."""
     lease_s = body.lease_seconds or request.app.state.settings.job_lease_s
