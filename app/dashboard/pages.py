@@ -3,6 +3,8 @@ the dashboard's own queries. No HTTP here; the router renders these dictionaries
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from app.dashboard import embeddings as fig3
 from app.dashboard import figures, queries
 from app.dashboard.evidence import describe
@@ -38,9 +40,10 @@ def task_categories(schema: GraphSchema, seen) -> list[str]:
 
 
 def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
-    """Table 4 live, success over time and by model version, failure reasons, recent jobs."""
-    table4 = jobs.summary(db, ["task_category", "method"], f.outcomes())
-    per_method = jobs.summary(db, ["method"], f.outcomes())
+    """Table 4 live (the first choices: each task once, as in the paper), what retries recovered, success
+    over time and by model version, failure reasons, recent jobs."""
+    table4 = jobs.summary(db, ["task_category", "method"], f.outcomes(alternative=0))
+    per_method = jobs.summary(db, ["method"], f.outcomes(alternative=0))
     by_method = _by(table4["groups"], "method", "task_category")
     categories = [c for c in task_categories(schema, {g["key"]["task_category"] for g in table4["groups"]})
                   if any(c in cells for cells in by_method.values())]
@@ -57,7 +60,8 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     bands = _confidence(queries.confidence_points(db, f))
     recent, job_total = queries.recent_jobs(db, f)
     return {
-        "overall": table4["overall"],
+        "overall": jobs.summary(db, [], f.outcomes())["overall"],
+        "retries": _retries(db, f, by_method.get("irmkg", {}), [*categories, "Total"]),
         "methods": list(by_method),
         "table4": [{"category": c, "cells": {m: by_method[m].get(c) for m in by_method}} for c in [*categories, "Total"]]
         if by_method else [],
@@ -87,6 +91,29 @@ def _confidence(points: list[tuple[float, bool]]) -> list[dict]:
     labels = [queries.band_of(lo) for lo, _ in queries.CONFIDENCE_BANDS]
     return [{"band": b, "success": int(t[0]), "total": int(t[1]), "rate": round(t[0] / t[1], 4),
              "mean_probability": t[2] / t[1]} for b in labels if (t := tallies.get(b))]
+
+
+def _retries(db: Database, f: DashboardFilter, first: dict[str, dict], categories: list[str]) -> list[dict]:
+    """Per task category, for method irmkg: the first choices' tally, the tasks that succeeded within their
+    retries (a chain succeeds at most once, so its successes are the tasks'), and the tries executed; empty
+    while no retry matches the filters."""
+    if f.method not in (None, "irmkg"):
+        return []
+    tried = jobs.summary(db, ["task_category", "alternative"], replace(f, method="irmkg").outcomes())
+    if not any(g["key"]["alternative"] and g["total"] for g in tried["groups"]):
+        return []
+    within: dict[str, list[int]] = {}
+    for g in tried["groups"]:
+        for category in (g["key"]["task_category"], "Total"):
+            w = within.setdefault(category, [0, 0])
+            w[0], w[1] = w[0] + g["success"], w[1] + g["total"]
+    rows = []
+    for c in categories:
+        base = first.get(c)
+        if base and base["total"]:
+            rows.append({"category": c, "first": base, "within": {"success": within[c][0], "total": base["total"]},
+                         "tries": within[c][1]})
+    return rows
 
 
 def _job(job) -> dict:

@@ -332,3 +332,24 @@ def test_a_retried_job_and_its_follow_up_say_so_in_the_jobs_table(api):
     rows = {int(m.group(1)): m.group(0) for m in re.finditer(r'<tr data-job="(\d+)">.*?</tr>', html, re.DOTALL)}
     assert f"retried as job {follow_up}" in rows[first] and "retrying job" not in rows[first]
     assert f"alternative 1, retrying job {first}" in rows[follow_up] and "retried as" not in rows[follow_up]
+
+
+def test_table4_counts_each_task_by_its_first_choice_and_the_retries_panel_what_they_recovered(api):
+    assert 'id="panel-retries"' not in page(api, "/dashboard")  # no retries yet: no panel
+    first = run(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "retries": 2}, False, "slip")
+    second = api.get(f"/v1/jobs/{first}", headers=api.key("client")).json()["retried_as"]
+    got = api.post("/v1/jobs/claim", json={"worker": "w1"}, headers=api.key("worker")).json()
+    assert got["job"]["id"] == second
+    api.post(f"/v1/jobs/{second}/outcome", headers=api.key("worker"),
+             json={"lease_token": got["lease_token"], "success": True})
+    run(api, {"task_instance": "Lift_Plier_1", "method": "irmkg", "retries": 2}, True)
+    html = unescape(page(api, "/dashboard"))
+    table4 = re.search(r'<table id="table4">.*?</table>', html, re.DOTALL).group(0)
+    assert re.search(r'<tr class="total"><td>Total</td>\s*<td class="num" data-method="irmkg">0.500 \(1/2\)</td>', table4)
+    retries = re.search(r'<table id="retries">.*?</table>', html, re.DOTALL).group(0)
+    cells = lambda category: re.search(rf"<td>{category}</td>(.*?)</tr>", retries, re.DOTALL).group(1)  # noqa: E731
+    assert re.findall(r'<td class="num">(.*?)</td>', cells("Grasp")) == ["0.000 (0/1)", "1.000 (1/1)", "2"]
+    assert re.findall(r'<td class="num">(.*?)</td>', cells("Total")) == ["0.500 (1/2)", "1.000 (2/2)", "3"]
+    assert "0.667 (2/3)" in html  # the overall success rate counts every outcome
+    assert 'id="panel-retries"' not in page(api, "/dashboard", method="rule")
+    assert 'id="panel-retries"' in page(api, "/dashboard", method="irmkg")
