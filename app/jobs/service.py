@@ -14,7 +14,10 @@ again under the same token is a harmless replay, a different one a conflict.
 Retries: a method-irmkg job submitted with `retries` keeps the model's ranked alternatives; when its outcome
 is a manipulation failure, the same transaction that records it queues a follow-up job with the best
 alternative the failure leaves (`app.jobs.retries`), which may retry once fewer. Each try is a job of its
-own with one outcome, so the history counts every execution; `alternative` numbers the tries."""
+own with one outcome, so the history counts every execution; `alternative` numbers the tries.
+
+Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs; a leased one
+is being executed and ends with its outcome."""
 
 from __future__ import annotations
 
@@ -42,7 +45,7 @@ from app.predictions.service import (GraphFacts, PredictionService, UnknownTaskI
 from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
-STATES = ("queued", "leased", "completed", "dead")
+STATES = ("queued", "leased", "completed", "dead", "cancelled")
 GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag", "alternative")
 
 
@@ -55,6 +58,13 @@ class StaleLease(IrmkgError):
     (or to another worker), or the job is finished."""
 
     code = "stale_lease"
+
+
+class NotCancellable(IrmkgError):
+    """Only a queued job can be cancelled: a leased one is being executed (it ends with its outcome), a
+    completed or dead one has ended."""
+
+    code = "job_not_cancellable"
 
 
 class InvalidParameters(IrmkgError):
@@ -376,6 +386,47 @@ def completed_event(job: Job, outcome: Outcome) -> dict:
             "outcome": {"id": outcome.id, "success": outcome.success, "failure_reason": outcome.failure_reason,
                         "message": outcome.message, "attempt": outcome.attempt, "worker": outcome.worker,
                         "evidence": outcome.evidence}}
+
+
+# ------------------------------------------------------------------------------------------ cancelling
+
+def _cancelled_event(job_id: int, task_instance: str, method: str, tag: str | None) -> dict:
+    return {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag}
+
+
+def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
+    """Cancel a queued job (it will never run; `job.cancelled` is emitted); cancelling a cancelled job again
+    returns it unchanged. A conditional UPDATE, so a worker's concurrent claim either got the job first
+    (NotCancellable: it is leased) or never gets it."""
+    now = _now(now)
+    with db.write() as session:
+        hit = session.execute(update(Job).where(Job.id == job_id, Job.state == "queued")
+                              .values(state="cancelled", finished_at=now, last_error="cancelled")
+                              .returning(Job.id, Job.task_instance, Job.method, Job.tag)
+                              .execution_options(synchronize_session=False)).first()
+        if hit is not None:
+            emit(session, "job.cancelled", _cancelled_event(*hit), now=now)
+        job = session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).first()
+        if job is None:
+            raise JobNotFound(f"job {job_id} does not exist")
+        if job.state != "cancelled":
+            why = ("a worker is executing it; it ends with its outcome" if job.state == "leased" else "it has ended")
+            raise NotCancellable(f"job {job_id} is {job.state}: only a queued job can be cancelled ({why})")
+    return job
+
+
+def cancel_tagged(db: Database, tag: str, *, now: datetime | None = None) -> list[int]:
+    """Cancel every queued job with `tag` (e.g. a work order called off): the ids cancelled, oldest first.
+    Jobs being executed or ended are left as they are."""
+    now = _now(now)
+    with db.write() as session:
+        hits = session.execute(update(Job).where(Job.tag == tag, Job.state == "queued")
+                               .values(state="cancelled", finished_at=now, last_error="cancelled")
+                               .returning(Job.id, Job.task_instance, Job.method, Job.tag)
+                               .execution_options(synchronize_session=False)).all()
+        for hit in sorted(hits):
+            emit(session, "job.cancelled", _cancelled_event(*hit), now=now)
+    return sorted(h[0] for h in hits)
 
 
 # ------------------------------------------------------------------------------------------ reading

@@ -31,7 +31,8 @@ def test_schemathesis_finds_no_server_error_and_no_schema_violation(service, tmp
     service.wait_ready()
     admin = schemathesis(service, tmp_path, "admin", admin_key(service))  # every phase, every operation
     worker_key = service.cli("keys", "create", "--role", "worker").stdout.strip()
-    worker = schemathesis(service, tmp_path, "worker", worker_key, "--include-path-regex", "^/v1/jobs/(claim|\\{job_id\\})")
+    worker = schemathesis(service, tmp_path, "worker", worker_key, "--include-path-regex",
+                         "^/v1/jobs/(claim|\\{job_id\\}/(heartbeat|outcome))$")  # the routes a worker key may call
     cases = admin["test_cases"]["generated"] + worker["test_cases"]["generated"]
     assert admin["operations"]["tested"] >= 30 and worker["operations"]["tested"] >= 3
     assert admin["test_cases"]["with_failures"] == 0 and worker["test_cases"]["with_failures"] == 0

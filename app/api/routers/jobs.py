@@ -24,7 +24,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 outcomes_router = APIRouter(prefix="/v1/outcomes", tags=["outcomes"])
 
 Method = Literal["irmkg", "rule", "explicit"]
-State = Literal["queued", "leased", "completed", "dead"]
+State = Literal["queued", "leased", "completed", "dead", "cancelled"]
 TOKEN = "pV3m2xQ0c5kz7b1rTn8YwLhA4uJ9sE6d"
 NEEDS_MODEL = {503: {"description": "Method irmkg (a batch: any irmkg item) while no model version is active"}}
 
@@ -143,8 +143,8 @@ class JobOut(BaseModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [JOB_EXAMPLE]})
     id: int
-    state: str = Field(description="queued, leased (a worker holds it), completed (it has its outcome) or dead "
-                                   "(its lease expired max_attempts times).")
+    state: str = Field(description="queued, leased (a worker holds it), completed (it has its outcome), dead "
+                                   "(its lease expired max_attempts times) or cancelled (while queued; it never ran).")
     method: str
     task_category: str
     task_instance: str
@@ -384,6 +384,41 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
     if not created:
         response.status_code = 200
     return outcome_out(outcome)
+
+
+class CancelTagIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"tag": "WO-4711"}]})
+    tag: str = Field(min_length=1, max_length=200, description="Cancel every queued job with this tag.")
+
+
+class CancelTagOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tag": "WO-4711", "cancelled": [12, 13], "count": 2}]})
+    tag: str
+    cancelled: list[int] = Field(description="The ids of the jobs cancelled, oldest first.")
+    count: int
+
+
+NOT_CANCELLABLE = {409: {"model": Problem, "description": "`job_not_cancellable`: the job is leased (a worker is "
+                                                         "executing it) or has ended."}}
+
+
+@router.post(":cancel", response_model=CancelTagOut, summary="Cancel the queued jobs of a tag",
+             dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
+def cancel_tagged(body: CancelTagIn, db: DbDep, _: ClientKey):
+    """Cancel every queued job with `tag` (a work order called off, a batch sent by mistake), queued retries
+    included: they will never run, and each gets a `job.cancelled` webhook. Jobs a worker is executing finish
+    with their outcome (their retries can still be queued after it: call again), ended ones stay as they
+    are. An unknown tag cancels nothing (`count` 0)."""
+    ids = service.cancel_tagged(db, body.tag)
+    return CancelTagOut(tag=body.tag, cancelled=ids, count=len(ids))
+
+
+@router.post("/{job_id}/cancel", response_model=JobOut, summary="Cancel a queued job", responses=NOT_CANCELLABLE)
+def cancel(job_id: int, db: DbDep, _: ClientKey):
+    """Cancel a queued job: it is `cancelled` and will never run (a `job.cancelled` webhook). Cancelling it
+    again answers the same. 409 `job_not_cancellable` when a worker is executing it (it ends with its
+    outcome) or it has ended; nothing changes then."""
+    return job_out(service.cancel(db, job_id))
 
 
 @router.get("/{job_id}", response_model=JobOut, summary="One simulation job")

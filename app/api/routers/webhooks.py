@@ -16,7 +16,7 @@ from app.webhooks import service
 
 router = APIRouter(prefix="/v1/webhooks", tags=["webhooks"])
 
-EventType = Literal["job.completed", "job.dead", "session.succeeded", "session.failed", "model.activated"]
+EventType = Literal["job.completed", "job.dead", "job.cancelled", "session.succeeded", "session.failed", "model.activated"]
 SUBSCRIPTION_EXAMPLE = {"id": 3, "url": "https://mes.example.com/irmkg/events", "events": ["job.completed", "job.dead"],
                         "description": "line 4 cell controller", "created_at": "2026-12-13T08:00:00Z"}
 
@@ -114,7 +114,7 @@ def delivery_out(row: WebhookDelivery) -> DeliveryOut:
 @router.post("", status_code=201, response_model=WebhookCreated, summary="Register a webhook")
 def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: AdminKey):
     """Register a receiver URL for event types: `job.completed` (an outcome was recorded), `job.dead` (its
-    attempts ran out), `session.succeeded` / `session.failed` (a learning session finished),
+    attempts ran out), `job.cancelled` (a queued job was cancelled), `session.succeeded` / `session.failed` (a learning session finished),
     `model.activated`.
 
     Each event is POSTed as JSON `{"type", "timestamp", "data"}` and signed per Standard Webhooks:

@@ -251,3 +251,14 @@ def test_the_completed_event_of_a_failed_job_with_retries_names_its_follow_up(ho
     data = got[0]["event"]["data"]
     assert follow_up is not None and got[0]["invalid"] is None
     assert (data["job_id"], data["alternative"], data["retry_of"], data["retried_as"]) == (job_id, 0, None, follow_up)
+
+
+def test_a_cancelled_job_is_announced(hooks):
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.cancelled"])["secret"]
+        job_id = hooks.post("/v1/jobs", json={**JOB, "tag": "WO-9"}, headers=hooks.key("client")).json()["id"]
+        assert hooks.post(f"/v1/jobs/{job_id}/cancel", headers=hooks.key("client")).status_code == 200
+        got = receiver.wait_for(lambda r: len(r) >= 1)
+    assert got[0]["invalid"] is None and got[0]["event"]["type"] == "job.cancelled"
+    assert got[0]["event"]["data"] == {"job_id": job_id, "task_instance": "Grasp_Cross_Saw", "method": "explicit",
+                                       "tag": "WO-9"}
