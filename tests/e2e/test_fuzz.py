@@ -12,13 +12,17 @@ from pathlib import Path
 from tests.e2e.test_service_e2e import admin_key
 
 CHECKS = "not_a_server_error,response_schema_conformance"
+# One schemathesis worker: with two threads, hypothesis describing its lambdas calls ast.parse concurrently,
+# and CPython 3.11's AST conversion keeps its recursion depth in shared state, so the two crashed it now and
+# then ("SystemError: AST constructor recursion depth mismatch", CPython gh-106905, seen in threaded programs)
+# — a crash of the tool, not an answer of ours.
 
 
 def schemathesis(service, tmp_path, name: str, key: str, *extra: str, examples: int = 10) -> dict:
     report = tmp_path / f"{name}.json"
     cmd = [str(Path(sys.executable).with_name("schemathesis")), "run", f"{service.url}/openapi.json",
            "--header", f"Authorization: Bearer {key}", "--checks", CHECKS, "--max-examples", str(examples),
-           "--seed", "20261213", "--workers", "2", "--no-color", "--generation-database", "none",
+           "--seed", "20261213", "--workers", "1", "--no-color", "--generation-database", "none",
            "--request-timeout", "120", "--report", "json", "--report-json-path", str(report), *extra]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=1500)
     (tmp_path / f"{name}.txt").write_text(run.stdout + run.stderr)
