@@ -390,22 +390,24 @@ def completed_event(job: Job, outcome: Outcome) -> dict:
 
 # ------------------------------------------------------------------------------------------ cancelling
 
-def _cancelled_event(job_id: int, task_instance: str, method: str, tag: str | None) -> dict:
-    return {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag}
+def _cancel_queued(session, now: datetime, *where) -> list[int]:
+    """Cancel the queued jobs matching `where`, each with its `job.cancelled` event: their ids, oldest first.
+    A conditional UPDATE, so a worker's concurrent claim either got a job first or never gets it."""
+    hits = sorted(session.execute(update(Job).where(*where, Job.state == "queued")
+                                  .values(state="cancelled", finished_at=now, last_error="cancelled")
+                                  .returning(Job.id, Job.task_instance, Job.method, Job.tag)
+                                  .execution_options(synchronize_session=False)).all())
+    for job_id, task_instance, method, tag in hits:
+        emit(session, "job.cancelled", {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag},
+             now=now)
+    return [h[0] for h in hits]
 
 
 def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
-    """Cancel a queued job (it will never run; `job.cancelled` is emitted); cancelling a cancelled job again
-    returns it unchanged. A conditional UPDATE, so a worker's concurrent claim either got the job first
-    (NotCancellable: it is leased) or never gets it."""
-    now = _now(now)
+    """Cancel a queued job (it will never run); cancelling a cancelled job again returns it unchanged. A
+    leased job raises NotCancellable: a worker is executing it."""
     with db.write() as session:
-        hit = session.execute(update(Job).where(Job.id == job_id, Job.state == "queued")
-                              .values(state="cancelled", finished_at=now, last_error="cancelled")
-                              .returning(Job.id, Job.task_instance, Job.method, Job.tag)
-                              .execution_options(synchronize_session=False)).first()
-        if hit is not None:
-            emit(session, "job.cancelled", _cancelled_event(*hit), now=now)
+        _cancel_queued(session, _now(now), Job.id == job_id)
         job = session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).first()
         if job is None:
             raise JobNotFound(f"job {job_id} does not exist")
@@ -418,15 +420,8 @@ def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
 def cancel_tagged(db: Database, tag: str, *, now: datetime | None = None) -> list[int]:
     """Cancel every queued job with `tag` (e.g. a work order called off): the ids cancelled, oldest first.
     Jobs being executed or ended are left as they are."""
-    now = _now(now)
     with db.write() as session:
-        hits = session.execute(update(Job).where(Job.tag == tag, Job.state == "queued")
-                               .values(state="cancelled", finished_at=now, last_error="cancelled")
-                               .returning(Job.id, Job.task_instance, Job.method, Job.tag)
-                               .execution_options(synchronize_session=False)).all()
-        for hit in sorted(hits):
-            emit(session, "job.cancelled", _cancelled_event(*hit), now=now)
-    return sorted(h[0] for h in hits)
+        return _cancel_queued(session, _now(now), Job.tag == tag)
 
 
 # ------------------------------------------------------------------------------------------ reading
