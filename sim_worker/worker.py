@@ -277,25 +277,32 @@ def run_workers(config: WorkerConfig, concurrency: int) -> int:
         return _serve(config, 0)
     ctx = mp.get_context("spawn")
     procs = [ctx.Process(target=_process_main, args=(config, i), daemon=False) for i in range(concurrency)]
-    for p in procs:
-        p.start()
-
+    started: list = []
     stopped = []
 
     def _stop(*_):
         stopped.append(True)
-        for p in procs:
+        for p in started:
             if p.is_alive():
                 os.kill(p.pid, signal.SIGTERM)
 
+    # The handlers come before the first process starts: a stop while they start must not end this process by
+    # the signal's default and leave the ones already started running on their own.
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     for p in procs:
+        if stopped:
+            break
+        p.start()
+        started.append(p)
+    if stopped:
+        _stop()  # the process that was starting when the stop came
+    for p in started:
         p.join()
     # A process the stop reached while it was still starting (before its own handler) ends by the signal:
     # it had no episode to finish, so that is a clean stop too.
     clean = (0, -signal.SIGTERM) if stopped else (0,)
-    failed = [(i, p.exitcode) for i, p in enumerate(procs) if p.exitcode not in clean]
+    failed = [(i, p.exitcode) for i, p in enumerate(started) if p.exitcode not in clean]
     for i, code in failed:
         if code != EXIT_REFUSED:  # a refused process has said why itself
             log.error("worker process %d exited with status %s", i, code)

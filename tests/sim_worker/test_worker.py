@@ -241,3 +241,38 @@ def test_sigterm_stops_worker_processes_cleanly_while_starting_or_polling(after_
         service.close()
     assert len(service.requests) >= after_claims
     assert proc.returncode == 0 and "exited with status" not in err, err
+
+
+def test_sigterm_while_the_worker_processes_are_being_started_leaves_none_running():
+    """The stop used to kill the parent by the signal's default when it came before its handler, between
+    starting the processes; the ones already started ran on (holding its pipes: communicate never returned)."""
+    import signal
+    import time
+
+    service = Scripted(EMPTY)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "IRMKG_SIM_API_KEY": "irmkg_w_test"}
+    proc = subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server", service.url, "--concurrency", "3"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # the first worker process is started, the others are not yet
+            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as f:
+                kids = f.read().split()
+            if any("spawn_main" in _cmdline(k) for k in kids):
+                break
+            time.sleep(0.001)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=60)  # returns once no process holds its pipes
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        service.close()
+    assert proc.returncode == 0 and "exited with status" not in err, err
+
+
+def _cmdline(pid: str) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline") as f:
+            return f.read()
+    except OSError:  # gone already
+        return ""
