@@ -7,23 +7,27 @@ they are fixed at submission with the job, so a model activated later never chan
 
 What a failure rules out follows from what the cell measured, not only the choice itself:
 
-| failure reason                   | ruled out (besides the choice that failed)                        |
-|----------------------------------|-------------------------------------------------------------------|
-| damage, deformed, stripped       | the same gripper on the same component at the same or a stronger level |
-| slip, suction_lost               | the same gripper on the same component at the same or a weaker level   |
-| no_seal, does_not_fit            | the same gripper on the same component, at any level               |
-| wrong_tool, unknown_tool         | the same gripper, anywhere                                        |
-| invalid_force                    | the same gripper at the same level                                |
-| no_such_component                | the same component, with any gripper                              |
-| anything else                    | only the choice that failed                                       |
+| failure reason                  | ruled out (besides the choice that failed)                             |
+|---------------------------------|------------------------------------------------------------------------|
+| damage, deformed, stripped      | the same gripper on the same component at the same or a stronger level |
+| slip, suction_lost              | the same gripper on the same component at the same or a weaker level   |
+| not_fastened, under-torqued (*) | the same gripper on the same component at the same or a weaker level   |
+| no_seal, does_not_fit           | the same gripper on the same component, at any level                   |
+| wrong_tool, unknown_tool        | the same gripper, anywhere                                             |
+| invalid_force                   | the same gripper at the same level                                     |
+| no_such_component               | the same component, with any gripper                                   |
+| anything else                   | only the choice that failed                                            |
 
 Force levels compare by their order in the schema's closed vocabulary (weakest first: Weak, Medium,
-Strong); a gripper's setpoints rise with it. A task that was never tried (`outcomes.NOT_RUN`) rules
-nothing out and is not retried: it says nothing about the parameters."""
+Strong); a gripper's setpoints rise with it. (*) An under-torqued screw is told apart from one the tool could
+not turn at all (a gripper's wrist, a bit that missed the head) by the outcome's evidence: the driver's torque
+limit at the level tried (`torque_limit_Nm`) is below what the thread needs to seat (`seating_torque_Nm`), and a
+weaker level's limit is lower still. A task that was never tried (`outcomes.NOT_RUN`) rules nothing out and is
+not retried: it says nothing about the parameters."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters
@@ -59,15 +63,24 @@ def _level(schema: GraphSchema, force: str) -> int:
     return members.index(force) if force in members else -1
 
 
-def rules_out(schema: GraphSchema, failed: Parameters, reason: str, candidate: dict) -> bool:
-    """Whether a failure of `failed` for `reason` rules `candidate` out (the table above)."""
+def _under_torqued(reason: str, evidence: Mapping | None) -> bool:
+    """A screw left unfastened by a driver whose torque limit is below what the thread needs to seat."""
+    limit, needed = (evidence or {}).get("torque_limit_Nm"), (evidence or {}).get("seating_torque_Nm")
+    numbers = all(isinstance(v, int | float) and not isinstance(v, bool) for v in (limit, needed))
+    return reason == "not_fastened" and numbers and limit < needed
+
+
+def rules_out(schema: GraphSchema, failed: Parameters, reason: str, candidate: dict,
+              evidence: Mapping | None = None) -> bool:
+    """Whether a failure of `failed` for `reason`, with the outcome's `evidence`, rules `candidate` out (the
+    table above)."""
     g, f, c = candidate["gripper"], candidate["force"], candidate["component"]
     if (g, f, c) == (failed.gripper, failed.force, failed.component):
         return True
     same_grip, same_part = g == failed.gripper, c == failed.component
     if reason in TOO_STRONG:
         return same_grip and same_part and _level(schema, f) >= _level(schema, failed.force)
-    if reason in TOO_WEAK:
+    if reason in TOO_WEAK or _under_torqued(reason, evidence):
         return same_grip and same_part and _level(schema, f) <= _level(schema, failed.force)
     if reason in NOT_HERE:
         return same_grip and same_part
@@ -80,6 +93,7 @@ def rules_out(schema: GraphSchema, failed: Parameters, reason: str, candidate: d
     return False
 
 
-def remaining(schema: GraphSchema, alternatives: Sequence[dict], failed: Parameters, reason: str) -> list[dict]:
+def remaining(schema: GraphSchema, alternatives: Sequence[dict], failed: Parameters, reason: str,
+              evidence: Mapping | None = None) -> list[dict]:
     """The alternatives a failure leaves, best first."""
-    return [a for a in alternatives if not rules_out(schema, failed, reason, a)]
+    return [a for a in alternatives if not rules_out(schema, failed, reason, a, evidence)]

@@ -331,7 +331,7 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
         session.add(outcome)
         job.outcome = outcome
         job.state, job.finished_at, job.lease_token, job.lease_expires_at = "completed", now, None, None
-        follow_up = _follow_up(job, schema, failure_reason, now) if not success else None
+        follow_up = _follow_up(job, schema, failure_reason, evidence, now) if not success else None
         if follow_up is not None:
             session.add(follow_up)
             session.flush()
@@ -341,7 +341,8 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
     return outcome, True
 
 
-def _follow_up(job: Job, schema: GraphSchema | None, reason: str | None, now: datetime) -> Job | None:
+def _follow_up(job: Job, schema: GraphSchema | None, reason: str | None, evidence: dict | None,
+               now: datetime) -> Job | None:
     """The next try after a manipulation failure of `job`: the best alternative the failure leaves, or None
     (no retries left, nothing left to try, or a task that was never tried)."""
     if job.retries <= 0 or reason not in outcomes.MANIPULATION_FAILURES:
@@ -350,7 +351,7 @@ def _follow_up(job: Job, schema: GraphSchema | None, reason: str | None, now: da
         raise ValueError("recording a failure of a job with retries needs the schema")
     p = job.parameters
     failed = Parameters(p["gripper"], p["force"], p["component"])
-    left = retries.remaining(schema, p.get("alternatives") or [], failed, reason)
+    left = retries.remaining(schema, p.get("alternatives") or [], failed, reason, evidence)
     if not left:
         return None
     nxt, rest = left[0], left[1:]

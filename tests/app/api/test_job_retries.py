@@ -10,11 +10,12 @@ from tests.app.api.test_jobs import claim, submit
 LEVELS = ("Weak", "Medium", "Strong")
 
 
-def fail(api, job_id, reason):
+def fail(api, job_id, reason, evidence=None):
     got = claim(api).json()
     assert got["job"]["id"] == job_id
     r = api.post(f"/v1/jobs/{job_id}/outcome", headers=api.key("worker"), json={
-        "lease_token": got["lease_token"], "success": reason is None, "failure_reason": reason})
+        "lease_token": got["lease_token"], "success": reason is None, "failure_reason": reason,
+        "evidence": evidence or {}})
     assert r.status_code == 201, r.text
     return api.get(f"/v1/jobs/{job_id}", headers=api.key("client")).json()
 
@@ -64,6 +65,19 @@ def test_a_slip_rules_out_the_same_and_weaker_levels_and_a_wrong_tool_rules_out_
     assert third["parameters"]["gripper"] != g2 and third["retries"] == 0 and third["retry_of"] == second["id"]
     assert not (choice(third)[0] == g and choice(third)[2] == c and LEVELS.index(choice(third)[1]) <= LEVELS.index(f))
     assert fail(api, third["id"], "slip")["retried_as"] is None  # no retries left: the chain ends failed
+
+
+def test_an_under_torqued_screw_is_retried_at_a_stronger_level_by_the_evidence_the_worker_posted(api):
+    first = submit(api, {"task_instance": "Screw_M10_Bolt", "method": "irmkg", "retries": 5})
+    g, f, c = choice(first)
+    ranking = joint_ranking(api, "Screw_M10_Bolt")
+    weaker = [x for x in ranking if x[0] == g and x[2] == c and LEVELS.index(x[1]) < LEVELS.index(f)]
+    assert weaker and ranking.index(weaker[0]) == 1, ("the test needs a model whose next choice is a weaker level "
+                                                      f"of the same grip: {ranking[:3]}")
+    measured = {"torque_limit_Nm": 5.0, "seating_torque_Nm": 9.0, "screw_turn_deg": 720.0, "clamp_torque_Nm": 4.9}
+    second = job(api, fail(api, first["id"], "not_fastened", measured)["retried_as"])
+    assert choice(second) == [x for x in ranking[1:] if x not in weaker][0]
+    assert LEVELS.index(choice(second)[1]) > LEVELS.index(f)
 
 
 def test_a_success_ends_the_chain_and_a_task_never_tried_is_not_retried(api):

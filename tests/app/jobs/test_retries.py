@@ -56,6 +56,25 @@ def test_other_failures_rule_out_only_the_choice_that_failed(schema, reason):
     assert left(schema, reason) == everything_but((JAW, "Medium", HANDLE))
 
 
+def test_an_under_torqued_screw_rules_out_the_same_and_weaker_levels_of_that_driver_there(schema):
+    drv, head, shank = "Electric_Screwdriver", "Screw_Head", "Screw_Shank"
+    failed = Parameters(drv, "Medium", head)
+    every = [{"gripper": g, "force": f, "component": c}
+             for g, f, c in itertools.product((drv, JAW), ("Weak", "Medium", "Strong"), (head, shank))]
+
+    def after(evidence):
+        return {(a["gripper"], a["force"], a["component"])
+                for a in retries.remaining(schema, every, failed, "not_fastened", evidence)}
+
+    everything = {(a["gripper"], a["force"], a["component"]) for a in every}
+    under = {"torque_limit_Nm": 5.0, "seating_torque_Nm": 6.5, "screw_turn_deg": 720.0}
+    assert after(under) == everything - {(drv, "Medium", head), (drv, "Weak", head)}
+    # the limit was enough (the bit missed, the thread jammed), or a gripper's wrist turned it: only the choice
+    for evidence in ({**under, "torque_limit_Nm": 8.0}, {"seating_torque_Nm": 6.5, "screw_turn_deg": 40.0}, None,
+                     {"torque_limit_Nm": True, "seating_torque_Nm": 6.5}):
+        assert after(evidence) == everything - {(drv, "Medium", head)}
+
+
 def test_the_joint_ranking_multiplies_the_probabilities_and_leaves_out_the_first_choice():
     grip = Ranked([JAW, SOFT], [0, 0], [0.6, 0.4])
     force = Ranked(["Medium", "Strong", "Weak"], [0, 0, 0], [0.5, 0.3, 0.2])

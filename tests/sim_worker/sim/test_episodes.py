@@ -60,6 +60,8 @@ def test_the_screwdriver_at_3_Nm_cannot_seat_a_screw_that_needs_5_Nm():
     medium = episode("M6_Screw", "Screw", "Electric_Screwdriver", "Medium", "Screw_Head")
     assert not weak.success and weak.failure_reason == "not_fastened"
     assert weak.evidence["clamp_torque_Nm"] < 5.0
+    # what the service's retry rule reads to rule out the weaker levels too (app.jobs.retries)
+    assert weak.evidence["torque_limit_Nm"] < weak.evidence["seating_torque_Nm"]
     assert medium.success, medium.message
     assert medium.evidence["screw_turn_deg"] >= 360 and medium.evidence["clamp_torque_Nm"] >= 4.85
 
@@ -73,6 +75,7 @@ def test_a_gripper_cannot_turn_a_thread():
     r = episode("M6_Screw", "Screw", "Parallel_Jaw_Gripper", "Strong", "Screw_Head")
     assert not r.success and r.failure_reason == "not_fastened"
     assert abs(r.evidence["screw_turn_deg"]) < 360
+    assert "torque_limit_Nm" not in r.evidence  # no driver's limit: the retry rule rules out only this choice
 
 
 @pytest.mark.parametrize(("obj", "task", "gripper", "force", "component", "measure", "at_least"), [
