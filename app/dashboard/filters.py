@@ -7,7 +7,7 @@ matches nothing) and gets a note too."""
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, replace
 from datetime import UTC, date, datetime, timedelta
 from urllib.parse import urlencode
@@ -21,9 +21,15 @@ VERSION = re.compile(r"^v?([1-9][0-9]{0,8})$")  # a model version as the charts 
 # The filter fields with the form's labels and the words for what an unknown value is not.
 FIELDS = {"since": "From (UTC)", "until": "Until (UTC)", "method": "Method", "task_category": "Task category",
           "object_class": "Object class", "model_version": "Model version", "failure_reason": "Failure reason",
-          "task_instance": "Task instance"}
+          "task_instance": "Task instance", "tries": "Tries"}
+# Which tries of a chain of retries the success rates count: the first choices (each task once, as Table 4 of
+# the paper and the model's accuracy count them; the default) or every try (each execution once).
+TRIES = {"first": "first choices", "every": "every try"}
 KNOWN_AS = {"task_category": "a task category", "object_class": "an object class", "model_version": "a model version",
             "failure_reason": "a failure reason of any outcome", "task_instance": "a task instance"}
+# The outcome filters of the API routes the pages give commands for, as the routes name them.
+API_FILTERS = {"/v1/outcomes/export": ("since", "until", "method", "task_category", "object_class", "model_version",
+                                       "failure_reason", "task_instance", "alternative")}
 # The filters each page applies (the outcomes page: all of them).
 PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
                 "/dashboard/graph": ("since", "until", "task_category", "object_class")}
@@ -33,7 +39,8 @@ PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
 class DashboardFilter:
     """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class,
     model version (outcomes and jobs of the answers that version gave), failure reason (failed outcomes
-    with that reason, and their jobs) and task instance (the jobs of that task and their outcomes)."""
+    with that reason, and their jobs), task instance (the jobs of that task and their outcomes) and which
+    tries the success rates count (`TRIES`: the first choices, or every try of a chain of retries)."""
 
     since: datetime | None = None
     until: datetime | None = None
@@ -43,6 +50,7 @@ class DashboardFilter:
     model_version: int | None = None
     failure_reason: str | None = None
     task_instance: str | None = None
+    tries: str = "first"
     problems: tuple[str, ...] = field(default=(), compare=False)
 
     @classmethod
@@ -72,21 +80,38 @@ class DashboardFilter:
                 version = int(match.group(1))
             else:
                 problems.append(f"model_version: {raw!r} is not a model version (1, 2, … or v1, v2, …); ignored")
+        tries = (query.get("tries") or "").strip() or "first"
+        if tries not in TRIES:
+            problems.append(f"tries: {tries!r} is not one of {', '.join(TRIES)}; the first choices are counted")
+            tries = "first"
         return cls(since, until, method, name("task_category"), name("object_class"), version, name("failure_reason"),
-                   name("task_instance"), tuple(problems))
+                   name("task_instance"), tries, tuple(problems))
 
     def outcomes(self, **extra) -> OutcomeFilter:
-        """The filter as the outcome service's (the one /v1/outcomes and /v1/outcomes/summary use)."""
-        return OutcomeFilter(method=self.method, task_category=self.task_category, object_class=self.object_class,
-                             model_version=self.model_version, failure_reason=self.failure_reason,
-                             task_instance=self.task_instance, since=self.since, until=self.until, **extra)
+        """The filter as the outcome service's (the one /v1/outcomes and /v1/outcomes/summary use): the first
+        choices are `alternative=0`; `extra` overrides any field."""
+        fields = {"method": self.method, "task_category": self.task_category, "object_class": self.object_class,
+                  "model_version": self.model_version, "failure_reason": self.failure_reason,
+                  "task_instance": self.task_instance, "since": self.since, "until": self.until,
+                  "alternative": 0 if self.tries == "first" else None}
+        return OutcomeFilter(**{**fields, **extra})
+
+    def api_query(self, accepts: Collection[str], **extra: str) -> str:
+        """`?…` for an API route that takes the outcome filters `accepts` (named as /v1/outcomes names them),
+        with this filter's values: times in ISO 8601 (UTC), the first choices as `alternative=0`; `extra` last."""
+        values = {"since": self.since and self.since.isoformat(), "until": self.until and self.until.isoformat(),
+                  **{k: v for k, v in self.form().items() if k not in ("since", "until", "tries")},
+                  "alternative": "0" if self.tries == "first" else None}
+        values = {k: v for k, v in values.items() if v and k in accepts}
+        return "?" + urlencode({**values, **extra}) if values or extra else ""
 
     def form(self) -> dict[str, str]:
         """The values the filter form shows (and the query a link carries)."""
         values = {"since": _form_time(self.since), "until": _form_time(self.until), "method": self.method,
                   "task_category": self.task_category, "object_class": self.object_class,
                   "model_version": str(self.model_version) if self.model_version is not None else None,
-                  "failure_reason": self.failure_reason, "task_instance": self.task_instance}
+                  "failure_reason": self.failure_reason, "task_instance": self.task_instance,
+                  "tries": self.tries if self.tries != "first" else None}  # the default stays out of links
         return {k: v for k, v in values.items() if v}
 
     def notes(self, options: Mapping[str, list[str]], path: str) -> list[str]:

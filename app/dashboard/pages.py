@@ -8,7 +8,7 @@ from dataclasses import replace
 from app.dashboard import embeddings as fig3
 from app.dashboard import figures, queries
 from app.dashboard.evidence import describe
-from app.dashboard.filters import DashboardFilter
+from app.dashboard.filters import API_FILTERS, DashboardFilter
 from app.db.engine import Database
 from app.jobs import service as jobs
 from app.jobs.service import METHODS, as_utc
@@ -40,10 +40,11 @@ def task_categories(schema: GraphSchema, seen) -> list[str]:
 
 
 def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
-    """Table 4 live (the first choices: each task once, as in the paper), what retries recovered, success
-    over time and by model version, failure reasons, recent jobs."""
-    table4 = jobs.summary(db, ["task_category", "method"], f.outcomes(alternative=0))
-    per_method = jobs.summary(db, ["method"], f.outcomes(alternative=0))
+    """Table 4 live, success over time, by model version and by the model's confidence, failure reasons —
+    each counting the tries `f.tries` says (by default the first choices: each task once, as in the paper) —,
+    what retries recovered, recent jobs."""
+    table4 = jobs.summary(db, ["task_category", "method"], f.outcomes())
+    per_method = jobs.summary(db, ["method"], f.outcomes())
     by_method = _by(table4["groups"], "method", "task_category")
     categories = [c for c in task_categories(schema, {g["key"]["task_category"] for g in table4["groups"]})
                   if any(c in cells for cells in by_method.values())]
@@ -61,7 +62,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     recent, job_total = queries.recent_jobs(db, f)
     return {
         "overall": jobs.summary(db, [], f.outcomes())["overall"],
-        "retries": _retries(db, f, by_method.get("irmkg", {}), [*categories, "Total"]),
+        "retries": _retries(db, f, [*categories, "Total"]),
         "methods": list(by_method),
         "table4": [{"category": c, "cells": {m: by_method[m].get(c) for m in by_method}} for c in [*categories, "Total"]]
         if by_method else [],
@@ -79,6 +80,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "jobs": [_job(j) for j in recent],
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
+        "export": "/v1/outcomes/export" + f.api_query(API_FILTERS["/v1/outcomes/export"]),
     }
 
 
@@ -93,27 +95,25 @@ def _confidence(points: list[tuple[float, bool]]) -> list[dict]:
              "mean_probability": t[2] / t[1]} for b in labels if (t := tallies.get(b))]
 
 
-def _retries(db: Database, f: DashboardFilter, first: dict[str, dict], categories: list[str]) -> list[dict]:
+def _retries(db: Database, f: DashboardFilter, categories: list[str]) -> list[dict]:
     """Per task category, for method irmkg: the first choices' tally, the tasks that succeeded within their
-    retries (a chain succeeds at most once, so its successes are the tasks'), and the tries executed; empty
-    while no retry matches the filters."""
+    retries (a chain succeeds at most once, so its successes are the tasks'), and the tries executed — the
+    first choices beside every try, whichever `f.tries` is; empty while no retry matches the filters."""
     if f.method not in (None, "irmkg"):
         return []
-    tried = jobs.summary(db, ["task_category", "alternative"], replace(f, method="irmkg").outcomes())
+    tried = jobs.summary(db, ["task_category", "alternative"], replace(f, method="irmkg", tries="every").outcomes())
     if not any(g["key"]["alternative"] and g["total"] for g in tried["groups"]):
         return []
+    first: dict[str, list[int]] = {}
     within: dict[str, list[int]] = {}
     for g in tried["groups"]:
         for category in (g["key"]["task_category"], "Total"):
-            w = within.setdefault(category, [0, 0])
-            w[0], w[1] = w[0] + g["success"], w[1] + g["total"]
-    rows = []
-    for c in categories:
-        base = first.get(c)
-        if base and base["total"]:
-            rows.append({"category": c, "first": base, "within": {"success": within[c][0], "total": base["total"]},
-                         "tries": within[c][1]})
-    return rows
+            for tally in (within, first) if g["key"]["alternative"] == 0 else (within,):
+                t = tally.setdefault(category, [0, 0])
+                t[0], t[1] = t[0] + g["success"], t[1] + g["total"]
+    return [{"category": c, "first": {"success": first[c][0], "total": first[c][1]},
+             "within": {"success": within[c][0], "total": first[c][1]}, "tries": within[c][1]}
+            for c in categories if first.get(c, (0, 0))[1]]
 
 
 def _job(job) -> dict:

@@ -9,7 +9,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 from plotly.utils import PlotlyJSONEncoder
 
-from app.dashboard.filters import FIELDS
+from app.dashboard.filters import FIELDS, TRIES
 
 TEMPLATES = Path(__file__).with_name("templates")
 STATIC = Path(__file__).with_name("static")
@@ -36,6 +36,7 @@ env = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=True, undefined
 env.filters["script_json"] = script_json
 env.filters["tally"] = _percent
 env.globals["FIELDS"] = FIELDS
+env.globals["TRIES"] = TRIES
 
 
 def render(template: str, **context) -> str:

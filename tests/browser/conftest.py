@@ -25,6 +25,9 @@ MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_M
     {"category": "Body", "material": "Metal", "component_class": "Stepper_Motor_Body"},
     {"category": "Head", "material": "Metal", "component_class": "Motor_Shaft"}]}}
 
+NEMA34_LIFT = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_NEMA34", "components": [
+    {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}}
+
 
 def _unavailable(reason: str) -> None:
     if os.environ.get("CI") == "true":
@@ -54,8 +57,9 @@ def browser(playwright_api):
 class Dashboard:
     """The running service, its keys and what the seeded history holds."""
 
-    def __init__(self, service: Service, keys: dict[str, str]) -> None:
+    def __init__(self, service: Service, keys: dict[str, str], chain: list[int]) -> None:
         self.service, self.url, self.keys = service, service.url, keys
+        self.chain = chain  # the jobs of the chain of retries, first try first
 
     def api(self, path: str, role: str = "client", **params) -> dict:
         r = httpx.get(self.url + path, params=params, headers={"Authorization": f"Bearer {self.keys[role]}"}, timeout=30)
@@ -76,8 +80,9 @@ def _wait_completed(http: httpx.Client, headers: dict, ids: list[int], timeout: 
 @pytest.fixture(scope="session")
 def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
     """`irmkg serve --no-trainer --no-worker`, then an outcome history: three rule jobs on the saw whose
-    outcomes are written through the worker API (one failure's message tries a script injection), and
-    irmkg, rule and explicit jobs that a real sim worker runs in MuJoCo."""
+    outcomes are written through the worker API (one failure's message tries a script injection), a chain
+    of retries on a NEMA 34 Lift written the same way (the first choice slips, the first alternative lifts),
+    and irmkg, rule and explicit jobs that a real sim worker runs in MuJoCo."""
     service = Service(tmp_path_factory.mktemp("browser"))
     service.start("serve", "--no-trainer", "--no-worker", "--port", str(service.port))
     try:
@@ -85,14 +90,19 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
         keys = {role: service.cli("keys", "create", "--role", role).stdout.strip() for role in ("client", "admin", "worker")}
         client, worker = ({"Authorization": f"Bearer {keys[r]}"} for r in ("client", "worker"))
         with httpx.Client(base_url=service.url, timeout=60) as http:
-            def write(task_instance: str, success: bool, reason, message: str, evidence: dict) -> None:
-                r = http.post("/v1/jobs", json={"task_instance": task_instance, "method": "rule"}, headers=client)
-                assert r.status_code == 201, r.text
+            def record(success: bool, reason, message: str = "", evidence: dict | None = None) -> int:
+                """The next job's outcome, as a worker writes it; the job's id."""
                 got = http.post("/v1/jobs/claim", json={"worker": "browser-test"}, headers=worker).json()
                 r = http.post(f"/v1/jobs/{got['job']['id']}/outcome", headers=worker, json={
                     "lease_token": got["lease_token"], "success": success, "failure_reason": reason, "message": message,
-                    "evidence": evidence})
+                    "evidence": evidence or {}})
                 assert r.status_code == 201, r.text
+                return got["job"]["id"]
+
+            def write(task_instance: str, success: bool, reason, message: str, evidence: dict) -> None:
+                r = http.post("/v1/jobs", json={"task_instance": task_instance, "method": "rule"}, headers=client)
+                assert r.status_code == 201, r.text
+                record(success, reason, message, evidence)
 
             for success, reason, message in [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, "damage", XSS)]:
                 write("Grasp_Cross_Saw", success, reason, message, {
@@ -104,6 +114,10 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
                 "displacement_m": 0.0006, "peak_contact_force_N": {"Screwdriver_Handle_Wood": 26.33, "Screwdriver_Head": 0.0},
                 "sim_time_s": 5.005, "steps": 5005, "wall_time_s": 0.227, "real_time_factor": 22.1,
                 "setpoint": {"value": 25.0, "unit": "N"}})
+            # a chain of retries: the model's first choice for a NEMA 34 Lift slips, its first alternative lifts it
+            r = http.post("/v1/jobs", json={**NEMA34_LIFT, "method": "irmkg", "retries": 1}, headers=client)
+            assert r.status_code == 201, r.text
+            chain = [record(False, "slip", "slipped 2 cm"), record(True, None, "lifted cleanly")]
             simulated = [{"task_instance": "Lift_Plier_1", "method": "irmkg"}, {"task_instance": "Lift_Plier_1", "method": "rule"},
                          {**MOTOR, "method": "irmkg"}, {**MOTOR, "method": "rule"},
                          *({**MOTOR, "method": "explicit", "parameters": {
@@ -115,7 +129,7 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
             service.procs.append(subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server", service.url],
                                                   env=env, stdout=service.log, stderr=subprocess.STDOUT))
             _wait_completed(http, client, [i["job"]["id"] for i in r.json()["items"]])
-        yield Dashboard(service, keys)
+        yield Dashboard(service, keys, chain)
     finally:
         service.stop()
 

@@ -69,8 +69,8 @@ def test_the_table4_chart_holds_the_counts_in_the_database(context, dashboard):
     watch = Watch(page, dashboard.url)
     login(page, dashboard)
     draw(page)
-    want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method")
-    per_method = dashboard.api("/v1/outcomes/summary", group_by="method")
+    want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method", alternative=0)  # first choices
+    per_method = dashboard.api("/v1/outcomes/summary", group_by="method", alternative=0)
     expected = {}
     for g in want["groups"]:
         expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
@@ -181,4 +181,47 @@ def test_the_failure_reason_and_model_version_filters_go_through_the_form_and_un
     assert "model_version: 'latest' is not a model version" in notes
     assert page.eval_on_selector("select[name=object_class]", "s => s.selectedOptions[0].textContent") == "Nope (unknown)"
     assert page.locator("#panel-table4 .empty").inner_text() == "No outcomes match the filters yet."
+    assert watch.problems == []
+
+
+def test_the_tries_filter_switches_every_success_rate_between_first_choices_and_every_try(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+
+    def tallies(**query) -> tuple[list[int], dict[str, list[int]]]:
+        """Table 4's irmkg total and the versions chart's irmkg bars as the API counts them."""
+        total = dashboard.api("/v1/outcomes/summary", group_by="method", method="irmkg", **query)["overall"]
+        versions = dashboard.api("/v1/outcomes/summary", group_by="model_version", method="irmkg", **query)["groups"]
+        return [total["success"], total["total"]], {f"v{g['key']['model_version']}": [g["success"], g["total"]] for g in versions}
+
+    def drawn(figure: str) -> dict[str, list[int]]:
+        [irmkg] = [t for t in figure_data(page, figure) if t["name"] == "irmkg"]
+        return dict(zip(irmkg["x"], irmkg["customdata"], strict=True))
+
+    assert page.eval_on_selector("select[name=tries]", "s => s.selectedOptions[0].textContent") == "first choices"
+    for tries, query in (("first choices", {"alternative": 0}), ("every try", {})):
+        total, versions = tallies(**query)
+        assert drawn("table4")["Total"] == total and drawn("versions") == versions, tries
+        timeline = [c for t in figure_data(page, "timeline") if t["name"] == "irmkg" for c in t["customdata"]]
+        assert [sum(c[0] for c in timeline), sum(c[1] for c in timeline)] == total, tries
+        labels = page.locator("#panel-table4 .counts, #panel-timeline .counts, #panel-versions .counts, "
+                              "#panel-confidence .counts, #panel-failures .counts").all_inner_texts()
+        assert len(labels) == 5 and all(t.startswith(f"counts {'the first choices' if query else 'every try'}") for t in labels)
+        assert tries in page.inner_text("#stat-success")
+        if query:
+            page.select_option("select[name=tries]", "every")
+            page.click("text=Apply")
+            page.wait_for_url("**/dashboard?tries=every")
+            draw(page)
+    every, first = tallies(), tallies(alternative=0)
+    assert every[0][1] == first[0][1] + 1  # the chain's retry is the one more try
+    export = page.inner_text("#export-command")
+    assert "alternative=0" not in export and export.startswith(f"curl -s '127.0.0.1:{dashboard.service.port}/v1/outcomes/export")
+    page.click("nav >> text=Learning")  # the navigation keeps the view: back on the outcomes page, every try again
+    page.wait_for_url("**/dashboard/learning?tries=every")
+    page.click("nav >> text=Outcomes")
+    page.wait_for_url("**/dashboard?tries=every")
+    assert page.eval_on_selector("select[name=tries]", "s => s.selectedOptions[0].textContent") == "every try"
     assert watch.problems == []

@@ -89,6 +89,12 @@ def viewer(request: Request) -> auth.Viewer:
 ViewerDep = Annotated[auth.Viewer, Depends(viewer)]
 
 
+def _api(request: Request) -> str:
+    """The service as a command line names it: host:port over http (curl's default), the full origin otherwise."""
+    url = request.url
+    return url.netloc if url.scheme == "http" else f"{url.scheme}://{url.netloc}"
+
+
 def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.Viewer, body: dict, *,
           keep: dict | None = None) -> HTMLResponse:
     """Render a page with the filter form; `keep`: the page's own query values, kept when filters change."""
@@ -96,7 +102,7 @@ def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.
     keep = keep or {}
     presets = {label: f.last(span, now).query(**keep) for label, span in PRESETS.items()}
     return HTMLResponse(render(template, f=f, options=filter_options(db), presets=presets, viewer=viewer,
-                               path=request.url.path, keep=keep, **body))
+                               path=request.url.path, keep=keep, api=_api(request), **body))
 
 
 @router.get("", response_class=HTMLResponse)

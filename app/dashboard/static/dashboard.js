@@ -17,4 +17,17 @@
       });
     });
   });
+  // A command to copy: the clipboard where the browser offers one (https or localhost), else the text selected.
+  document.querySelectorAll("button[data-copy]").forEach(function (button) {
+    button.addEventListener("click", function () {
+      var code = document.getElementById(button.getAttribute("data-copy"));
+      var done = function () { button.textContent = "Copied"; };
+      var select = function () { window.getSelection().selectAllChildren(code); button.textContent = "Selected: Ctrl+C"; };
+      if (navigator.clipboard && window.isSecureContext) {
+        navigator.clipboard.writeText(code.textContent).then(done, select);
+      } else {
+        select();
+      }
+    });
+  });
 }());

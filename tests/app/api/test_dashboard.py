@@ -37,6 +37,26 @@ def run(api, body: dict, success: bool, reason: str | None = None, message: str 
     return got["job"]["id"]
 
 
+def chain(api, body: dict, *results: tuple[bool, str | None]) -> list[int]:
+    """A method-irmkg job with as many retries as it takes, whose tries end as `results` ((success, failure
+    reason), in order); the tries' job ids."""
+    ids = [run(api, {**body, "method": "irmkg", "retries": len(results) - 1}, *results[0])]
+    for success, reason in results[1:]:
+        follow_up = api.get(f"/v1/jobs/{ids[-1]}", headers=api.key("client")).json()["retried_as"]
+        got = api.post("/v1/jobs/claim", json={"worker": "w1"}, headers=api.key("worker")).json()
+        assert got["job"]["id"] == follow_up  # a retry goes first
+        r = api.post(f"/v1/jobs/{follow_up}/outcome", headers=api.key("worker"), json={
+            "lease_token": got["lease_token"], "success": success, "failure_reason": reason})
+        assert r.status_code == 201, r.text
+        ids.append(follow_up)
+    return ids
+
+
+def command_path(html: str, command: str) -> str:
+    """The API path and query of a page's copyable curl command."""
+    return re.search(rf"<code id=\"{command}\">curl -s 'testserver(/v1/[^']*)'", unescape(html)).group(1)
+
+
 @pytest.fixture
 def history(api):
     """Saw/rule: 2 of 3 succeed (one failure's reason and message try a script injection); plier/explicit: 1 of 2."""
@@ -325,6 +345,15 @@ def test_while_the_first_model_trains_the_pages_still_answer(api, monkeypatch):
     page(api, "/dashboard")
 
 
+def test_with_no_history_every_page_says_so_whichever_tries_it_counts(api):
+    for tries in ("first", "every"):
+        html = page(api, "/dashboard", tries=tries)
+        assert html.count("No outcomes match the filters yet.") == 3 and 'id="panel-retries"' not in html
+        assert "No outcomes of model-answered jobs" in html and "No failures match the filters." in html
+        assert "No jobs match the filters." in html
+        assert command_path(html, "export-command") == "/v1/outcomes/export" + ("?alternative=0" if tries == "first" else "")
+
+
 def test_a_retried_job_and_its_follow_up_say_so_in_the_jobs_table(api):
     first = run(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "retries": 1}, False, "slip")
     follow_up = api.get(f"/v1/jobs/{first}", headers=api.key("client")).json()["retried_as"]
@@ -350,6 +379,49 @@ def test_table4_counts_each_task_by_its_first_choice_and_the_retries_panel_what_
     cells = lambda category: re.search(rf"<td>{category}</td>(.*?)</tr>", retries, re.DOTALL).group(1)  # noqa: E731
     assert re.findall(r'<td class="num">(.*?)</td>', cells("Grasp")) == ["0.000 (0/1)", "1.000 (1/1)", "2"]
     assert re.findall(r'<td class="num">(.*?)</td>', cells("Total")) == ["0.500 (1/2)", "1.000 (2/2)", "3"]
-    assert "0.667 (2/3)" in html  # the overall success rate counts every outcome
+    assert re.search(r'id="stat-success" data-counts="first"><b>0.500 \(1/2\)</b>', html)  # as Table 4
+    every = unescape(page(api, "/dashboard", tries="every"))
+    assert re.search(r'id="stat-success" data-counts="every"><b>0.667 \(2/3\)</b>', every)
+    assert re.findall(r'<td class="num">(.*?)</td>', re.search(  # the panel is the same whichever tries the rest count
+        r"<td>Total</td>(.*?)</tr>", re.search(r'<table id="retries">.*?</table>', every, re.DOTALL).group(0),
+        re.DOTALL).group(1)) == ["0.500 (1/2)", "1.000 (2/2)", "3"]
     assert 'id="panel-retries"' not in page(api, "/dashboard", method="rule")
     assert 'id="panel-retries"' in page(api, "/dashboard", method="irmkg")
+
+
+def test_the_tries_filter_counts_the_first_choices_by_default_or_every_try_in_every_success_rate_panel(api):
+    saw = chain(api, {"task_instance": "Grasp_Cross_Saw"}, (False, "slip"), (False, "damage"), (True, None))
+    run(api, {"task_instance": "Lift_Plier_1", "method": "irmkg"}, True)
+    rates = ("table4", "timeline", "versions", "confidence", "failures")
+    for tries, (ok, n), reasons in (("first", (1, 2), {"slip": 1}), ("every", (2, 4), {"slip": 1, "damage": 1})):
+        html = page(api, "/dashboard", **({"tries": tries} if tries != "first" else {}))
+        figs = figures(html)
+        assert bars(figs["table4"])["irmkg"]["Total"] == [ok, n]
+        assert bars(figs["versions"]) == {"irmkg": {"v1": [ok, n]}}
+        timeline = [c for t in figs["timeline"]["data"] for c in t["customdata"]]
+        assert [sum(c[0] for c in timeline), sum(c[1] for c in timeline)] == [ok, n]
+        assert sum(tally[1] for tally in bars(figs["confidence"])["irmkg"].values()) == n
+        assert {r: x for t in figs["failures"]["data"] for r, x in zip(t["y"], t["x"], strict=True)} == reasons
+        for panel in rates:  # each says which it counts
+            section = re.search(rf'<section class="panel[^"]*" id="panel-{panel}">.*?</section>', html, re.DOTALL).group(0)
+            assert f'data-counts="{tries}"' in section, panel
+        assert html.count(f'data-counts="{tries}"') == len(rates) + 1  # and the success rate above them
+        assert re.search(rf'id="stat-success" data-counts="{tries}"><b>{ok / n:.3f} \({ok}/{n}\)</b>', html)
+        assert set(saw) <= {int(j) for j in re.findall(r'<tr data-job="(\d+)">', html)}  # the jobs table: every try
+        export = command_path(html, "export-command")  # the CSV of the same outcomes
+        assert ("alternative=0" in export) == (tries == "first")
+        csv = api.get(export, headers=api.key("client"))
+        assert csv.status_code == 200 and len(csv.text.strip().splitlines()) == 1 + n
+
+
+def test_the_tries_filter_stays_in_the_links_and_a_value_it_does_not_know_is_noted(api):
+    html = page(api, "/dashboard", tries="every", method="irmkg")
+    assert 'href="/dashboard/learning?method=irmkg&amp;tries=every"' in html  # the navigation keeps the view
+    assert '<option value="every" selected>every try</option>' in html
+    presets = re.search(r'<span class="presets">.*?</span>', html, re.DOTALL).group(0)
+    assert presets.count("tries=every") == 3
+    assert "tries &#39;every&#39;: not used on this page" in page(api, "/dashboard/learning", tries="every")
+    first = page(api, "/dashboard", tries="all")
+    assert "tries: &#39;all&#39; is not one of first, every; the first choices are counted" in first
+    assert '<option value="" selected>first choices</option>' in first
+    assert 'data-counts="every"' not in page(api, "/dashboard", tries="first")  # said out loud, the default

@@ -76,3 +76,22 @@ def test_a_model_version_that_is_not_a_positive_number_is_dropped_with_a_note():
         f = DashboardFilter.parse({"model_version": raw})
         assert f.model_version is None and f.problems == (
             f"model_version: {raw!r} is not a model version (1, 2, … or v1, v2, …); ignored",)
+
+
+def test_the_tries_round_trip_with_the_first_choices_left_out_of_links_and_reach_the_outcome_service():
+    assert DashboardFilter().tries == "first" and DashboardFilter().outcomes().alternative == 0
+    f = DashboardFilter.parse({"tries": "every", "method": "irmkg"})
+    assert (f.tries, f.outcomes().alternative, f.active) == ("every", None, True)
+    assert f.query() == "?method=irmkg&tries=every" and DashboardFilter.parse(dict(parse_qsl(f.query()[1:]))) == f
+    assert DashboardFilter.parse({"tries": "first"}).query() == "" and f.outcomes(alternative=2).alternative == 2
+    odd = DashboardFilter.parse({"tries": "some"})
+    assert odd.tries == "first" and "tries: 'some' is not one of first, every" in odd.problems[0]
+
+
+def test_an_api_query_names_the_filter_as_the_route_does():
+    f = DashboardFilter.parse({"since": "2026-03-01T08:30", "method": "irmkg", "failure_reason": "slip"})
+    export = ("since", "method", "failure_reason", "alternative")
+    assert dict(parse_qsl(f.api_query(export)[1:])) == {"since": "2026-03-01T08:30:00+00:00", "method": "irmkg",
+                                                        "failure_reason": "slip", "alternative": "0"}
+    assert f.api_query(("method",), format="tsv") == "?method=irmkg&format=tsv"  # what the route does not take stays out
+    assert DashboardFilter(tries="every").api_query(export) == ""
