@@ -38,11 +38,17 @@ class LoginRequired(Exception):
 
 
 class NotAllowed(Exception):
-    """A live key whose role may not read the dashboard (a worker key)."""
+    """A live key whose role may not read the dashboard (a worker key), or a page of it (a client key on the
+    knowledge engineer's demonstrations)."""
 
-    def __init__(self, role: str) -> None:
-        super().__init__(f"a {role} key cannot open the dashboard; use a client or admin key")
+    def __init__(self, role: str, what: str = "the dashboard", use: str = "a client or admin key") -> None:
+        super().__init__(f"a {role} key cannot open {what}; use {use}")
         self.role = role
+
+
+def may(viewer: Viewer, role: str) -> bool:
+    """Whether the viewer's key grants `role` (admin grants client)."""
+    return role in keys.GRANTS[viewer.role]
 
 
 def _sign(secret: bytes, payload: str) -> str:

@@ -29,10 +29,13 @@ KNOWN_AS = {"task_category": "a task category", "object_class": "an object class
             "failure_reason": "a failure reason of any outcome", "task_instance": "a task instance"}
 # The outcome filters of the API routes the pages give commands for, as the routes name them.
 API_FILTERS = {"/v1/outcomes/export": ("since", "until", "method", "task_category", "object_class", "model_version",
-                                       "failure_reason", "task_instance", "alternative")}
-# The filters each page applies (the outcomes page: all of them).
+                                       "failure_reason", "task_instance", "alternative"),
+               "/v1/demonstrations": ("since", "until", "method", "task_category", "object_class", "model_version",
+                                      "task_instance")}
+# The filters each page applies (the outcomes page: all of them; the demonstrations page: what its route takes).
 PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
-                "/dashboard/graph": ("since", "until", "task_category", "object_class")}
+                "/dashboard/graph": ("since", "until", "task_category", "object_class"),
+                "/dashboard/demonstrations": API_FILTERS["/v1/demonstrations"]}
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from app.jobs.service import METHODS, as_utc
 from app.kg import service as kg
 from app.kg.schema import GraphSchema
 from app.models.serving import Loaded
+from app.sessions import demonstrations as demos
 
 NO_VERSION = "no model"  # the x label of outcomes without a model version (methods rule and explicit)
 
@@ -114,6 +115,35 @@ def _retries(db: Database, f: DashboardFilter, categories: list[str]) -> list[di
     return [{"category": c, "first": {"success": first[c][0], "total": first[c][1]},
              "within": {"success": within[c][0], "total": first[c][1]}, "tries": within[c][1]}
             for c in categories if first.get(c, (0, 0))[1]]
+
+
+def demonstrations(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
+    """What GET /v1/demonstrations answers for the filter (the same `collect`; every try counts, as there:
+    parameters that failed on any try of a task are no demonstration), each task with the tries its jobs
+    were: the demonstrations with the triples the graph lacks, the tasks the graph holds already, the tasks
+    that cannot be used and why; the route's query for the filter."""
+    found = demos.collect(db, schema, f.outcomes(alternative=None))
+    groups = (found.demonstrations, found.confirmed, found.unused)
+    tries = queries.tries_of(db, (j for group in groups for d in group for j in d.jobs))
+
+    def task(name: str, ids: tuple[int, ...]) -> dict:
+        known = [tries[i] for i in ids if i in tries]
+        first = known[0] if known else None
+        return {"task_instance": name, "task_category": first and first.task_category,
+                "object_class": first and first.object_class, "object_instance": first and first.object_instance,
+                "tries": [{"job": t.job, "alternative": t.alternative, "retry_of": t.retry_of} for t in known]}
+
+    path = "/v1/demonstrations"
+    return {
+        "demonstrations": [{**task(d.task_instance, d.jobs), "gripper": d.parameters.gripper, "force": d.parameters.force,
+                            "component": d.parameters.component, "triples": d.triples} for d in found.demonstrations],
+        "held": [{**task(u.task_instance, u.jobs), "reason": u.reason, "confirmed": True} for u in found.confirmed]
+        + [{**task(u.task_instance, u.jobs), "reason": u.reason, "confirmed": False} for u in found.unused],
+        "confirmed": len(found.confirmed),
+        "unused": len(found.unused),
+        "triple_total": len(found.triples),
+        "fetch": path + f.api_query(API_FILTERS[path], format="tsv"),
+    }
 
 
 def _job(job) -> dict:

@@ -1,10 +1,11 @@
 """The dashboard's reads that the domain services do not offer: outcome points over time, the model's
-confidence beside each outcome, recent jobs with their outcomes, learning sessions and graph growth in a time
-window, the values filters can take."""
+confidence beside each outcome, recent jobs with their outcomes, which try of its task a job was, learning
+sessions and graph growth in a time window, the values filters can take."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
 
@@ -16,6 +17,7 @@ from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, T
 from app.jobs.service import METHODS, as_utc
 
 TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
+IN_CHUNK = 500  # ids per IN (…): far under any database's limit on bound parameters
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,30 @@ def recent_jobs(db: Database, f: DashboardFilter, limit: int = 25) -> tuple[list
         total = session.scalar(select(func.count()).select_from(Job).where(*where)) or 0
         rows = session.scalars(select(Job).where(*where).order_by(Job.id.desc()).limit(limit)).all()
     return list(rows), total
+
+
+@dataclass(frozen=True)
+class Try:
+    """A job as one try of its task: what it was asked to do, and where it stands in a chain of retries."""
+
+    job: int
+    task_category: str
+    object_class: str
+    object_instance: str | None
+    alternative: int  # 0: the model's first choice (or a rule or explicit job); k: its k-th alternative
+    retry_of: int | None
+
+
+def tries_of(db: Database, ids: Iterable[int]) -> dict[int, Try]:
+    """The jobs `ids` as tries, by id (ids that name no job are left out)."""
+    ids = sorted(set(ids))
+    cols = (Job.id, Job.task_category, Job.object_class, Job.object_instance, Job.alternative, Job.retry_of)
+    found: dict[int, Try] = {}
+    with db.read() as session:
+        for start in range(0, len(ids), IN_CHUNK):
+            for row in session.execute(select(*cols).where(Job.id.in_(ids[start:start + IN_CHUNK]))).all():
+                found[row.id] = Try(*row)
+    return found
 
 
 def job_states(db: Database, f: DashboardFilter) -> dict[str, int]:

@@ -1,9 +1,13 @@
 """The dashboard in a real headless Chromium against a real `irmkg serve` on loopback: the login, every
 page without console errors or failed requests, charts drawn from the data in the database, filters in
-the URL and in the form, no script injection, laptop and tablet layouts (screenshots in artifacts/)."""
+the URL and in the form, the tries they count, the demonstrations for knowledge engineers, no script injection,
+laptop and tablet layouts (screenshots in artifacts/)."""
 
 from __future__ import annotations
 
+import re
+
+import httpx
 import pytest
 
 from tests.browser.conftest import VIEWPORTS, XSS, Watch, draw, login, screenshot
@@ -224,4 +228,56 @@ def test_the_tries_filter_switches_every_success_rate_between_first_choices_and_
     page.click("nav >> text=Outcomes")
     page.wait_for_url("**/dashboard?tries=every")
     assert page.eval_on_selector("select[name=tries]", "s => s.selectedOptions[0].textContent") == "every try"
+    assert watch.problems == []
+
+
+def test_the_demonstrations_view_is_the_apis_upload_with_the_try_each_job_was_for_admin_keys(context, dashboard):
+    context.grant_permissions(["clipboard-read", "clipboard-write"], origin=dashboard.url)
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    assert page.locator("nav >> text=Demonstrations").count() == 0  # a client key's navigation
+    with page.expect_response(lambda r: r.url.endswith("/dashboard/demonstrations")) as answer:
+        page.goto(dashboard.url + "/dashboard/demonstrations")
+    assert answer.value.status == 403 and "use an admin key" in page.inner_text("[role=alert]")
+    watch.problems.clear()  # the refusal was meant to answer 403
+    page.fill("input[name=api_key]", dashboard.keys["admin"])  # the form it shows: sign in as a knowledge engineer
+    page.click("button[type=submit]")
+    page.wait_for_url(dashboard.url + "/dashboard/demonstrations")
+    assert page.locator("nav a[aria-current=page]").inner_text() == "Demonstrations"
+
+    want = dashboard.api("/v1/demonstrations", role="admin")
+    assert page.locator("#demonstrations tbody tr").count() == len(want["demonstrations"]) >= 1
+    assert page.inner_text("#stat-triples b") == str(len(want["triples"]))
+    [demo] = [d for d in want["demonstrations"] if d["task_instance"] == "Lift_Stepper_Motor_NEMA34"]
+    assert demo["jobs"] == [dashboard.chain[1]]  # the alternative that lifted it, not the first choice that slipped
+    row = page.locator('#demonstrations tr[data-task="Lift_Stepper_Motor_NEMA34"]')
+    assert f"job {dashboard.chain[1]}: alternative 1, retrying job {dashboard.chain[0]}" in row.inner_text()
+    assert demo["gripper"] in row.inner_text() and demo["component"] in row.inner_text()
+    row.locator("summary").click()  # its new triples, folded until asked for
+    assert row.locator("ul.triples li").count() == demo["new_triples"]
+
+    command = page.inner_text("#fetch-command")
+    url = re.match(r"curl -s '([^']+)' -H \"Authorization: Bearer \$ADMIN\" > demonstrations.tsv$", command).group(1)
+    fetched = httpx.get("http://" + url, headers={"Authorization": f"Bearer {dashboard.keys['admin']}"}, timeout=30)
+    assert fetched.status_code == 200 and "# Lift_Stepper_Motor_NEMA34:" in fetched.text
+    assert fetched.text.count("\n") == 1 + len(want["demonstrations"]) + len(want["triples"])  # header, comments, triples
+    page.click("button[data-copy=fetch-command]")
+    page.wait_for_function("() => document.querySelector('button[data-copy=fetch-command]').textContent === 'Copied'")
+    assert page.evaluate("navigator.clipboard.readText()") == command
+
+    page.select_option("select[name=tries]", "every")  # every try counts here anyway: the page says so
+    page.select_option("select[name=task_category]", "Lift")
+    page.click("text=Apply")
+    page.wait_for_url("**/dashboard/demonstrations?task_category=Lift&tries=every")
+    assert "tries 'every': not used on this page" in page.inner_text(".notes")
+    lifts = dashboard.api("/v1/demonstrations", role="admin", task_category="Lift")["demonstrations"]
+    assert page.locator("#demonstrations tbody tr").count() == len(lifts) and "task_category=Lift" in page.inner_text("#fetch-command")
+    for name, size in VIEWPORTS.items():
+        page.set_viewport_size(size)
+        overflow = page.evaluate("() => document.documentElement.scrollWidth - window.innerWidth")
+        assert overflow <= 1, f"the demonstrations are {overflow}px wider than the {name} screen"
+        screenshot(page, f"demonstrations-{name}")
+    page.goto(dashboard.url + "/dashboard/demonstrations?since=2999-01-01")
+    assert page.locator("#panel-demonstrations .empty").count() == 1 and page.locator("#panel-held .empty").count() == 1
     assert watch.problems == []

@@ -1,8 +1,10 @@
 """The dashboard: read-only HTML pages over the outcome history, learning sessions and the graph, for
-engineers and managers. Filters live in the URL query; admin actions stay in the API.
+engineers and managers, and the demonstrations the outcomes would teach the graph, for knowledge engineers.
+Filters live in the URL query; admin actions stay in the API.
 
 Pages need a client or admin key: given once on /dashboard/login, then held as a signed session cookie
-(see app.dashboard.auth). Without one a page redirects to the login form; a worker key is refused (403)."""
+(see app.dashboard.auth). Without one a page redirects to the login form; a worker key is refused (403), and so
+is a client key on the demonstrations page (an admin key's, as GET /v1/demonstrations)."""
 
 from __future__ import annotations
 
@@ -89,6 +91,19 @@ def viewer(request: Request) -> auth.Viewer:
 ViewerDep = Annotated[auth.Viewer, Depends(viewer)]
 
 
+def knowledge_engineer(me: ViewerDep) -> auth.Viewer:
+    """An admin key: GET /v1/demonstrations, whose answer the demonstrations page shows, takes one."""
+    if not auth.may(me, "admin"):
+        raise auth.NotAllowed(me.role, "the demonstrations", "an admin key, as GET /v1/demonstrations does")
+    return me
+
+
+EngineerDep = Annotated[auth.Viewer, Depends(knowledge_engineer)]
+# The pages in the navigation with the role each needs.
+NAV = ((PREFIX, "Outcomes", "client"), (f"{PREFIX}/learning", "Learning", "client"),
+       (f"{PREFIX}/graph", "Graph & embeddings", "client"), (f"{PREFIX}/demonstrations", "Demonstrations", "admin"))
+
+
 def _api(request: Request) -> str:
     """The service as a command line names it: host:port over http (curl's default), the full origin otherwise."""
     url = request.url
@@ -101,7 +116,8 @@ def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.
     now = datetime.now(UTC)
     keep = keep or {}
     presets = {label: f.last(span, now).query(**keep) for label, span in PRESETS.items()}
-    return HTMLResponse(render(template, f=f, options=filter_options(db), presets=presets, viewer=viewer,
+    nav = [(href, label) for href, label, role in NAV if auth.may(viewer, role)]
+    return HTMLResponse(render(template, f=f, options=filter_options(db), presets=presets, viewer=viewer, nav=nav,
                                path=request.url.path, keep=keep, api=_api(request), **body))
 
 
@@ -127,6 +143,15 @@ def graph(request: Request, db: DbDep, schema: SchemaDep, loaded: MaybeModelDep,
     f = DashboardFilter.parse(request.query_params)
     body = pages.graph(db, schema, loaded, f, view)
     return _page("graph.html", request, db, f, me, body, keep={"view": body["view"]})
+
+
+@router.get("/demonstrations", response_class=HTMLResponse)
+def demonstrations(request: Request, db: DbDep, schema: SchemaDep, me: EngineerDep):
+    """What GET /v1/demonstrations would answer for the filters: per task the parameters that succeeded, which
+    tries its jobs were and the triples the graph lacks; the tasks the graph holds already or that cannot be
+    used, and why; the command that fetches the upload (admin keys only, as for the route)."""
+    f = DashboardFilter.parse(request.query_params)
+    return _page("demonstrations.html", request, db, f, me, pages.demonstrations(db, schema, f))
 
 
 @router.get("/login", response_class=HTMLResponse)

@@ -206,8 +206,8 @@ def test_plotly_js_is_served_from_the_installed_plotly_package(api):
 
 
 def test_no_page_references_anything_outside_the_service(history):
-    for path in PAGES:
-        html = page(history, path)
+    for path, role in (*((p, "client") for p in PAGES), ("/dashboard/demonstrations", "admin")):
+        html = page(history, path, role)
         assert not re.search(r"https?://|//[a-z0-9.-]+\.[a-z]{2,}", html, re.IGNORECASE), path
         links = re.findall(r'(?:src|href|action)="([^"]*)"', html)
         assert links and all(u.startswith("/dashboard") for u in links), (path, links)
@@ -343,6 +343,7 @@ def test_while_the_first_model_trains_the_pages_still_answer(api, monkeypatch):
     assert "No model version is active yet" in page(api, "/dashboard/graph")
     page(api, "/dashboard/learning")
     page(api, "/dashboard")
+    page(api, "/dashboard/demonstrations", "admin")
 
 
 def test_with_no_history_every_page_says_so_whichever_tries_it_counts(api):
@@ -352,6 +353,10 @@ def test_with_no_history_every_page_says_so_whichever_tries_it_counts(api):
         assert "No outcomes of model-answered jobs" in html and "No failures match the filters." in html
         assert "No jobs match the filters." in html
         assert command_path(html, "export-command") == "/v1/outcomes/export" + ("?alternative=0" if tries == "first" else "")
+    html = page(api, "/dashboard/demonstrations", "admin")
+    assert "No demonstrations match the filters" in html and "No other successes match the filters." in html
+    assert re.search(r'id="stat-demonstrations"><b>0</b>', html) and re.search(r'id="stat-triples"><b>0</b>', html)
+    assert command_path(html, "fetch-command") == "/v1/demonstrations?format=tsv"
 
 
 def test_a_retried_job_and_its_follow_up_say_so_in_the_jobs_table(api):
@@ -425,3 +430,43 @@ def test_the_tries_filter_stays_in_the_links_and_a_value_it_does_not_know_is_not
     assert "tries: &#39;all&#39; is not one of first, every; the first choices are counted" in first
     assert '<option value="" selected>first choices</option>' in first
     assert 'data-counts="every"' not in page(api, "/dashboard", tries="first")  # said out loud, the default
+
+
+def test_only_admin_keys_open_the_demonstrations_as_for_get_v1_demonstrations(api):
+    r = api.get("/dashboard/demonstrations", headers=api.key("client"), follow_redirects=False)
+    assert r.status_code == 403 and "a client key cannot open the demonstrations; use an admin key" in r.text
+    assert 'value="/dashboard/demonstrations"' in r.text  # the form, to sign in with an admin key instead
+    assert "/dashboard/demonstrations" not in page(api, "/dashboard")  # not in a client's navigation
+    assert 'href="/dashboard/demonstrations"' in page(api, "/dashboard", "admin")
+    r = api.get("/dashboard/demonstrations", follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"].startswith("/dashboard/login")
+
+
+def test_the_demonstrations_page_shows_the_apis_answer_with_the_try_each_job_was(api):
+    nema34 = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_NEMA34", "components": [
+        {"category": "Body", "material": "Metal"}, {"category": "Head", "material": "Metal"}]}}
+    tries = chain(api, nema34, (False, "slip"), (True, None))  # the first alternative did it
+    held = {t["relation"]: t["tail"] for t in api.get("/v1/triples", params={"head": "Grasp_Stepper_Motor_NEMA17"},
+                                                        headers=api.key("client")).json()["items"]}
+    known = run(api, {"task_instance": "Grasp_Stepper_Motor_NEMA17", "method": "explicit", "parameters": {
+        "gripper": held["Which_Gripper"], "force": held["Which_Force"], "component": held["Which_Component"]}}, True)
+    want = api.get("/v1/demonstrations", headers=api.key("admin")).json()
+    [demo] = want["demonstrations"]
+    assert demo["jobs"] == [tries[1]]
+    html = unescape(page(api, "/dashboard/demonstrations", "admin", tries="every"))
+    row = re.search(rf'<tr data-task="{demo["task_instance"]}">.*?</tr>', html, re.DOTALL).group(0)
+    for text in (demo["gripper"], demo["force"], demo["component"], "Lift · Stepper_Motor_NEMA34 (Stepper_Motor)",
+                 f"job {tries[1]}: alternative 1, retrying job {tries[0]}", f'data-new="{demo["new_triples"]}"'):
+        assert text in row, text
+    assert re.search(rf'id="stat-triples"><b>{len(want["triples"])}</b>', html)
+    confirmed = re.search(r'<tr data-task="Grasp_Stepper_Motor_NEMA17" data-confirmed="yes">.*?</tr>', html, re.DOTALL)
+    assert f"job {known}: first choice" in confirmed.group(0) and "in the graph already" in confirmed.group(0)
+    assert "tries &#39;every&#39;: not used on this page" in page(api, "/dashboard/demonstrations", "admin", tries="every")
+    fetch = command_path(html, "fetch-command")  # every try counts there too, whatever the filter
+    tsv = api.get(fetch, headers=api.key("admin"))
+    assert tsv.status_code == 200 and tsv.text == api.get("/v1/demonstrations", params={"format": "tsv"},
+                                                          headers=api.key("admin")).text
+    grasps = page(api, "/dashboard/demonstrations", "admin", task_category="Grasp", failure_reason="slip")
+    assert "No demonstrations match the filters" in grasps and 'data-task="Grasp_Stepper_Motor_NEMA17"' in grasps
+    assert command_path(grasps, "fetch-command") == "/v1/demonstrations?task_category=Grasp&format=tsv"
+    assert "failure_reason &#39;slip&#39;: not used on this page" in grasps
