@@ -158,7 +158,7 @@ class Job(Base):
     __table_args__ = (Index("ix_jobs_state_id", "state", "id"),  # the claim: oldest queued first,
                       Index("ix_jobs_state_alternative", "state", "alternative"))  # queued retries before them
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead
+    state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead | cancelled
     method: Mapped[str] = mapped_column(String(16))  # irmkg | rule | explicit
     task_category: Mapped[str] = mapped_column(String(32))
     task_instance: Mapped[str] = mapped_column(String(200))
@@ -184,6 +184,8 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
     claimed_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # When a client asked a leased job to stop (the first time): its worker is told with the next heartbeat.
+    cancel_requested_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
 
 

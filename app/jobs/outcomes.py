@@ -19,7 +19,11 @@ MANIPULATION_FAILURES = (
 # The task was never tried, whatever the method chose: left out of success rates, counted as `not_run`
 # (`unknown_task`: a task category the cell has no motion for).
 NOT_RUN = ("object_not_in_cell", "simulator_error", "unknown_task")
-FAILURE_REASONS = MANIPULATION_FAILURES + NOT_RUN
+# The worker stopped the episode because the job was cancelled while it ran: not a verdict on the parameters.
+CANCELLED = ("cancelled",)
+FAILURE_REASONS = MANIPULATION_FAILURES + NOT_RUN + CANCELLED
+# Left out of success rates and counted as `not_run`: the task was never tried, or not to its end.
+NOT_JUDGED = NOT_RUN + CANCELLED
 
 UNIT_SUFFIXES = ("_m", "_deg", "_N", "_Nm", "_MPa", "_s")  # a measurement named with its unit is a number
 NUMBER_KEYS = ("steps",)

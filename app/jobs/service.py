@@ -16,8 +16,11 @@ is a manipulation failure, the same transaction that records it queues a follow-
 alternative the failure leaves (`app.jobs.retries`), which may retry once fewer. Each try is a job of its
 own with one outcome, so the history counts every execution; `alternative` numbers the tries.
 
-Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs; a leased one
-is being executed and ends with its outcome."""
+Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs. A leased one
+is being executed: it is asked to stop (`cancel_requested_at`), which its worker learns from the next
+heartbeat. Its outcome is still recorded, whether the worker stopped (`cancelled`: the job ends `cancelled`)
+or finished anyway (the job ends `completed`); either way no retry follows, so a chain of tries ends with
+the cancel. If its lease expires instead, the job is `cancelled`, not requeued."""
 
 from __future__ import annotations
 
@@ -61,8 +64,7 @@ class StaleLease(IrmkgError):
 
 
 class NotCancellable(IrmkgError):
-    """Only a queued job can be cancelled: a leased one is being executed (it ends with its outcome), a
-    completed or dead one has ended."""
+    """A completed or dead job has ended: there is nothing left to cancel."""
 
     code = "job_not_cancellable"
 
@@ -232,11 +234,20 @@ def submit_many(db: Database, schema: GraphSchema, loaded: Loaded | None, reques
 # ------------------------------------------------------------------------------------------ leasing
 
 def _expire_leases(session, now: datetime) -> None:
-    """Expired leases: back to the queue, or dead after max_attempts claims. Conditional UPDATEs, so a
-    concurrent claimer that already re-leased a job is never overwritten."""
+    """Expired leases: cancelled when a cancel was requested, else back to the queue, or dead after
+    max_attempts claims. Conditional UPDATEs, so a concurrent claimer that already re-leased a job is never
+    overwritten."""
     expired = (Job.state == "leased", Job.lease_expires_at < now)
     cleared = {"lease_token": None, "lease_expires_at": None}
     plain = {"synchronize_session": False}
+    stopped = session.execute(update(Job).where(*expired, Job.cancel_requested_at.is_not(None)).values(
+        state="cancelled", finished_at=now,
+        last_error=(literal("lease expired on attempt ") + cast(Job.attempts, String)
+                    + literal(" after a cancel request; cancelled")),
+        **cleared).returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.cancel_requested_at)
+        .execution_options(**plain)).all()
+    for job_id, task_instance, method, tag, requested in stopped:
+        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag, requested), now=now)
     dead = session.execute(update(Job).where(*expired, Job.attempts >= Job.max_attempts).values(
         state="dead", finished_at=now, last_error=literal("lease expired ") + cast(Job.attempts, String) + literal(" times"),
         **cleared).returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.attempts, Job.last_error)
@@ -280,15 +291,25 @@ def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = N
     return job, token
 
 
-def heartbeat(db: Database, job_id: int, token: str, lease_s: float, *, now: datetime | None = None) -> datetime:
-    """Extend the lease to `lease_s` seconds from now; returns the new expiry."""
+@dataclass(frozen=True)
+class Heartbeat:
+    """A lease extended: its new expiry, and whether a client asked for the job to stop."""
+
+    lease_expires_at: datetime
+    cancel_requested: bool
+
+
+def heartbeat(db: Database, job_id: int, token: str, lease_s: float, *, now: datetime | None = None) -> Heartbeat:
+    """Extend the lease to `lease_s` seconds from now; returns the new expiry and whether the job was asked
+    to stop (the worker should end the episode and report `cancelled`)."""
     expires = _now(now) + timedelta(seconds=lease_s)
     with db.write() as session:
         hit = session.execute(update(Job).where(Job.id == job_id, Job.state == "leased", Job.lease_token == token)
-                              .values(lease_expires_at=expires).execution_options(synchronize_session=False))
-        if hit.rowcount == 0:
+                              .values(lease_expires_at=expires).returning(Job.cancel_requested_at)
+                              .execution_options(synchronize_session=False)).first()
+        if hit is None:
             raise _refusal(session.get(Job, job_id), job_id)
-    return expires
+    return Heartbeat(expires, hit[0] is not None)
 
 
 def _refusal(job: Job | None, job_id: int) -> IrmkgError:
@@ -304,7 +325,8 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
                    schema: GraphSchema | None = None, now: datetime | None = None) -> tuple[Outcome, bool]:
     """Store the job's outcome and complete it, in one transaction: (outcome, True); a manipulation failure
     of a job with retries left queues its follow-up in that transaction (`schema` orders the force levels
-    for it, so it is needed then). Posting the same
+    for it, so it is needed then). A `cancelled` outcome (the worker stopped) ends the job `cancelled`; a
+    job asked to stop never queues a follow-up, whatever its outcome. Posting the same
     outcome again under the token it was recorded with returns the stored one and writes nothing:
     (outcome, False); posting a different one under that token raises OutcomeConflict. An outcome that
     does not fit the vocabulary or the evidence rules raises InvalidOutcome (`app.jobs.outcomes.check`)."""
@@ -330,14 +352,22 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
                           alternative=job.alternative)
         session.add(outcome)
         job.outcome = outcome
-        job.state, job.finished_at, job.lease_token, job.lease_expires_at = "completed", now, None, None
-        follow_up = _follow_up(job, schema, failure_reason, now) if not success else None
+        stopped = failure_reason in outcomes.CANCELLED
+        job.state, job.finished_at, job.lease_token, job.lease_expires_at = ("cancelled" if stopped else "completed",
+                                                                             now, None, None)
+        retrying = not success and job.cancel_requested_at is None  # a cancel ends the chain of tries
+        follow_up = _follow_up(job, schema, failure_reason, now) if retrying else None
         if follow_up is not None:
             session.add(follow_up)
             session.flush()
             job.retried_as = follow_up.id
         session.flush()
-        emit(session, "job.completed", completed_event(job, outcome), now=now)
+        if stopped:
+            emit(session, "job.cancelled", {**cancelled_event(job.id, job.task_instance, job.method, job.tag,
+                                                              job.cancel_requested_at),
+                                            "outcome": completed_event(job, outcome)["outcome"]}, now=now)
+        else:
+            emit(session, "job.completed", completed_event(job, outcome), now=now)
     return outcome, True
 
 
@@ -382,13 +412,25 @@ def completed_event(job: Job, outcome: Outcome) -> dict:
             "model_version": job.model_version, "tag": job.tag,
             "parameters": {k: p.get(k) for k in ("gripper", "force", "setpoint", "component")},
             "warnings": warnings_of(job), "alternative": job.alternative, "retry_of": job.retry_of,
-            "retried_as": job.retried_as,
+            "retried_as": job.retried_as, "cancel_requested_at": _stamp(job.cancel_requested_at),
             "outcome": {"id": outcome.id, "success": outcome.success, "failure_reason": outcome.failure_reason,
                         "message": outcome.message, "attempt": outcome.attempt, "worker": outcome.worker,
                         "evidence": outcome.evidence}}
 
 
 # ------------------------------------------------------------------------------------------ cancelling
+
+def _stamp(moment: datetime | None) -> str | None:
+    """A time as an event's data holds it (ISO 8601, UTC)."""
+    return as_utc(moment).isoformat().replace("+00:00", "Z") if moment is not None else None
+
+
+def cancelled_event(job_id: int, task_instance: str, method: str, tag: str | None,
+                    cancel_requested_at: datetime | None = None) -> dict:
+    """The `data` of a job.cancelled webhook; `cancel_requested_at` is null for a job cancelled while queued."""
+    return {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag,
+            "cancel_requested_at": _stamp(cancel_requested_at)}
+
 
 def _cancel_queued(session, now: datetime, *where) -> list[int]:
     """Cancel the queued jobs matching `where`, each with its `job.cancelled` event: their ids, oldest first.
@@ -398,30 +440,50 @@ def _cancel_queued(session, now: datetime, *where) -> list[int]:
                                   .returning(Job.id, Job.task_instance, Job.method, Job.tag)
                                   .execution_options(synchronize_session=False)).all())
     for job_id, task_instance, method, tag in hits:
-        emit(session, "job.cancelled", {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag},
-             now=now)
+        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag), now=now)
     return [h[0] for h in hits]
 
 
+def _request_stop(session, now: datetime, *where) -> list[int]:
+    """Ask the leased jobs matching `where` to stop: their ids, oldest first, those asked before included
+    (they keep the time of the first request). Conditional on the state, so a job whose outcome or lease
+    expiry got there first is left as it ended."""
+    session.execute(update(Job).where(*where, Job.state == "leased", Job.cancel_requested_at.is_(None))
+                    .values(cancel_requested_at=now).execution_options(synchronize_session=False))
+    return list(session.scalars(select(Job.id).where(*where, Job.state == "leased", Job.cancel_requested_at.is_not(None))
+                                .order_by(Job.id)))
+
+
 def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
-    """Cancel a queued job (it will never run); cancelling a cancelled job again returns it unchanged. A
-    leased job raises NotCancellable: a worker is executing it."""
+    """Cancel a queued job (it will never run), or ask a leased one to stop (it stays `leased` with
+    `cancel_requested_at` until its outcome or its lease's expiry ends it); asking again returns the job
+    unchanged. A completed or dead job raises NotCancellable."""
+    now = _now(now)
     with db.write() as session:
-        _cancel_queued(session, _now(now), Job.id == job_id)
+        _cancel_queued(session, now, Job.id == job_id)
+        _request_stop(session, now, Job.id == job_id)
         job = session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).first()
         if job is None:
             raise JobNotFound(f"job {job_id} does not exist")
-        if job.state != "cancelled":
-            why = ("a worker is executing it; it ends with its outcome" if job.state == "leased" else "it has ended")
-            raise NotCancellable(f"job {job_id} is {job.state}: only a queued job can be cancelled ({why})")
+        if job.state not in ("cancelled", "leased"):
+            raise NotCancellable(f"job {job_id} is {job.state}: it has ended, there is nothing left to cancel")
     return job
 
 
-def cancel_tagged(db: Database, tag: str, *, now: datetime | None = None) -> list[int]:
-    """Cancel every queued job with `tag` (e.g. a work order called off): the ids cancelled, oldest first.
-    Jobs being executed or ended are left as they are."""
+@dataclass(frozen=True)
+class TagCancel:
+    """What cancelling a tag did: the queued jobs cancelled, and the leased ones asked to stop (oldest first)."""
+
+    cancelled: list[int]
+    cancel_requested: list[int]
+
+
+def cancel_tagged(db: Database, tag: str, *, now: datetime | None = None) -> TagCancel:
+    """Cancel every queued job with `tag` (e.g. a work order called off) and ask every leased one to stop.
+    Ended jobs are left as they are."""
+    now = _now(now)
     with db.write() as session:
-        return _cancel_queued(session, _now(now), Job.tag == tag)
+        return TagCancel(_cancel_queued(session, now, Job.tag == tag), _request_stop(session, now, Job.tag == tag))
 
 
 # ------------------------------------------------------------------------------------------ reading
@@ -471,7 +533,7 @@ class OutcomeFilter:
     alternative: int | None = None  # 0: the model's first choices only
     since: datetime | None = None
     until: datetime | None = None
-    tried_only: bool = False  # leave out the outcomes of tasks never tried (`outcomes.NOT_RUN`)
+    tried_only: bool = False  # leave out the outcomes of tasks never tried or stopped (`outcomes.NOT_JUDGED`)
 
     def where(self) -> list:
         where = _equal(Outcome, method=self.method, task_category=self.task_category, model_version=self.model_version,
@@ -480,7 +542,7 @@ class OutcomeFilter:
         if self.task_instance is not None:
             where.append(Outcome.job_id.in_(select(Job.id).where(Job.task_instance == self.task_instance)))
         if self.tried_only:
-            where.append(or_(Outcome.failure_reason.is_(None), Outcome.failure_reason.not_in(outcomes.NOT_RUN)))
+            where.append(or_(Outcome.failure_reason.is_(None), Outcome.failure_reason.not_in(outcomes.NOT_JUDGED)))
         if self.since is not None:
             where.append(Outcome.created_at >= as_utc(self.since))
         if self.until is not None:
@@ -508,7 +570,8 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     """Successes, totals and success rates per group of outcomes (e.g. per task category and method), and
     overall: {"group_by": [...], "groups": [{"key": {...}, "success", "total", "rate", "not_run"}],
     "overall": {...}}. Outcomes whose task was never tried (failure reasons in `outcomes.NOT_RUN`, e.g. an
-    object the cell does not stock) are counted in `not_run` and left out of `total` and `rate`."""
+    object the cell does not stock) or was stopped by a cancel (`outcomes.CANCELLED`) are counted in
+    `not_run` and left out of `total` and `rate`."""
     unknown = [g for g in group_by if g not in GROUP_BY]
     if unknown:
         raise InvalidQuery(f"cannot group outcomes by {', '.join(map(repr, unknown))}",
@@ -517,7 +580,7 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     fields = list(dict.fromkeys(group_by))
     cols = [getattr(Outcome, g) for g in fields]
     successes = func.sum(case((Outcome.success.is_(True), 1), else_=0), type_=Integer)
-    not_run = func.sum(case((Outcome.failure_reason.in_(outcomes.NOT_RUN), 1), else_=0), type_=Integer)
+    not_run = func.sum(case((Outcome.failure_reason.in_(outcomes.NOT_JUDGED), 1), else_=0), type_=Integer)
     tallies = (successes, func.count(), not_run)
     where = filters.where()
     with db.read() as session:

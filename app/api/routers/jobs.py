@@ -135,7 +135,7 @@ JOB_EXAMPLE = {
     "warnings": [], "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
     "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
     "finished_at": None, "last_error": None, "alternative": 0, "retries": 0, "retry_of": None, "retried_as": None,
-    "outcome": None}
+    "cancel_requested_at": None, "outcome": None}
 
 
 class JobOut(BaseModel):
@@ -144,7 +144,9 @@ class JobOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [JOB_EXAMPLE]})
     id: int
     state: str = Field(description="queued, leased (a worker holds it), completed (it has its outcome), dead "
-                                   "(its lease expired max_attempts times) or cancelled (while queued; it never ran).")
+                                   "(its lease expired max_attempts times) or cancelled (while queued: it never ran; "
+                                   "while leased: its worker stopped, with a `cancelled` outcome, or its lease "
+                                   "expired).")
     method: str
     task_category: str
     task_instance: str
@@ -173,6 +175,10 @@ class JobOut(BaseModel):
     retry_of: int | None = Field(description="The failed job this one retries.")
     retried_as: int | None = Field(description="The follow-up job queued when this one failed: follow it for the "
                                                "task's result.")
+    cancel_requested_at: datetime | None = Field(description=(
+        "When a client asked this job to stop while a worker executed it (the first request). Its worker learns it "
+        "from its next heartbeat; the job then ends with its outcome (`cancelled` if the worker stopped) and no retry "
+        "follows it."))
     outcome: OutcomeOut | None
 
 
@@ -204,6 +210,7 @@ def job_out(row: Job) -> JobOut:
                   lease_expires_at=_utc(row.lease_expires_at), created_at=_utc(row.created_at),
                   claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,
                   alternative=row.alternative, retries=row.retries, retry_of=row.retry_of, retried_as=row.retried_as,
+                  cancel_requested_at=_utc(row.cancel_requested_at),
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
 
 
@@ -326,17 +333,21 @@ class HeartbeatIn(BaseModel):
 
 
 class HeartbeatOut(BaseModel):
-    model_config = ConfigDict(json_schema_extra={"examples": [{"lease_expires_at": "2026-12-13T08:02:00Z"}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"lease_expires_at": "2026-12-13T08:02:00Z",
+                                                               "cancel_requested": False}]})
     lease_expires_at: datetime
+    cancel_requested: bool = Field(description="A client cancelled the job: stop the episode and post the outcome "
+                                               "`cancelled` (failure_reason), or the outcome if it has finished.")
 
 
 @router.post("/{job_id}/heartbeat", response_model=HeartbeatOut, summary="Extend a job's lease (workers)")
 def heartbeat(job_id: int, body: HeartbeatIn, request: Request, db: DbDep, _: WorkerKey):
-    """Keep the lease: it now expires `lease_seconds` from now. 409 `stale_lease` when the token is no
-    longer the job's (the lease expired and the job was claimed again, or the job is finished): stop
-    working on it."""
-    expires = service.heartbeat(db, job_id, body.lease_token, body.lease_seconds or request.app.state.settings.job_lease_s)
-    return HeartbeatOut(lease_expires_at=expires)
+    """Keep the lease: it now expires `lease_seconds` from now. `cancel_requested` true: a client cancelled
+    the job, so stop executing it and post the outcome `cancelled` (keep beating until it is posted). 409
+    `stale_lease` when the token is no longer the job's (the lease expired and the job was claimed again,
+    or the job is finished): stop working on it."""
+    beat = service.heartbeat(db, job_id, body.lease_token, body.lease_seconds or request.app.state.settings.job_lease_s)
+    return HeartbeatOut(lease_expires_at=beat.lease_expires_at, cancel_requested=beat.cancel_requested)
 
 
 class OutcomeIn(BaseModel):
@@ -368,8 +379,9 @@ class OutcomeIn(BaseModel):
 def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, schema: SchemaDep, _: WorkerKey):
     """Record what happened and complete the job (201). A success has `failure_reason` null; a failure
     has one of the failure reasons (listed on the field), and outcomes whose reason says the task was never
-    tried (`object_not_in_cell`, `simulator_error`) are counted apart in summaries (`not_run`). Anything
-    else is refused (422 `invalid_outcome`, naming each problem) and nothing is written.
+    tried (`object_not_in_cell`, `simulator_error`, `unknown_task`) or was stopped by a cancel
+    (`cancelled`) are counted apart in summaries (`not_run`). Anything else is refused (422
+    `invalid_outcome`, naming each problem) and nothing is written.
 
     Posting the same outcome again under the same lease token is harmless: the stored outcome comes back
     with 200 and nothing changes; a *different* outcome under that token is refused (409
@@ -377,7 +389,8 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
     current lease (nothing is written): a job never gets two outcomes.
 
     A manipulation failure of a job with `retries` left queues its follow-up in the same transaction (the
-    job's `retried_as`)."""
+    job's `retried_as`), unless the job was cancelled while it ran (`cancel_requested_at`): then no retry
+    follows, and the job ends `cancelled` if the outcome is `cancelled`, else `completed`."""
     outcome, created = service.record_outcome(db, job_id, body.lease_token, success=body.success,
                                               failure_reason=body.failure_reason, message=body.message,
                                               evidence=body.evidence, worker=body.worker, schema=schema)
@@ -388,37 +401,54 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
 
 class CancelTagIn(BaseModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"tag": "WO-4711"}]})
-    tag: str = Field(min_length=1, max_length=200, description="Cancel every queued job with this tag.")
+    tag: str = Field(min_length=1, max_length=200, description="Cancel every queued job with this tag and stop the "
+                                                               "leased ones.")
 
 
 class CancelTagOut(BaseModel):
-    model_config = ConfigDict(json_schema_extra={"examples": [{"tag": "WO-4711", "cancelled": [12, 13], "count": 2}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"tag": "WO-4711", "cancelled": [12, 13], "count": 2,
+                                                               "cancel_requested": [11]}]})
     tag: str
-    cancelled: list[int] = Field(description="The ids of the jobs cancelled, oldest first.")
-    count: int
+    cancelled: list[int] = Field(description="The ids of the queued jobs cancelled now, oldest first.")
+    count: int = Field(description="How many jobs were cancelled now (the length of `cancelled`).")
+    cancel_requested: list[int] = Field(description="The ids of the jobs workers are executing that are asked to stop "
+                                                    "(also those asked by an earlier call), oldest first.")
 
 
-NOT_CANCELLABLE = {409: {"model": Problem, "description": "`job_not_cancellable`: the job is leased (a worker is "
-                                                         "executing it) or has ended."}}
+NOT_CANCELLABLE = {409: {"model": Problem, "description": "`job_not_cancellable`: the job has ended (completed or "
+                                                         "dead)."}}
+STOP_REQUESTED = {202: {"model": JobOut, "description": "The job is leased: its worker is asked to stop. The job "
+                                                        "stays `leased` with `cancel_requested_at` until its outcome "
+                                                        "(or its lease's expiry) ends it."}}
 
 
-@router.post(":cancel", response_model=CancelTagOut, summary="Cancel the queued jobs of a tag",
+@router.post(":cancel", response_model=CancelTagOut, summary="Cancel the jobs of a tag",
              dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def cancel_tagged(body: CancelTagIn, db: DbDep, _: ClientKey):
     """Cancel every queued job with `tag` (a work order called off, a batch sent by mistake), queued retries
-    included: they will never run, and each gets a `job.cancelled` webhook. Jobs a worker is executing finish
-    with their outcome (their retries can still be queued after it: call again), ended ones stay as they
-    are. An unknown tag cancels nothing (`count` 0)."""
-    ids = service.cancel_tagged(db, body.tag)
-    return CancelTagOut(tag=body.tag, cancelled=ids, count=len(ids))
+    included: they will never run, and each gets a `job.cancelled` webhook. Jobs a worker is executing are
+    asked to stop (`cancel_requested`, as for one job): each ends with its outcome, `cancelled` when the
+    worker stopped, and queues no retry, so one call ends the work order. Ended jobs stay as they are. An
+    unknown tag cancels nothing (`count` 0, both lists empty)."""
+    done = service.cancel_tagged(db, body.tag)
+    return CancelTagOut(tag=body.tag, cancelled=done.cancelled, count=len(done.cancelled),
+                        cancel_requested=done.cancel_requested)
 
 
-@router.post("/{job_id}/cancel", response_model=JobOut, summary="Cancel a queued job", responses=NOT_CANCELLABLE)
-def cancel(job_id: int, db: DbDep, _: ClientKey):
-    """Cancel a queued job: it is `cancelled` and will never run (a `job.cancelled` webhook). Cancelling it
-    again answers the same. 409 `job_not_cancellable` when a worker is executing it (it ends with its
-    outcome) or it has ended; nothing changes then."""
-    return job_out(service.cancel(db, job_id))
+@router.post("/{job_id}/cancel", response_model=JobOut, summary="Cancel a job",
+             responses={**STOP_REQUESTED, **NOT_CANCELLABLE})
+def cancel(job_id: int, response: Response, db: DbDep, _: ClientKey):
+    """Cancel a queued job: it is `cancelled` and will never run (a `job.cancelled` webhook); 200. A job a
+    worker is executing is asked to stop: 202 with the job, still `leased`, and `cancel_requested_at`. The
+    worker learns it from its next heartbeat (within a third of its lease); its outcome is still recorded
+    (`cancelled` if it stopped: the job ends `cancelled` with a `job.cancelled` webhook; else the job ends
+    `completed`), and no retry follows it. If its lease expires first, the job is `cancelled`. Cancelling
+    again answers the same (the first request's time is kept). 409 `job_not_cancellable` when the job has
+    ended; nothing changes then."""
+    job = service.cancel(db, job_id)
+    if job.state == "leased":
+        response.status_code = 202
+    return job_out(job)
 
 
 @router.get("/{job_id}", response_model=JobOut, summary="One simulation job")

@@ -114,8 +114,9 @@ def delivery_out(row: WebhookDelivery) -> DeliveryOut:
 @router.post("", status_code=201, response_model=WebhookCreated, summary="Register a webhook")
 def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: AdminKey):
     """Register a receiver URL for event types: `job.completed` (an outcome was recorded), `job.dead` (its
-    attempts ran out), `job.cancelled` (a queued job was cancelled), `session.succeeded` / `session.failed` (a learning session finished),
-    `model.activated`.
+    attempts ran out), `job.cancelled` (a queued job was cancelled, or a job asked to stop while a worker executed
+    it ended: its worker stopped, with the `outcome`, or its lease expired), `session.succeeded` / `session.failed`
+    (a learning session finished), `model.activated`.
 
     Each event is POSTed as JSON `{"type", "timestamp", "data"}` and signed per Standard Webhooks:
     `webhook-id` (the same on retries), `webhook-timestamp` (unix s) and `webhook-signature`

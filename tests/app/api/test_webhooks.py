@@ -261,4 +261,21 @@ def test_a_cancelled_job_is_announced(hooks):
         got = receiver.wait_for(lambda r: len(r) >= 1)
     assert got[0]["invalid"] is None and got[0]["event"]["type"] == "job.cancelled"
     assert got[0]["event"]["data"] == {"job_id": job_id, "task_instance": "Grasp_Cross_Saw", "method": "explicit",
-                                       "tag": "WO-9"}
+                                       "tag": "WO-9", "cancel_requested_at": None}
+
+
+def test_a_job_stopped_by_its_worker_after_a_cancel_is_announced_cancelled_with_its_outcome(hooks):
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.cancelled", "job.completed"])["secret"]
+        job_id = hooks.post("/v1/jobs", json={**JOB, "tag": "WO-9"}, headers=hooks.key("client")).json()["id"]
+        lease = hooks.post("/v1/jobs/claim", json={"worker": "w"}, headers=hooks.key("worker")).json()
+        asked = hooks.post(f"/v1/jobs/{job_id}/cancel", headers=hooks.key("client"))
+        assert asked.status_code == 202
+        assert hooks.post(f"/v1/jobs/{job_id}/outcome", headers=hooks.key("worker"), json={
+            "lease_token": lease["lease_token"], "success": False, "failure_reason": "cancelled",
+            "message": "stopped"}).status_code == 201
+        [got] = receiver.wait_for(lambda r: len(r) >= 1)
+    data = got["event"]["data"]
+    assert got["invalid"] is None and got["event"]["type"] == "job.cancelled"
+    assert (data["job_id"], data["tag"], data["outcome"]["failure_reason"]) == (job_id, "WO-9", "cancelled")
+    assert data["cancel_requested_at"].startswith(asked.json()["cancel_requested_at"][:19])

@@ -70,7 +70,7 @@ def test_an_expired_lease_requeues_the_job_until_it_is_dead_after_max_attempts(d
 def test_a_heartbeat_extends_the_lease(db, schema):
     [jid] = queue(db, schema)
     _, token = service.claim(db, "w1", 60, now=T0)
-    assert service.heartbeat(db, jid, token, 60, now=later(50)) == later(110)
+    assert service.heartbeat(db, jid, token, 60, now=later(50)).lease_expires_at == later(110)
     assert service.claim(db, "w2", 60, now=later(100)) is None  # the first lease alone would have expired at 60 s
     job, _ = service.claim(db, "w2", 60, now=later(111))
     assert job.id == jid and job.attempts == 2
@@ -79,7 +79,7 @@ def test_a_heartbeat_extends_the_lease(db, schema):
 def test_a_lease_that_expired_but_was_not_taken_away_still_counts(db, schema):
     [jid] = queue(db, schema)
     _, token = service.claim(db, "w1", 60, now=T0)
-    assert service.heartbeat(db, jid, token, 60, now=later(90)) == later(150)
+    assert service.heartbeat(db, jid, token, 60, now=later(90)).lease_expires_at == later(150)
     outcome, created = service.record_outcome(db, jid, token, success=True, now=later(95))
     assert created and outcome.attempt == 1
 
