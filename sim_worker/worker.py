@@ -8,6 +8,10 @@ SIGINT stop the worker after the current episode's outcome is posted, or after S
 post it to a service that is down too (the job's lease then expires and it runs again). A claim the service
 refuses (401: the key is not valid; 403: not a worker key) stops the worker with one line and exit status
 EXIT_REFUSED: retrying cannot help. Logs are JSON lines on stderr.
+
+Cancelling: a heartbeat answer with `cancel_requested` (a client cancelled the job) makes the episode stop
+before its next stretch of simulation; its outcome `cancelled` is posted as any other. The heartbeats every
+lease_s / 3 bound how late the worker learns it.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,8 +83,9 @@ class WorkerConfig:
     idle_exit_s: float | None = None  # stop after this long with an empty queue
 
 
-def execute(job: dict, world: ObjectWorld) -> Result:
-    """Run one job's episode. Jobs the cell cannot set up become failed outcomes with the reason."""
+def execute(job: dict, world: ObjectWorld, stop: Callable[[], bool] | None = None) -> Result:
+    """Run one job's episode; once `stop()` says True it ends early as `cancelled`. Jobs the cell cannot set
+    up become failed outcomes with the reason."""
     params = job.get("parameters") or {}
     name = job.get("object_instance")
     obj = world.instances.get(name) if name else None
@@ -91,7 +97,7 @@ def execute(job: dict, world: ObjectWorld) -> Result:
     if component not in classes and params.get("component_category"):
         component = params["component_category"]
     return run_episode(obj, job["task_category"], params.get("gripper", ""), params.get("force", ""), component,
-                       seed=int(job.get("seed") or 0))
+                       seed=int(job.get("seed") or 0), stop=stop)
 
 
 class Worker:
@@ -156,7 +162,9 @@ class Worker:
             return None
         return body["job"], body["lease_token"]
 
-    def _heartbeat(self, job_id: int, token: str, finished: threading.Event) -> None:
+    def _heartbeat(self, job_id: int, token: str, finished: threading.Event, cancelled: threading.Event) -> None:
+        """Extend the lease every lease_s / 3 until `finished`; set `cancelled` when the service says a client
+        cancelled the job (the beats go on: the lease must last until the outcome is posted)."""
         while not finished.wait(self.config.lease_s / 3):
             try:
                 r = self.client.post(f"/v1/jobs/{job_id}/heartbeat",
@@ -164,6 +172,9 @@ class Worker:
                 if r.status_code == 409:
                     log.warning("job %s: lease lost (%s)", job_id, (_json_object(r) or {}).get("detail", r.text[:200]))
                     return
+                if (_json_object(r) or {}).get("cancel_requested") is True and not cancelled.is_set():
+                    log.info("job %s: cancelled by a client; stopping the episode", job_id)
+                    cancelled.set()
             except httpx.TransportError:
                 pass  # the next beat or the outcome post will retry
 
@@ -186,11 +197,11 @@ class Worker:
         if claimed is None:
             return False
         job, token = claimed
-        finished = threading.Event()
-        beat = threading.Thread(target=self._heartbeat, args=(job["id"], token, finished), daemon=True)
+        finished, cancelled = threading.Event(), threading.Event()
+        beat = threading.Thread(target=self._heartbeat, args=(job["id"], token, finished, cancelled), daemon=True)
         beat.start()
         try:
-            result = execute(job, self.world)
+            result = execute(job, self.world, stop=cancelled.is_set)
         except Exception as exc:  # a bug in the simulator must not take the worker down; the job still ends
             log.exception("job %s: episode crashed", job["id"])
             result = Result(False, "simulator_error", f"{type(exc).__name__}: {exc}")

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -31,7 +32,7 @@ import numpy as np
 
 from sim_worker.sim.objects import PartInfo, grip_axis
 from sim_worker.sim.robot import PAD_HALF, PALM_BOTTOM, STATION_BASE, TABLE_TOP_Z, TOOL_BY_NAME, tool_key
-from sim_worker.sim.scene import TIMESTEP, Cell, Pose, Unreachable, rot_about, rot_down
+from sim_worker.sim.scene import TIMESTEP, Cell, Pose, Stopped, Unreachable, rot_about, rot_down
 from sim_worker.world.catalog import ObjectInstance
 from sim_worker.world.physics import (
     GRASP_MAX_STRAIN,
@@ -87,10 +88,16 @@ def setpoint(gripper: str, level: str) -> tuple[float, str]:
 
 
 class Episode:
-    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0):
+    """One task episode. `stop` (e.g. a threading.Event's `is_set`) is asked before each stretch of
+    simulation: once it says True the episode ends early with the outcome `cancelled`, saying how far it got."""
+
+    def __init__(self, obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0,
+                 stop: Callable[[], bool] | None = None):
         self.obj, self.task, self.gripper, self.force, self.seed = obj, task, gripper, force, seed
         self.placement = placement(seed)
         self.cell = Cell(obj, task, self.placement)
+        self.cell.stop = stop
+        self.phase = "setting up"  # what the robot is doing, for the message of an episode stopped early
         self.part = self._resolve(component)
         self.ev: dict = {}
         self.peak: dict[int, float] = {}  # component index → filtered peak tool contact force, N
@@ -154,6 +161,10 @@ class Episode:
             result = self._run()
         except Unreachable as exc:
             result = Result(False, "unreachable", str(exc))
+        except Stopped as exc:
+            self.ev["stopped_during"] = self.phase
+            result = Result(False, "cancelled", f"stopped by a cancel request while {self.phase}, after "
+                            f"{exc.steps * TIMESTEP:.2f} s of simulated time")
         cell = self.cell
         result.evidence.update(self.ev)
         result.evidence["peak_contact_force_N"] = {
@@ -183,6 +194,7 @@ class Episode:
             return Result(False, "no_such_component", f"{self.obj.name} has no such component (it has {names})")
         cell = self.cell
         self.gp = self._geom_part()
+        self.phase = f"mounting the {self.gripper}"
         cell.change_tool(self.gripper)
         tool = cell.tool
         assert tool is not None
@@ -199,15 +211,19 @@ class Episode:
         q_above = cell.ik(STATION_BASE, cell.flange_for_tcp(above), cell.data.ctrl[cell.arm_act])
         if tool.kind == "fingers":
             self._preshape(k)
+        self.phase = "driving to the worktable"
         cell.drive_to_station(q_above)
         self.obj_start, self.rot_start = self._obj_state()
         self.ev["component"] = part.comp.component_class
+        self.phase = f"approaching {part.comp.component_class}"
         blocked = self._approach(above, grasp)
         if blocked:
             return blocked
+        self.phase = f"taking {part.comp.component_class}"
         held = self._take(k)
         if isinstance(held, Result):
             return held
+        self.phase = f"executing {self.task}"
         return self._execute(k, grasp)
 
     def _configure(self, k: str) -> None:
@@ -627,6 +643,7 @@ class Episode:
         return Result(True, None, f"screwed {math.degrees(turned):.0f}° and seated at {clamp:.1f} Nm")
 
 
-def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0) -> Result:
-    """One episode; `seed` places the object (see `placement`)."""
-    return Episode(obj, task, gripper, force, component, seed).run()
+def run_episode(obj: ObjectInstance, task: str, gripper: str, force: str, component: str, seed: int = 0,
+                stop: Callable[[], bool] | None = None) -> Result:
+    """One episode; `seed` places the object (see `placement`); `stop` ends it early (see `Episode`)."""
+    return Episode(obj, task, gripper, force, component, seed, stop).run()

@@ -4,6 +4,7 @@ control: inverse kinematics for the flange and joint-space trajectories tracked 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -82,7 +83,8 @@ class Pose:
 
 
 class Cell:
-    """The compiled world plus handles; `run()` advances physics while the servos follow a plan."""
+    """The compiled world plus handles; `run()` advances physics while the servos follow a plan, and raises
+    Stopped instead once `stop()` says so (the job was cancelled)."""
 
     def __init__(self, obj: ObjectInstance, task: str, placement: tuple[float, float] = (0.0, 0.0)):
         """`placement`: the object's offset from the table centre in x and y, m."""
@@ -109,6 +111,7 @@ class Cell:
         mujoco.mj_forward(m, self.data)
         self.observers: list = []
         self.steps = 0
+        self.stop: Callable[[], bool] | None = None
 
     # ------------------------------------------------------------------ ids
     def body(self, name: str) -> int:
@@ -179,6 +182,10 @@ class Cell:
 
     # ------------------------------------------------------------------ motion
     def run(self, seconds: float) -> None:
+        # Every motion is a series of short runs (5 to 10 steps, 0.3 s at most): checked here, a stop is
+        # seen within a few ms of simulated time, and the check is one call per run, not per step.
+        if self.stop is not None and self.stop():
+            raise Stopped(self.steps)
         m, d = self.model, self.data
         n = max(1, int(round(seconds / TIMESTEP)))
         obs = self.observers
@@ -252,3 +259,11 @@ class Cell:
 
 class Unreachable(Exception):
     pass
+
+
+class Stopped(Exception):
+    """The episode was asked to stop (its job was cancelled) after `steps` simulation steps."""
+
+    def __init__(self, steps: int):
+        super().__init__(f"stopped after {steps} steps")
+        self.steps = steps

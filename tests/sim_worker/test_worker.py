@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import pytest
@@ -276,3 +277,36 @@ def _cmdline(pid: str) -> str:
             return f.read()
     except OSError:  # gone already
         return ""
+
+
+def long_episode(monkeypatch) -> None:
+    """Episodes take ~0.2 s, less than a heartbeat's interval: this one waits (at most 20 s) for the stop
+    before it starts simulating, so the stop always comes mid-episode."""
+    real = worker_module.run_episode
+
+    def waiting(*args, stop=None, **kw):
+        deadline = time.monotonic() + 20
+        while stop is not None and not stop() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return real(*args, stop=stop, **kw)
+
+    monkeypatch.setattr(worker_module, "run_episode", waiting)
+
+
+def test_a_heartbeat_that_says_cancel_requested_stops_the_episode_and_the_outcome_says_cancelled(monkeypatch):
+    long_episode(monkeypatch)
+    beat = json.dumps({"lease_expires_at": "2026-12-18T08:00:00Z", "cancel_requested": True})
+    service = Scripted((200, "application/json", json.dumps({"job": job(), "lease_token": "t1"})), EMPTY,
+                       routes={"/v1/jobs/1/heartbeat": [(200, "application/json", beat)],
+                               "/v1/jobs/1/outcome": [(201, "application/json", "{}")]})
+    try:
+        w = Worker(WorkerConfig(server=service.url, api_key="irmkg_w_x", lease_s=0.3))  # a beat every 0.1 s
+        started = time.monotonic()
+        assert w.run_one()
+        took = time.monotonic() - started
+    finally:
+        service.close()
+    [posted] = [json.loads(b) for b in service.bodies["/v1/jobs/1/outcome"]]
+    assert (posted["lease_token"], posted["success"], posted["failure_reason"]) == ("t1", False, "cancelled")
+    assert posted["evidence"]["steps"] == 0 and took < 10
+    assert "/v1/jobs/1/heartbeat" in service.requests

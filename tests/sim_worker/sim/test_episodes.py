@@ -147,3 +147,23 @@ def test_the_seed_places_the_object_within_3_mm_and_the_same_seed_repeats_the_ep
     assert b == again  # deterministic under a seed
     assert {k: v for k, v in a.items() if k not in ("seed", "placement_offset_m")} != \
         {k: v for k, v in b.items() if k not in ("seed", "placement_offset_m")}  # the physics saw the difference
+
+
+def test_an_episode_asked_to_stop_before_it_starts_ends_cancelled_without_simulating():
+    r = run_episode(WORLD.instances["Stepper_Motor_NEMA23_76"], "Lift", "Parallel_Jaw_Gripper", "Strong",
+                    "Stepper_Motor_Body", stop=lambda: True)
+    assert (r.success, r.failure_reason, r.evidence["steps"]) == (False, "cancelled", 0)
+    assert r.evidence["stopped_during"] == "mounting the Parallel_Jaw_Gripper" and r.evidence["wall_time_s"] < 1.0
+    assert "stopped by a cancel request while mounting the Parallel_Jaw_Gripper" in r.message
+
+
+def test_an_episode_stops_where_the_stop_finds_it_and_says_how_far_it_got():
+    full = episode("Stepper_Motor_NEMA23_76", "Lift", "Parallel_Jaw_Gripper", "Strong", "Stepper_Motor_Body")
+    asked = iter(range(10**6))
+    r = run_episode(WORLD.instances["Stepper_Motor_NEMA23_76"], "Lift", "Parallel_Jaw_Gripper", "Strong",
+                    "Stepper_Motor_Body", stop=lambda: next(asked) >= 400)  # set after 400 stretches of simulation
+    assert full.success and r.failure_reason == "cancelled"
+    assert 0 < r.evidence["steps"] < full.evidence["steps"]
+    assert r.evidence["stopped_during"] == "executing Lift"
+    assert f"after {r.evidence['sim_time_s']:.2f} s of simulated time" in r.message
+    assert r.evidence["stopped_during"] in r.message
