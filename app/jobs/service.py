@@ -155,6 +155,16 @@ def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, p
             "warnings": list(warnings)}
 
 
+def alternatives_left(job: Job) -> list[dict]:
+    """The model's joint choices a method-irmkg job with retries left may still try, best first, as stored
+    (`app.jobs.retries.ranked`, before what a failure rules out): [{"gripper", "force", "component",
+    "probability"}]; empty for every other job."""
+    if job.method != "irmkg" or job.retries <= 0:
+        return []
+    return [{k: a[k] for k in ("gripper", "force", "component", "probability")}
+            for a in (job.parameters or {}).get("alternatives") or []]
+
+
 def warnings_of(job: Job) -> list[str]:
     """What the prediction a job was planned from extrapolates beyond the graph (`Prediction.warnings`);
     empty for methods rule and explicit, and for jobs stored before jobs kept them."""

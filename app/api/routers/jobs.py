@@ -182,6 +182,24 @@ class JobOut(BaseModel):
     outcome: OutcomeOut | None
 
 
+class AlternativeOut(BaseModel):
+    gripper: str = Field(examples=["Soft_Gripper"])
+    force: str = Field(examples=["Medium"])
+    component: str = Field(examples=["Saw_Handle"])
+    probability: float = Field(description="The joint choice's probability: the product of the model's probabilities "
+                                           "of its gripper, force and component.", examples=[0.412])
+
+
+class JobDetailOut(JobOut):
+    """A job as `GET /v1/jobs/{id}` shows it: with the alternatives its retries may still try."""
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{**JOB_EXAMPLE, "retries": 1, "alternatives_left": [
+        {"gripper": "Soft_Gripper", "force": "Medium", "component": "Saw_Handle", "probability": 0.412}]}]})
+    alternatives_left: list[AlternativeOut] = Field(description=(
+        "Method irmkg with `retries` left: the model's other joint choices that this job's follow-ups choose from, best "
+        "first (before what a failure rules out; at most 24). Empty otherwise. Not in job lists."))
+
+
 class JobPage(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{"items": [JOB_EXAMPLE], "total": 1}]})
     items: list[JobOut]
@@ -212,6 +230,10 @@ def job_out(row: Job) -> JobOut:
                   alternative=row.alternative, retries=row.retries, retry_of=row.retry_of, retried_as=row.retried_as,
                   cancel_requested_at=_utc(row.cancel_requested_at),
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
+
+
+def job_detail_out(row: Job) -> JobDetailOut:
+    return JobDetailOut(**dict(job_out(row)), alternatives_left=service.alternatives_left(row))
 
 
 @router.post("", status_code=201, response_model=JobOut, summary="Submit a simulation job",
@@ -451,10 +473,11 @@ def cancel(job_id: int, response: Response, db: DbDep, _: ClientKey):
     return job_out(job)
 
 
-@router.get("/{job_id}", response_model=JobOut, summary="One simulation job")
+@router.get("/{job_id}", response_model=JobDetailOut, summary="One simulation job")
 def get_job(job_id: int, db: DbDep, _: ClientKey):
-    """The job with its parameters, state and attempts, and its outcome once completed."""
-    return job_out(service.get_job(db, job_id))
+    """The job with its parameters, state and attempts, its outcome once completed, and (method irmkg with
+    `retries`) the alternatives its retries may still try."""
+    return job_detail_out(service.get_job(db, job_id))
 
 
 class OutcomePage(BaseModel):

@@ -106,3 +106,19 @@ def test_a_retry_is_claimed_before_the_jobs_submitted_after_its_task_began(api):
     assert follow_up > max(later)
     order = [claim(api).json()["job"]["id"] for _ in range(4)]
     assert order == [follow_up, *later]
+
+
+def test_a_job_shows_the_alternatives_its_retries_may_still_try_and_lists_leave_them_out(api):
+    first = submit(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "retries": 2})
+    left = job(api, first["id"])["alternatives_left"]
+    ranking = joint_ranking(api, "Grasp_Cross_Saw")
+    assert [(a["gripper"], a["force"], a["component"]) for a in left][:3] == ranking[1:4]
+    assert len(left) == min(24, len(ranking) - 1) and set(left[0]) == {"gripper", "force", "component", "probability"}
+    assert [a["probability"] for a in left] == sorted((a["probability"] for a in left), reverse=True)
+    second = job(api, fail(api, first["id"], "slip")["retried_as"])
+    assert (second["alternatives_left"][0]["gripper"], second["alternatives_left"][0]["force"],
+            second["alternatives_left"][0]["component"]) != choice(second) and len(second["alternatives_left"]) < len(left)
+    plain = submit(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"})
+    assert job(api, plain["id"])["alternatives_left"] == []
+    listed = api.get("/v1/jobs", headers=api.key("client")).json()["items"]
+    assert all("alternatives_left" not in j for j in listed)
