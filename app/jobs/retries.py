@@ -22,7 +22,7 @@ Force levels compare by their order in the schema's closed vocabulary (weakest f
 Strong); a gripper's setpoints rise with it. (*) An under-torqued screw is told apart from one the tool could
 not turn at all (a gripper's wrist, a bit that missed the head) by the outcome's evidence: the driver's torque
 limit at the level tried (`torque_limit_Nm`) is below what the thread needs to seat (`seating_torque_Nm`), and a
-weaker level's limit is lower still. A task that was never tried (`outcomes.NOT_RUN`) rules nothing out and is
+weaker level's limit is lower still. A task that was never tried or was stopped (`outcomes.NOT_JUDGED`) rules nothing out and is
 not retried: it says nothing about the parameters."""
 
 from __future__ import annotations
