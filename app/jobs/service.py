@@ -335,8 +335,9 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
                    schema: GraphSchema | None = None, now: datetime | None = None) -> tuple[Outcome, bool]:
     """Store the job's outcome and complete it, in one transaction: (outcome, True); a manipulation failure
     of a job with retries left queues its follow-up in that transaction (`schema` orders the force levels
-    for it, so it is needed then). A `cancelled` outcome (the worker stopped) ends the job `cancelled`; a
-    job asked to stop never queues a follow-up, whatever its outcome. Posting the same
+    for it, so it is needed then). A `cancelled` outcome (the worker stopped) ends the job `cancelled`, and
+    is refused (InvalidOutcome) for a job nobody asked to stop; a job asked to stop never queues a
+    follow-up, whatever its outcome. Posting the same
     outcome again under the token it was recorded with returns the stored one and writes nothing:
     (outcome, False); posting a different one under that token raises OutcomeConflict. An outcome that
     does not fit the vocabulary or the evidence rules raises InvalidOutcome (`app.jobs.outcomes.check`)."""
@@ -355,6 +356,11 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
             return job.outcome, False
         if job is None or job.state != "leased" or not _same_token(job.lease_token or "", token):
             raise _refusal(job, job_id)
+        stopped = failure_reason in outcomes.CANCELLED
+        if stopped and job.cancel_requested_at is None:
+            raise outcomes.InvalidOutcome(
+                f"job {job_id} was not asked to stop: failure_reason 'cancelled' is for a job a client cancelled "
+                "while it ran (its heartbeat said cancel_requested)", details=["failure_reason: 'cancelled'"])
         outcome = Outcome(job_id=job.id, success=success, failure_reason=failure_reason, message=message,
                           evidence=evidence or {}, worker=worker or job.worker, attempt=job.attempts, lease_token=token,
                           created_at=now, method=job.method, task_category=job.task_category,
@@ -362,7 +368,6 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
                           alternative=job.alternative)
         session.add(outcome)
         job.outcome = outcome
-        stopped = failure_reason in outcomes.CANCELLED
         job.state, job.finished_at, job.lease_token, job.lease_expires_at = ("cancelled" if stopped else "completed",
                                                                              now, None, None)
         retrying = not success and job.cancel_requested_at is None  # a cancel ends the chain of tries

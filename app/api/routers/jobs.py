@@ -402,8 +402,8 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
     """Record what happened and complete the job (201). A success has `failure_reason` null; a failure
     has one of the failure reasons (listed on the field), and outcomes whose reason says the task was never
     tried (`object_not_in_cell`, `simulator_error`, `unknown_task`) or was stopped by a cancel
-    (`cancelled`) are counted apart in summaries (`not_run`). Anything else is refused (422
-    `invalid_outcome`, naming each problem) and nothing is written.
+    (`cancelled`, refused for a job nobody asked to stop) are counted apart in summaries (`not_run`).
+    Anything else is refused (422 `invalid_outcome`, naming each problem) and nothing is written.
 
     Posting the same outcome again under the same lease token is harmless: the stored outcome comes back
     with 200 and nothing changes; a *different* outcome under that token is refused (409

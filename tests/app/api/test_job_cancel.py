@@ -89,6 +89,17 @@ def test_a_cancelled_outcome_ends_the_job_cancelled_and_stays_out_of_the_success
     assert cancel(api, stopped["id"]).status_code == 200  # asking again answers the ended job
 
 
+def test_a_cancelled_outcome_for_a_job_nobody_asked_to_stop_is_refused_and_writes_nothing(api):
+    running = submit(api, RETRYING)
+    lease = claim(api).json()
+    r = post(api, running["id"], lease["lease_token"], "cancelled")
+    assert r.status_code == 422 and r.json()["code"] == "invalid_outcome", r.text
+    assert "not asked to stop" in r.json()["detail"]
+    still = job(api, running["id"])
+    assert (still["state"], still["outcome"]) == ("leased", None)
+    assert post(api, running["id"], lease["lease_token"], "slip").status_code == 201  # the real outcome still goes in
+
+
 def test_an_ended_job_is_not_cancellable(api):
     ended = submit(api, EXPLICIT_SAW)
     assert post(api, ended["id"], claim(api).json()["lease_token"], None).status_code == 201
