@@ -7,6 +7,7 @@ matches nothing) and gets a note too."""
 from __future__ import annotations
 
 import re
+import unicodedata
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field, replace
 from datetime import UTC, date, datetime, timedelta
@@ -15,23 +16,25 @@ from urllib.parse import urlencode
 from app.jobs.service import METHODS, OutcomeFilter, as_utc
 
 NAME = re.compile(r"^[A-Za-z0-9_\-]{1,200}$")
+TAG_MAX = 200  # as a job's tag (JobIn), which is free text: a work order such as "WO-4711" or "line 3/WO 12.7"
 FORM_TIME = "%Y-%m-%dT%H:%M"  # what <input type="datetime-local"> shows and sends
 PRESETS = {"24 h": timedelta(hours=24), "7 d": timedelta(days=7), "30 d": timedelta(days=30)}
 VERSION = re.compile(r"^v?([1-9][0-9]{0,8})$")  # a model version as the charts label it (v3) or bare (3)
 # The filter fields with the form's labels and the words for what an unknown value is not.
 FIELDS = {"since": "From (UTC)", "until": "Until (UTC)", "method": "Method", "task_category": "Task category",
           "object_class": "Object class", "model_version": "Model version", "failure_reason": "Failure reason",
-          "task_instance": "Task instance", "tries": "Tries"}
+          "task_instance": "Task instance", "tag": "Tag (work order)", "tries": "Tries"}
 # Which tries of a chain of retries the success rates count: the first choices (each task once, as Table 4 of
 # the paper and the model's accuracy count them; the default) or every try (each execution once).
 TRIES = {"first": "first choices", "every": "every try"}
 KNOWN_AS = {"task_category": "a task category", "object_class": "an object class", "model_version": "a model version",
-            "failure_reason": "a failure reason of any outcome", "task_instance": "a task instance"}
+            "failure_reason": "a failure reason of any outcome", "task_instance": "a task instance",
+            "tag": "a tag of any job"}
 # The outcome filters of the API routes the pages give commands for, as the routes name them.
 API_FILTERS = {"/v1/outcomes/export": ("since", "until", "method", "task_category", "object_class", "model_version",
-                                       "failure_reason", "task_instance", "alternative"),
+                                       "failure_reason", "task_instance", "tag", "alternative"),
                "/v1/demonstrations": ("since", "until", "method", "task_category", "object_class", "model_version",
-                                      "task_instance")}
+                                      "task_instance", "tag")}
 # The filters each page applies (the outcomes page: all of them; the demonstrations page: what its route takes).
 PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
                 "/dashboard/graph": ("since", "until", "task_category", "object_class"),
@@ -42,8 +45,9 @@ PAGE_FILTERS = {"/dashboard/learning": ("since", "until"),
 class DashboardFilter:
     """What every panel is filtered by: `since` ≤ time < `until` (UTC), method, task category, object class,
     model version (outcomes and jobs of the answers that version gave), failure reason (failed outcomes
-    with that reason, and their jobs), task instance (the jobs of that task and their outcomes) and which
-    tries the success rates count (`TRIES`: the first choices, or every try of a chain of retries)."""
+    with that reason, and their jobs), task instance (the jobs of that task and their outcomes), tag (the
+    jobs submitted with it, e.g. one work order, and their outcomes) and which tries the success rates count
+    (`TRIES`: the first choices, or every try of a chain of retries)."""
 
     since: datetime | None = None
     until: datetime | None = None
@@ -53,6 +57,7 @@ class DashboardFilter:
     model_version: int | None = None
     failure_reason: str | None = None
     task_instance: str | None = None
+    tag: str | None = None
     tries: str = "first"
     problems: tuple[str, ...] = field(default=(), compare=False)
 
@@ -88,14 +93,14 @@ class DashboardFilter:
             problems.append(f"tries: {tries!r} is not one of {', '.join(TRIES)}; the first choices are counted")
             tries = "first"
         return cls(since, until, method, name("task_category"), name("object_class"), version, name("failure_reason"),
-                   name("task_instance"), tries, tuple(problems))
+                   name("task_instance"), _tag(query, problems), tries, tuple(problems))
 
     def outcomes(self, **extra) -> OutcomeFilter:
         """The filter as the outcome service's (the one /v1/outcomes and /v1/outcomes/summary use): the first
         choices are `alternative=0`; `extra` overrides any field."""
         fields = {"method": self.method, "task_category": self.task_category, "object_class": self.object_class,
                   "model_version": self.model_version, "failure_reason": self.failure_reason,
-                  "task_instance": self.task_instance, "since": self.since, "until": self.until,
+                  "task_instance": self.task_instance, "tag": self.tag, "since": self.since, "until": self.until,
                   "alternative": 0 if self.tries == "first" else None}
         return OutcomeFilter(**{**fields, **extra})
 
@@ -113,7 +118,7 @@ class DashboardFilter:
         values = {"since": _form_time(self.since), "until": _form_time(self.until), "method": self.method,
                   "task_category": self.task_category, "object_class": self.object_class,
                   "model_version": str(self.model_version) if self.model_version is not None else None,
-                  "failure_reason": self.failure_reason, "task_instance": self.task_instance,
+                  "failure_reason": self.failure_reason, "task_instance": self.task_instance, "tag": self.tag,
                   "tries": self.tries if self.tries != "first" else None}  # the default stays out of links
         return {k: v for k, v in values.items() if v}
 
@@ -166,6 +171,19 @@ def _moment(query: Mapping[str, str], key: str, problems: list[str], *, end: boo
     except ValueError:
         problems.append(f"{key}: {raw!r} is not a date or time (YYYY-MM-DD or YYYY-MM-DDTHH:MM, UTC); ignored")
         return None
+
+
+def _tag(query: Mapping[str, str], problems: list[str]) -> str | None:
+    """A tag as a job takes it (any text up to TAG_MAX characters), stripped; control characters are refused:
+    no work order holds them, and a page cannot show them as they are."""
+    value = (query.get("tag") or "").strip()
+    if len(value) > TAG_MAX:
+        problems.append(f"tag: {value[:40]!r}… is longer than {TAG_MAX} characters, as no job's tag is; ignored")
+        return None
+    if any(unicodedata.category(c) == "Cc" for c in value):
+        problems.append(f"tag: {value!r} holds control characters; ignored")
+        return None
+    return value or None
 
 
 def _form_time(moment: datetime | None) -> str | None:

@@ -150,7 +150,7 @@ def _job(job) -> dict:
     p, o = job.parameters or {}, job.outcome
     setpoint = p.get("setpoint") or {}
     return {
-        "id": job.id, "state": job.state, "method": job.method, "task_instance": job.task_instance,
+        "id": job.id, "state": job.state, "method": job.method, "task_instance": job.task_instance, "tag": job.tag,
         "task_category": job.task_category, "object_class": job.object_class, "model_version": job.model_version,
         "created_at": as_utc(job.created_at), "gripper": p.get("gripper"), "force": p.get("force"),
         "setpoint": f"{setpoint['value']:g} {setpoint['unit']}" if setpoint.get("value") is not None else None,

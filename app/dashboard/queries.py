@@ -64,7 +64,7 @@ def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, boo
 def _job_where(f: DashboardFilter) -> list:
     where = [getattr(Job, k) == v for k, v in
              (("method", f.method), ("task_category", f.task_category), ("object_class", f.object_class),
-              ("model_version", f.model_version), ("task_instance", f.task_instance)) if v is not None]
+              ("model_version", f.model_version), ("task_instance", f.task_instance), ("tag", f.tag)) if v is not None]
     if f.failure_reason is not None:  # jobs whose outcome failed for that reason
         where.append(Job.id.in_(select(Outcome.job_id).where(Outcome.failure_reason == f.failure_reason)))
     if f.since:
@@ -154,7 +154,7 @@ def graph_growth(db: Database, f: DashboardFilter) -> dict[str, dict[str, int]] 
 def filter_options(db: Database) -> dict[str, list[str]]:
     """The values the filter form offers: methods; the task categories and object classes that the graph or
     the job history knows; the model versions (registered or in outcomes, oldest first); the failure reasons
-    of the outcomes; the task instances of the graph and the job history."""
+    of the outcomes; the task instances of the graph and the job history; the tags of the jobs."""
     with db.read() as session:
         def names(type_name: str, column) -> list[str]:
             graph = session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all()
@@ -167,4 +167,5 @@ def filter_options(db: Database) -> dict[str, list[str]]:
         return {"method": list(METHODS), "task_category": names("Task_Category", Job.task_category),
                 "object_class": names("Object_Class", Job.object_class),
                 "model_version": [str(v) for v in sorted(versions)], "failure_reason": sorted(reasons),
-                "task_instance": names("Task_Instance", Job.task_instance)}
+                "task_instance": names("Task_Instance", Job.task_instance),
+                "tag": sorted(session.scalars(select(Job.tag).distinct().where(Job.tag.is_not(None), Job.tag != "")).all())}

@@ -21,6 +21,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-net
 ARTIFACTS = Path(__file__).with_name("artifacts")
 VIEWPORTS = {"laptop": {"width": 1366, "height": 768}, "tablet": {"width": 768, "height": 1024}}
 XSS = "</script><script>alert(1)</script>"
+WORK_ORDERS = ("WO-4711", "WO 47/12")  # tags as an MES writes them: the second holds a space and a slash
 MOTOR = {"task": "Lift", "object": {"class": "Stepper_Motor", "name": "Stepper_Motor_NEMA23_76", "components": [
     {"category": "Body", "material": "Metal", "component_class": "Stepper_Motor_Body"},
     {"category": "Head", "material": "Metal", "component_class": "Motor_Shaft"}]}}
@@ -80,7 +81,8 @@ def _wait_completed(http: httpx.Client, headers: dict, ids: list[int], timeout: 
 @pytest.fixture(scope="session")
 def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
     """`irmkg serve --no-trainer --no-worker`, then an outcome history: three rule jobs on the saw whose
-    outcomes are written through the worker API (one failure's message tries a script injection), a chain
+    outcomes are written through the worker API (two of work order WO-4711; the third's tag and one failure's
+    message try a script injection), a rule Rotate of work order "WO 47/12" written the same way, a chain
     of retries on a NEMA 34 Lift written the same way (the first choice slips, the first alternative lifts),
     and irmkg, rule and explicit jobs that a real sim worker runs in MuJoCo."""
     service = Service(tmp_path_factory.mktemp("browser"))
@@ -99,17 +101,18 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
                 assert r.status_code == 201, r.text
                 return got["job"]["id"]
 
-            def write(task_instance: str, success: bool, reason, message: str, evidence: dict) -> None:
-                r = http.post("/v1/jobs", json={"task_instance": task_instance, "method": "rule"}, headers=client)
+            def write(task_instance: str, tag: str, success: bool, reason, message: str, evidence: dict) -> None:
+                r = http.post("/v1/jobs", json={"task_instance": task_instance, "method": "rule", "tag": tag}, headers=client)
                 assert r.status_code == 201, r.text
                 record(success, reason, message, evidence)
 
-            for success, reason, message in [(True, None, "lifted cleanly"), (False, "slip", "slipped out"), (False, "damage", XSS)]:
-                write("Grasp_Cross_Saw", success, reason, message, {
+            for tag, success, reason, message in [(WORK_ORDERS[0], True, None, "lifted cleanly"),
+                                                  (WORK_ORDERS[0], False, "slip", "slipped out"), (XSS, False, "damage", XSS)]:
+                write("Grasp_Cross_Saw", tag, success, reason, message, {
                     "lift_height_m": 0.12 if success else 0.01, "tilt_deg": 1.5,
                     "peak_contact_force_N": {"Saw_Handle": 24.8, XSS: 0.0}})
             # a worker's evidence as the simulator writes it for a Rotate, with long component names in it
-            write("Rotate_Flathead_Screwdriver", True, None, "rotated 45°", {
+            write("Rotate_Flathead_Screwdriver", WORK_ORDERS[1], True, None, "rotated 45°", {
                 "finger_force_N": 25.0, "component": "Screwdriver_Handle_Wood", "turn_deg": 45.1,
                 "displacement_m": 0.0006, "peak_contact_force_N": {"Screwdriver_Handle_Wood": 26.33, "Screwdriver_Head": 0.0},
                 "sim_time_s": 5.005, "steps": 5005, "wall_time_s": 0.227, "real_time_factor": 22.1,

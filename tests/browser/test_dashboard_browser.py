@@ -6,11 +6,12 @@ laptop and tablet layouts (screenshots in artifacts/)."""
 from __future__ import annotations
 
 import re
+from urllib.parse import parse_qs, urlencode, urlsplit
 
 import httpx
 import pytest
 
-from tests.browser.conftest import VIEWPORTS, XSS, Watch, draw, login, screenshot
+from tests.browser.conftest import VIEWPORTS, WORK_ORDERS, XSS, Watch, draw, login, screenshot
 
 PAGES = {"outcomes": "/dashboard", "learning": "/dashboard/learning", "graph": "/dashboard/graph"}
 
@@ -130,9 +131,54 @@ def test_the_injected_text_stays_text(context, dashboard):
     watch = Watch(page, dashboard.url)
     login(page, dashboard)
     draw(page)
-    assert XSS in page.locator("#jobs").inner_text()
+    assert XSS in page.locator("#jobs").inner_text() and f"tag {XSS}" in page.locator("#jobs .tag").all_inner_texts()
+    assert XSS in page.eval_on_selector_all("#tag-options option", "os => os.map(o => o.value)")
     figures = page.locator("script[data-figure]").count()
     assert page.locator("script").count() == figures + 2  # plotly.js and the dashboard's script, nothing injected
+    page.fill("input[name=tag]", XSS)  # the tag as a filter: in the form, the URL, the links and the command
+    page.click("text=Apply")
+    page.wait_for_url(lambda url: parse_qs(urlsplit(url).query) == {"tag": [XSS]})
+    draw(page)
+    assert page.input_value("input[name=tag]") == XSS and page.locator(".notes").count() == 0
+    assert {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in figure_data(page, "table4")} == {
+        "rule": {"Grasp": [0, 1], "Total": [0, 1]}}  # only the job with that tag
+    assert page.locator("script").count() == page.locator("script[data-figure]").count() + 2
+    assert urlencode({"tag": XSS}) in page.inner_text("#export-command")
+    assert page.get_attribute("nav >> text=Learning", "href") == "/dashboard/learning?" + urlencode({"tag": XSS})
+    assert watch.problems == []
+
+
+def test_a_tag_typed_into_the_form_goes_into_the_url_and_the_charts_show_that_work_orders_success(context, dashboard):
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard)
+    draw(page)
+    everything = figure_data(page, "table4")
+    assert page.eval_on_selector_all("#tag-options option", "os => os.map(o => o.value)") == sorted([*WORK_ORDERS, XSS])
+    for tag in WORK_ORDERS:
+        page.fill("input[name=tag]", tag)
+        page.click("text=Apply")
+        page.wait_for_url(f"**/dashboard?{urlencode({'tag': tag})}")  # as the server writes its links: WO+47%2F12
+        draw(page)
+        want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method", tag=tag, alternative=0)
+        expected: dict = {}
+        for g in want["groups"]:
+            expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
+        drawn = figure_data(page, "table4")
+        assert {t["name"]: {x: c for x, c in zip(t["x"], t["customdata"], strict=True) if x != "Total"} for t in drawn} \
+            == expected == ({"rule": {"Grasp": [1, 2]}} if tag == "WO-4711" else {"rule": {"Rotate": [1, 1]}})
+        assert drawn != everything
+        overall = want["overall"]
+        assert page.inner_text("#stat-success").startswith(f"{overall['success'] / overall['total']:.3f}")
+        jobs = dashboard.api("/v1/jobs", tag=tag)
+        assert page.locator("#jobs tbody tr").count() == jobs["total"] == overall["total"]
+        assert page.input_value("input[name=tag]") == tag and page.locator(".notes").count() == 0
+    page.click("nav >> text=Graph & embeddings")  # the graph has no tags: the page says so and keeps it for the way back
+    page.wait_for_url(f"**/dashboard/graph?{urlencode({'tag': WORK_ORDERS[1]})}")
+    assert f"tag '{WORK_ORDERS[1]}': not used on this page" in page.inner_text(".notes")
+    page.click("text=clear filters")
+    page.wait_for_url("**/dashboard/graph?view=entities")
+    assert page.input_value("input[name=tag]") == ""
     assert watch.problems == []
 
 

@@ -9,6 +9,7 @@ import time
 from datetime import UTC, datetime, timedelta
 from html import unescape
 from pathlib import Path
+from urllib.parse import urlencode
 
 import plotly
 import pytest
@@ -16,8 +17,10 @@ from sqlalchemy import update
 
 from app.auth import keys
 from app.dashboard import auth, queries
+from app.dashboard.filters import API_FILTERS
 from app.db.models import LearningSession, Outcome
 from app.kg.service import graph_stats
+from tests.app.dashboard.test_pages import notes
 
 XSS = "</script><script>alert(1)</script>"
 PAGES = ("/dashboard", "/dashboard/learning", "/dashboard/graph")
@@ -470,3 +473,114 @@ def test_the_demonstrations_page_shows_the_apis_answer_with_the_try_each_job_was
     assert "No demonstrations match the filters" in grasps and 'data-task="Grasp_Stepper_Motor_NEMA17"' in grasps
     assert command_path(grasps, "fetch-command") == "/v1/demonstrations?task_category=Grasp&format=tsv"
     assert "failure_reason &#39;slip&#39;: not used on this page" in grasps
+
+
+# ------------------------------------------------------------------------------------------ the tag filter
+
+WO_A, WO_B = "WO-4711", "WO 47/12"  # work orders as an MES names them; the second is no name (a space, a slash)
+
+
+@pytest.fixture
+def work_orders(api):
+    """WO-4711: a saw Grasp by irmkg whose first choice slips and whose retry succeeds, a saw Grasp by rule
+    that succeeds, a job still queued; WO 47/12: a plier Lift by irmkg that damages, two by explicit parameters
+    (one succeeds, one slips); an untagged saw Grasp by rule that damages. The job ids by tag (None: untagged)."""
+    a = [*chain(api, {"task_instance": "Grasp_Cross_Saw", "tag": WO_A}, (False, "slip"), (True, None)),
+         run(api, {**SAW_RULE, "tag": WO_A}, True)]
+    b = [run(api, {"task_instance": "Lift_Plier_1", "method": "irmkg", "tag": WO_B}, False, "damage"),
+         run(api, {**PLIER_EXPLICIT, "tag": WO_B}, True), run(api, {**PLIER_EXPLICIT, "tag": WO_B}, False, "slip")]
+    untagged = [run(api, SAW_RULE, False, "damage")]
+    queued = api.post("/v1/jobs", json={**SAW_RULE, "tag": WO_A}, headers=api.key("client"))
+    assert queued.status_code == 201
+    api.ids = {WO_A: [*a, queued.json()["id"]], WO_B: b, None: untagged}
+    return api
+
+
+@pytest.mark.parametrize(("tag", "table4", "rate", "versions", "failures", "retries", "queued"), [
+    (WO_A, {"irmkg": {"Grasp": [0, 1], "Total": [0, 1]}, "rule": {"Grasp": [1, 1], "Total": [1, 1]}}, (1, 2),
+     {"irmkg": {"v1": [0, 1]}, "rule": {"no model": [1, 1]}}, {("irmkg", "slip"): 1}, ["0.000 (0/1)", "1.000 (1/1)", "2"], 1),
+    (WO_B, {"irmkg": {"Lift": [0, 1], "Total": [0, 1]}, "explicit": {"Lift": [1, 2], "Total": [1, 2]}}, (1, 3),
+     {"irmkg": {"v1": [0, 1]}, "explicit": {"no model": [1, 2]}}, {("irmkg", "damage"): 1, ("explicit", "slip"): 1}, None, 0)])
+def test_the_tag_in_the_url_shows_only_that_work_orders_counts_in_every_panel(work_orders, tag, table4, rate, versions,
+                                                                             failures, retries, queued):
+    api = work_orders
+    html = page(api, "/dashboard", tag=tag)
+    figs = figures(html)
+    summary = api.get("/v1/outcomes/summary", params={"group_by": "method", "tag": tag, "alternative": 0},
+                      headers=api.key("client")).json()
+    assert bars(figs["table4"]) == table4
+    assert {m: cells["Total"] for m, cells in table4.items()} == {
+        g["key"]["method"]: [g["success"], g["total"]] for g in summary["groups"]}  # as the API counts the tag
+    ok, n = rate
+    assert re.search(rf'id="stat-success" data-counts="first"><b>{ok / n:.3f} \({ok}/{n}\)</b>', html)
+    assert bars(figs["versions"]) == versions
+    timeline = {t["name"]: [sum(c[0] for c in t["customdata"]), sum(c[1] for c in t["customdata"])]
+                for t in figs["timeline"]["data"]}
+    assert timeline == {m: cells["Total"] for m, cells in table4.items()}
+    assert sum(tally[1] for tally in bars(figs["confidence"])["irmkg"].values()) == 1  # the first irmkg choice
+    assert {(t["name"], r): x for t in figs["failures"]["data"] for r, x in zip(t["y"], t["x"], strict=True)} == failures
+    if retries:
+        rows = re.search(r'<table id="retries">.*?</table>', html, re.DOTALL).group(0)
+        cells = re.search(r"<td>Grasp</td>(.*?)</tr>", rows, re.DOTALL).group(1)
+        assert re.findall(r'<td class="num">(.*?)</td>', cells) == retries
+    else:
+        assert 'id="panel-retries"' not in html  # the other work order's retry is not this one's
+    assert {int(j) for j in re.findall(r'<tr data-job="(\d+)">', html)} == set(api.ids[tag])  # every try, queued too
+    assert re.search(rf'<b>{queued}</b><span>jobs queued</span>', html)
+    assert f'name="tag" value="{tag}"' in html and notes(html) == []
+    export = command_path(html, "export-command")
+    assert export == f"/v1/outcomes/export?{urlencode({'tag': tag})}&alternative=0"
+    assert len(api.get(export, headers=api.key("client")).text.strip().splitlines()) == 1 + n
+
+
+def test_without_a_tag_every_work_order_counts_and_each_jobs_tag_links_to_its_view(work_orders):
+    html = page(work_orders, "/dashboard")
+    assert bars(figures(html)["table4"])["rule"] == {"Grasp": [1, 2], "Total": [1, 2]}  # WO-4711's and the untagged
+    assert re.search(r'id="stat-success" data-counts="first"><b>0.333 \(2/6\)</b>', html)
+    assert f'<option value="{WO_B}"><option value="{WO_A}">' in html  # the datalist of the known tags
+    for tag in (WO_A, WO_B):
+        link = f'tag <a href="/dashboard?{urlencode({"tag": tag})}" title="only this tag">{tag}</a>'
+        assert html.count(link) == len(work_orders.ids[tag])
+    unknown = page(work_orders, "/dashboard", tag="WO-9999", method="rule")
+    assert notes(unknown) == ["tag: 'WO-9999' is not a tag of any job the graph or the job history knows; nothing matches"]
+    assert "No outcomes match the filters yet." in unknown and 'data-job="' not in unknown
+    assert 'name="tag" value="WO-9999"' in unknown  # the value stays in the form, to correct it
+    learning = page(work_orders, "/dashboard/learning", tag=WO_A)
+    assert notes(learning) == [f"tag {WO_A!r}: not used on this page; the outcomes page applies it"]
+    assert 'href="/dashboard?tag=WO-4711"' in learning  # the navigation keeps it for the pages that use it
+
+
+def test_a_tag_with_control_characters_is_dropped_with_a_note_and_the_rest_still_filters(work_orders):
+    html = page(work_orders, "/dashboard", tag="WO-4711\r\nX: 1", method="rule")
+    assert notes(html) == ["tag: 'WO-4711\\r\\nX: 1' holds control characters; ignored"]
+    assert bars(figures(html)["table4"]) == {"rule": {"Grasp": [1, 2], "Total": [1, 2]}}  # every tag, rule only
+    assert 'name="tag" value=""' in html
+
+
+def test_the_demonstrations_page_and_its_command_take_the_tag_as_get_v1_demonstrations_does(work_orders):
+    api = work_orders
+    accepts = {p: {q["name"] for q in api.get("/openapi.json").json()["paths"][p]["get"]["parameters"]} for p in API_FILTERS}
+    assert all(set(names) <= accepts[p] for p, names in API_FILTERS.items())  # each command's filters, as its route names them
+    for tag, task in ((WO_A, "Grasp_Cross_Saw"), (WO_B, "Lift_Plier_1")):
+        html = page(api, "/dashboard/demonstrations", "admin", tag=tag)
+        want = api.get("/v1/demonstrations", params={"tag": tag}, headers=api.key("admin")).json()
+        shown = set(re.findall(r'<tr data-task="([^"]+)"', html))
+        assert shown == {d["task_instance"] for group in ("demonstrations", "confirmed", "unused") for d in want[group]} == {task}
+        assert notes(html) == []
+        fetch = command_path(html, "fetch-command")
+        assert fetch == f"/v1/demonstrations?{urlencode({'tag': tag})}&format=tsv"
+        assert api.get(fetch, headers=api.key("admin")).text == api.get(
+            "/v1/demonstrations", params={"tag": tag, "format": "tsv"}, headers=api.key("admin")).text
+
+
+def test_a_tag_is_text_in_the_form_the_list_the_links_and_the_command(api):
+    run(api, {**SAW_RULE, "tag": XSS}, False, "slip")
+    run(api, SAW_RULE, True)
+    html = page(api, "/dashboard", tag=XSS)
+    assert XSS not in html and "<script>alert" not in html
+    escaped = "&lt;/script&gt;&lt;script&gt;alert(1)&lt;/script&gt;"
+    assert f'name="tag" value="{escaped}"' in html and f'<option value="{escaped}">' in html
+    assert f'title="only this tag">{escaped}</a>' in html
+    assert f'href="/dashboard/learning?{urlencode({"tag": XSS})}"' in html  # URL-encoded in links
+    assert command_path(html, "export-command") == f"/v1/outcomes/export?{urlencode({'tag': XSS})}&alternative=0"
+    assert bars(figures(html)["table4"]) == {"rule": {"Grasp": [0, 1], "Total": [0, 1]}}  # the tag filters, as text

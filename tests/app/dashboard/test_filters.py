@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import UTC, datetime, timedelta
 from urllib.parse import parse_qsl
 
-from app.dashboard.filters import DashboardFilter
+from app.dashboard.filters import API_FILTERS, DashboardFilter
 
 
 def test_a_filter_parses_from_the_query_and_writes_the_same_view_back():
@@ -95,3 +95,41 @@ def test_an_api_query_names_the_filter_as_the_route_does():
                                                         "failure_reason": "slip", "alternative": "0"}
     assert f.api_query(("method",), format="tsv") == "?method=irmkg&format=tsv"  # what the route does not take stays out
     assert DashboardFilter(tries="every").api_query(export) == ""
+
+
+def test_a_tag_is_free_text_as_a_job_takes_it_and_round_trips_url_encoded():
+    f = DashboardFilter.parse({"tag": "  line 3/WO 47.11 & co  ", "method": "rule"})
+    assert (f.tag, f.problems) == ("line 3/WO 47.11 & co", ())  # spaces, dots, slashes: not a name, still a tag
+    assert f.query() == "?method=rule&tag=line+3%2FWO+47.11+%26+co"
+    assert DashboardFilter.parse(dict(parse_qsl(f.query()[1:]))) == f
+    assert f.form()["tag"] == "line 3/WO 47.11 & co" and f.outcomes().tag == "line 3/WO 47.11 & co"
+    assert f.cleared() == "" and DashboardFilter.parse({"tag": "WO-4711"}).query(tag=None) == ""
+    longest = "W" * 200
+    assert DashboardFilter.parse({"tag": longest}).tag == longest
+
+
+def test_a_tag_with_control_characters_or_longer_than_a_jobs_is_dropped_with_a_note():
+    for raw in ("WO\x00-4711", "WO-4711\nSet-Cookie: x", "WO\x7f1", "W\x85O"):
+        f = DashboardFilter.parse({"tag": raw, "method": "rule"})
+        assert (f.tag, f.method) == (None, "rule") and f.problems == (f"tag: {raw!r} holds control characters; ignored",)
+    f = DashboardFilter.parse({"tag": "W" * 201})
+    assert f.tag is None and f.problems == (f"tag: {'W' * 40!r}… is longer than 200 characters, as no job's tag is; ignored",)
+
+
+def test_an_unknown_tag_matches_nothing_and_a_page_that_does_not_use_the_tag_says_so():
+    f = DashboardFilter.parse({"tag": "WO-9999"})
+    known = {"tag": ["WO-4711"]}
+    assert f.notes(known, "/dashboard") == ["tag: 'WO-9999' is not a tag of any job the graph or the job history knows; "
+                                            "nothing matches"]
+    assert DashboardFilter.parse({"tag": "WO-4711"}).notes(known, "/dashboard") == []
+    assert DashboardFilter.parse({"tag": "WO-4711"}).notes(known, "/dashboard/demonstrations") == []
+    for path in ("/dashboard/learning", "/dashboard/graph"):  # learning sessions and the graph have no tags
+        assert DashboardFilter.parse({"tag": "WO-4711"}).notes(known, path) == [
+            "tag 'WO-4711': not used on this page; the outcomes page applies it"]
+
+
+def test_the_tag_goes_into_the_query_of_both_api_routes_that_take_one():
+    f = DashboardFilter.parse({"tag": "WO 47/11", "task_category": "Grasp"})
+    assert f.api_query(API_FILTERS["/v1/outcomes/export"]) == "?task_category=Grasp&tag=WO+47%2F11&alternative=0"
+    assert f.api_query(API_FILTERS["/v1/demonstrations"], format="tsv") == "?task_category=Grasp&tag=WO+47%2F11&format=tsv"
+    assert "'" not in DashboardFilter(tag="WO'1; rm -rf /").api_query(("tag",))  # stays inside the curl's quotes
