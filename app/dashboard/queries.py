@@ -18,6 +18,7 @@ from app.jobs.service import METHODS, as_utc
 
 TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
 IN_CHUNK = 500  # ids per IN (…): far under any database's limit on bound parameters
+TAG_OPTIONS = 200  # the newest work orders the filter form offers: years of them would weigh on every page
 
 
 @dataclass(frozen=True)
@@ -151,11 +152,17 @@ def graph_growth(db: Database, f: DashboardFilter) -> dict[str, dict[str, int]] 
     return {"entities": entities, "triples": triples}
 
 
-def filter_options(db: Database) -> dict[str, list[str]]:
+def filter_options(db: Database, f: DashboardFilter | None = None) -> dict[str, list[str]]:
     """The values the filter form offers: methods; the task categories and object classes that the graph or
     the job history knows; the model versions (registered or in outcomes, oldest first); the failure reasons
-    of the outcomes; the task instances of the graph and the job history; the tags of the jobs."""
+    of the outcomes; the task instances of the graph and the job history; the tags of the jobs, the newest
+    TAG_OPTIONS (by their latest job) and `f`'s tag if any job has it, sorted."""
     with db.read() as session:
+        newest = select(Job.tag).where(Job.tag.is_not(None), Job.tag != "").group_by(Job.tag)
+        tags = set(session.scalars(newest.order_by(func.max(Job.id).desc()).limit(TAG_OPTIONS)).all())
+        if f is not None and f.tag and f.tag not in tags and session.scalar(select(Job.id).where(Job.tag == f.tag).limit(1)):
+            tags.add(f.tag)
+
         def names(type_name: str, column) -> list[str]:
             graph = session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all()
             history = session.scalars(select(column).distinct()).all()
@@ -168,4 +175,4 @@ def filter_options(db: Database) -> dict[str, list[str]]:
                 "object_class": names("Object_Class", Job.object_class),
                 "model_version": [str(v) for v in sorted(versions)], "failure_reason": sorted(reasons),
                 "task_instance": names("Task_Instance", Job.task_instance),
-                "tag": sorted(session.scalars(select(Job.tag).distinct().where(Job.tag.is_not(None), Job.tag != "")).all())}
+                "tag": sorted(tags)}

@@ -117,7 +117,7 @@ def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.
     keep = keep or {}
     presets = {label: f.last(span, now).query(**keep) for label, span in PRESETS.items()}
     nav = [(href, label) for href, label, role in NAV if auth.may(viewer, role)]
-    return HTMLResponse(render(template, f=f, options=filter_options(db), presets=presets, viewer=viewer, nav=nav,
+    return HTMLResponse(render(template, f=f, options=filter_options(db, f), presets=presets, viewer=viewer, nav=nav,
                                path=request.url.path, keep=keep, api=_api(request), **body))
 
 

@@ -256,6 +256,16 @@ def test_every_outcome_panel_honours_the_filters_in_the_url(history):
     assert 'data-job="' not in later
 
 
+def test_each_outcome_panel_names_every_filter_the_page_applies(history):
+    html = page(history, "/dashboard")
+    lines = re.findall(r'<p class="honours">filtered by (.*?)(?: · .*?)?</p>', html)
+    assert len(lines) == html.count("<h2>") - 1  # every panel but the export command's
+    applied = {"time range", "method", "task category", "object class", "model version", "failure reason",
+               "task instance", "tag"}
+    for line in lines:
+        assert {re.sub(r" \(.*\)$", "", name) for name in line.split(", ")} == applied, line
+
+
 def test_the_confidence_panel_bands_the_models_jobs_by_the_product_of_their_probabilities(history):
     # a known task (the tiny model's answer is sure) and a new object's task (folded in: less sure)
     sure = run(history, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"}, True)
@@ -548,6 +558,16 @@ def test_without_a_tag_every_work_order_counts_and_each_jobs_tag_links_to_its_vi
     learning = page(work_orders, "/dashboard/learning", tag=WO_A)
     assert notes(learning) == [f"tag {WO_A!r}: not used on this page; the outcomes page applies it"]
     assert 'href="/dashboard?tag=WO-4711"' in learning  # the navigation keeps it for the pages that use it
+
+
+def test_the_form_offers_the_newest_tags_and_an_older_one_chosen_still_counts_as_known(work_orders, monkeypatch):
+    monkeypatch.setattr(queries, "TAG_OPTIONS", 1)
+    offered = re.compile(r'<datalist id="tag-options">(.*?)</datalist>')
+    html = page(work_orders, "/dashboard")
+    assert offered.search(html).group(1) == f'<option value="{WO_A}">'  # its queued job is the newest job
+    older = page(work_orders, "/dashboard", tag=WO_B)
+    assert offered.search(older).group(1) == f'<option value="{WO_B}"><option value="{WO_A}">'
+    assert notes(older) == [] and bars(figures(older)["table4"])["explicit"]["Total"] == [1, 2]
 
 
 def test_a_tag_with_control_characters_is_dropped_with_a_note_and_the_rest_still_filters(work_orders):
