@@ -69,24 +69,30 @@ def test_the_login_form_admits_client_keys_only_and_keeps_the_key_out_of_reach_o
     assert watch.problems == []
 
 
+def table4_counts(dashboard, **filters) -> tuple[dict, dict]:
+    """Table 4 as the API counts it (the first choices): {method: {task category and "Total": [successes,
+    total]}}, and the overall tally."""
+    cells: dict = {}
+    for g in dashboard.api("/v1/outcomes/summary", group_by="task_category,method", alternative=0, **filters)["groups"]:
+        cells.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
+    per_method = dashboard.api("/v1/outcomes/summary", group_by="method", alternative=0, **filters)
+    for g in per_method["groups"]:
+        cells[g["key"]["method"]]["Total"] = [g["success"], g["total"]]
+    return cells, per_method["overall"]
+
+
 def test_the_table4_chart_holds_the_counts_in_the_database(context, dashboard):
     page = context.new_page()
     watch = Watch(page, dashboard.url)
     login(page, dashboard)
     draw(page)
-    want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method", alternative=0)  # first choices
-    per_method = dashboard.api("/v1/outcomes/summary", group_by="method", alternative=0)
-    expected = {}
-    for g in want["groups"]:
-        expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
-    for g in per_method["groups"]:
-        expected[g["key"]["method"]]["Total"] = [g["success"], g["total"]]
+    expected, overall = table4_counts(dashboard)
     drawn = {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in figure_data(page, "table4")}
     assert drawn == expected and set(drawn) == {"irmkg", "rule", "explicit"}
     for t in figure_data(page, "table4"):  # bar heights are the rates of those counts
         assert t["y"] == [round(100 * s / n, 1) for s, n in t["customdata"]]
     assert page.locator("#fig-table4 .bars .point").count() == sum(len(v) for v in expected.values())
-    assert page.inner_text("#stat-success") .startswith(f"{want['overall']['success'] / want['overall']['total']:.3f}")
+    assert page.inner_text("#stat-success").startswith(f"{overall['success'] / overall['total']:.3f}")
     assert watch.problems == []
 
 
@@ -160,15 +166,11 @@ def test_a_tag_typed_into_the_form_goes_into_the_url_and_the_charts_show_that_wo
         page.click("text=Apply")
         page.wait_for_url(f"**/dashboard?{urlencode({'tag': tag})}")  # as the server writes its links: WO+47%2F12
         draw(page)
-        want = dashboard.api("/v1/outcomes/summary", group_by="task_category,method", tag=tag, alternative=0)
-        expected: dict = {}
-        for g in want["groups"]:
-            expected.setdefault(g["key"]["method"], {})[g["key"]["task_category"]] = [g["success"], g["total"]]
+        expected, overall = table4_counts(dashboard, tag=tag)
         drawn = figure_data(page, "table4")
-        assert {t["name"]: {x: c for x, c in zip(t["x"], t["customdata"], strict=True) if x != "Total"} for t in drawn} \
-            == expected == ({"rule": {"Grasp": [1, 2]}} if tag == "WO-4711" else {"rule": {"Rotate": [1, 1]}})
+        assert {t["name"]: dict(zip(t["x"], t["customdata"], strict=True)) for t in drawn} == expected == (
+            {"rule": {"Grasp": [1, 2], "Total": [1, 2]}} if tag == "WO-4711" else {"rule": {"Rotate": [1, 1], "Total": [1, 1]}})
         assert drawn != everything
-        overall = want["overall"]
         assert page.inner_text("#stat-success").startswith(f"{overall['success'] / overall['total']:.3f}")
         jobs = dashboard.api("/v1/jobs", tag=tag)
         assert page.locator("#jobs tbody tr").count() == jobs["total"] == overall["total"]
