@@ -43,7 +43,7 @@ def task_categories(schema: GraphSchema, seen) -> list[str]:
 def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     """Table 4 live, success over time, by model version and by the model's confidence, failure reasons —
     each counting the tries `f.tries` says (by default the first choices: each task once, as in the paper) —,
-    what retries recovered, recent jobs."""
+    what retries recovered, the newest work orders (tags), recent jobs."""
     table4 = jobs.summary(db, ["task_category", "method"], f.outcomes())
     per_method = jobs.summary(db, ["method"], f.outcomes())
     by_method = _by(table4["groups"], "method", "task_category")
@@ -61,6 +61,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     timeline, bucket = figures.over_time(queries.outcome_points(db, f))
     bands = _confidence(queries.confidence_points(db, f))
     recent, job_total = queries.recent_jobs(db, f)
+    orders, order_total = queries.work_orders(db, f)
     return {
         "overall": jobs.summary(db, [], f.outcomes())["overall"],
         "retries": _retries(db, f, [*categories, "Total"]),
@@ -81,6 +82,8 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "jobs": [_job(j) for j in recent],
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
+        "work_orders": orders,
+        "work_order_total": order_total,
         "export": "/v1/outcomes/export" + f.api_query(API_FILTERS["/v1/outcomes/export"]),
     }
 

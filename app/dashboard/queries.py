@@ -14,6 +14,7 @@ from sqlalchemy import func, select
 from app.dashboard.filters import DashboardFilter
 from app.db.engine import Database
 from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, Triple
+from app.jobs import service as jobs
 from app.jobs.service import METHODS, as_utc
 
 TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
@@ -111,6 +112,33 @@ def tries_of(db: Database, ids: Iterable[int]) -> dict[int, Try]:
 def job_states(db: Database, f: DashboardFilter) -> dict[str, int]:
     with db.read() as session:
         return dict(session.execute(select(Job.state, func.count()).where(*_job_where(f)).group_by(Job.state)).all())
+
+
+@dataclass(frozen=True)
+class WorkOrder:
+    """A tag's jobs that pass the filters: how many are in each state, when the newest was submitted, and the
+    tally of their outcomes (counting the tries the filter says), as `jobs.summary` counts it."""
+
+    tag: str
+    states: dict[str, int]
+    last_submitted: datetime
+    tally: dict | None  # None: none of its outcomes pass the filters yet
+
+
+def work_orders(db: Database, f: DashboardFilter, limit: int = 20) -> tuple[list[WorkOrder], int]:
+    """The tags whose jobs pass the filters, newest first (by their newest job), at most `limit`; and how many."""
+    where = [*_job_where(f), Job.tag.is_not(None), Job.tag != ""]
+    with db.read() as session:
+        total = session.scalar(select(func.count(func.distinct(Job.tag))).where(*where)) or 0
+        newest = session.execute(select(Job.tag, func.max(Job.created_at)).where(*where).group_by(Job.tag)
+                                 .order_by(func.max(Job.id).desc()).limit(limit)).all()
+        tags = [tag for tag, _ in newest]
+        states: dict[str, dict[str, int]] = {tag: {} for tag in tags}
+        for tag, state, n in session.execute(select(Job.tag, Job.state, func.count()).where(*where, Job.tag.in_(tags))
+                                             .group_by(Job.tag, Job.state)).all():
+            states[tag][state] = n
+    tallies = {g["key"]["tag"]: g for g in jobs.summary(db, ["tag"], f.outcomes(), [Outcome.tag.in_(tags)])["groups"]}
+    return [WorkOrder(tag, states[tag], as_utc(last), tallies.get(tag)) for tag, last in newest], total
 
 
 def learning_sessions(db: Database, f: DashboardFilter, limit: int = 20) -> list[LearningSession]:

@@ -582,10 +582,11 @@ def _tally(success: int | None, count: int, not_run: int | None) -> dict:
     return {"success": success, "total": total, "rate": round(success / total, 4) if total else None, "not_run": not_run}
 
 
-def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = OutcomeFilter()) -> dict:
+def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = OutcomeFilter(),
+            extra: Sequence = ()) -> dict:
     """Successes, totals and success rates per group of outcomes (e.g. per task category and method), and
     overall: {"group_by": [...], "groups": [{"key": {...}, "success", "total", "rate", "not_run"}],
-    "overall": {...}}. Outcomes whose task was never tried (failure reasons in `outcomes.NOT_RUN`, e.g. an
+    "overall": {...}}; `extra`: further conditions on Outcome, beside the filters'. Outcomes whose task was never tried (failure reasons in `outcomes.NOT_RUN`, e.g. an
     object the cell does not stock) or was stopped by a cancel (`outcomes.CANCELLED`) are counted in
     `not_run` and left out of `total` and `rate`."""
     unknown = [g for g in group_by if g not in GROUP_BY]
@@ -598,7 +599,7 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     successes = func.sum(case((Outcome.success.is_(True), 1), else_=0), type_=Integer)
     not_run = func.sum(case((Outcome.failure_reason.in_(outcomes.NOT_JUDGED), 1), else_=0), type_=Integer)
     tallies = (successes, func.count(), not_run)
-    where = filters.where()
+    where = [*filters.where(), *extra]
     with db.read() as session:
         overall = session.execute(select(*tallies).select_from(Outcome).where(*where)).one()
         rows = session.execute(select(*cols, *tallies).select_from(Outcome).where(*where)

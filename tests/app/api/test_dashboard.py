@@ -560,6 +560,31 @@ def test_without_a_tag_every_work_order_counts_and_each_jobs_tag_links_to_its_vi
     assert 'href="/dashboard?tag=WO-4711"' in learning  # the navigation keeps it for the pages that use it
 
 
+def test_the_work_orders_panel_lists_each_tag_newest_first_with_its_jobs_states_and_success_as_the_api_counts(work_orders):
+    api = work_orders
+
+    def rows(html: str) -> list[list[str]]:
+        table = re.search(r'<table id="work-orders">.*?</table>', html, re.DOTALL).group(0)
+        return [[re.sub(r"<[^>]+>", "", c).strip() for c in re.findall(r"<td[^>]*>(.*?)</td>", row, re.DOTALL)][:7]
+                for row in re.findall(r'<tr data-tag=.*?</tr>', unescape(table), re.DOTALL)]
+
+    for tries, field in (("first", {"alternative": 0}), ("every", {})):
+        html = page(api, "/dashboard", **({"tries": tries} if tries == "every" else {}))
+        by_tag = {g["key"]["tag"]: g for g in api.get("/v1/outcomes/summary", params={"group_by": "tag", **field},
+                                                     headers=api.key("client")).json()["groups"]}
+        rate = {tag: f"{by_tag[tag]['success'] / by_tag[tag]['total']:.3f} ({by_tag[tag]['success']}/{by_tag[tag]['total']})"
+                for tag in (WO_A, WO_B)}
+        assert rows(html) == [[WO_A, "4", "1 · 0", "3", "0", "0", rate[WO_A]],  # its queued job is the newest
+                              [WO_B, "3", "0 · 0", "3", "0", "0", rate[WO_B]]]
+        assert rate == ({WO_A: "0.500 (1/2)", WO_B: "0.333 (1/3)"} if tries == "first" else
+                        {WO_A: "0.667 (2/3)", WO_B: "0.333 (1/3)"})
+    link = f'<td class="tag" data-label="Tag"><a href="/dashboard?{urlencode({"tries": "every", "tag": WO_B})}"'
+    assert link in unescape(html)  # to that tag's view, keeping the other filters
+    only_rule = page(api, "/dashboard", method="rule")
+    assert [r[:2] for r in rows(only_rule)] == [[WO_A, "2"]]  # the filters apply: WO 47/12 has no rule job
+    assert 'id="panel-work-orders"' not in page(api, "/dashboard", method="rule", tag="WO-9999")
+
+
 def test_the_form_offers_the_newest_tags_and_an_older_one_chosen_still_counts_as_known(work_orders, monkeypatch):
     monkeypatch.setattr(queries, "TAG_OPTIONS", 1)
     offered = re.compile(r'<datalist id="tag-options">(.*?)</datalist>')
