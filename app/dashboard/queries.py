@@ -35,7 +35,7 @@ def outcome_points(db: Database, f: DashboardFilter) -> list[OutcomePoint]:
     with db.read() as session:
         rows = session.execute(select(Outcome.created_at, Outcome.success, Outcome.method).where(*f.outcomes(tried_only=True).where())
                                .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
-    return [OutcomePoint(as_utc(at), bool(ok), method) for at, ok, method in reversed(rows)]
+    return [OutcomePoint(at, bool(ok), method) for at, ok, method in reversed(rows)]  # UtcDateTime: UTC already
 
 
 # Bands of the model's probability that all three of a job's choices are right, for the confidence panel.
@@ -55,12 +55,14 @@ def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, boo
     TIMELINE_MAX, the newest."""
     if f.method not in (None, "irmkg"):
         return []
+    # Only the probabilities leave the database: a job with retries holds up to 24 alternatives besides, and
+    # decoding whole parameters took 3.8 s of a 4.8 s page over 50,000 such outcomes (the JSON path: 0.x s).
+    probabilities = [Job.parameters[("probabilities", k)].as_float() for k in ("gripper", "force", "component")]
     with db.read() as session:
-        rows = session.execute(select(Job.parameters, Outcome.success).join(Job, Job.id == Outcome.job_id)
+        rows = session.execute(select(*probabilities, Outcome.success).join(Job, Job.id == Outcome.job_id)
                                .where(*f.outcomes(tried_only=True).where(), Outcome.method == "irmkg")
                                .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
-    probabilities = [((parameters or {}).get("probabilities"), success) for parameters, success in rows]
-    return [(math.prod(p.values()), bool(success)) for p, success in probabilities if p]
+    return [(g * force * c, bool(success)) for g, force, c, success in rows if None not in (g, force, c)]
 
 
 def _job_where(f: DashboardFilter) -> list:
@@ -129,16 +131,17 @@ def work_orders(db: Database, f: DashboardFilter, limit: int = 20) -> tuple[list
     """The tags whose jobs pass the filters, newest first (by their newest job), at most `limit`; and how many."""
     where = [*_job_where(f), Job.tag.is_not(None), Job.tag != ""]
     with db.read() as session:
-        total = session.scalar(select(func.count(func.distinct(Job.tag))).where(*where)) or 0
-        newest = session.execute(select(Job.tag, func.max(Job.created_at)).where(*where).group_by(Job.tag)
-                                 .order_by(func.max(Job.id).desc()).limit(limit)).all()
+        # Every tag with its newest job's id: unfiltered, the tag index answers it (jobs' rows are large).
+        every = session.execute(select(Job.tag, func.max(Job.id)).where(*where).group_by(Job.tag)).all()
+        newest = sorted(every, key=lambda row: row[1], reverse=True)[:limit]
         tags = [tag for tag, _ in newest]
+        submitted = dict(session.execute(select(Job.id, Job.created_at).where(Job.id.in_([i for _, i in newest]))).all())
         states: dict[str, dict[str, int]] = {tag: {} for tag in tags}
         for tag, state, n in session.execute(select(Job.tag, Job.state, func.count()).where(*where, Job.tag.in_(tags))
                                              .group_by(Job.tag, Job.state)).all():
             states[tag][state] = n
     tallies = {g["key"]["tag"]: g for g in jobs.summary(db, ["tag"], f.outcomes(), [Outcome.tag.in_(tags)])["groups"]}
-    return [WorkOrder(tag, states[tag], as_utc(last), tallies.get(tag)) for tag, last in newest], total
+    return [WorkOrder(tag, states[tag], submitted[i], tallies.get(tag)) for tag, i in newest], len(every)
 
 
 def learning_sessions(db: Database, f: DashboardFilter, limit: int = 20) -> list[LearningSession]:
