@@ -274,3 +274,31 @@ def load(json_path: JsonOpt = None, clients: int = 200, seconds: float = 60.0,
     typer.echo(f"learning session after the busy phase: {result['session_status_after']} "
                f"(progress {result['session_progress_after']:.2f}); jobs executed: {result['jobs_executed_during_busy_phase']}")
     _write(result, json_path)
+
+
+@bench_cli.command("dashboard")
+def dashboard(json_path: JsonOpt = None,
+              jobs: Annotated[int, typer.Option(min=1, help="Jobs in the synthetic history (one a minute).")] = 50_000,
+              tags: Annotated[int, typer.Option(min=1, help="Work orders (tags) they are spread over.")] = 2_000,
+              runs: Annotated[int, typer.Option(min=1, help="Requests per page; the median is reported.")] = 5,
+              seed: int = 0) -> None:
+    """The dashboard's pages over a synthetic history of JOBS jobs under TAGS work orders (a fresh SQLite
+    database in a temporary directory): each page requested through the real app in-process RUNS times,
+    median and slowest (ms)."""
+    from app.bench.dashboard import run_dashboard
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), console=err) as bar:
+        task = bar.add_task("seeding the history (jobs)", total=jobs)
+        result = run_dashboard(jobs=jobs, tags=tags, runs=runs, seed=seed,
+                               seeding=lambda n: bar.advance(task, n),
+                               timing=lambda name: bar.update(task, description=f"timing {name}"))
+    h = result["history"]
+    table = Table(title=f"Dashboard pages over {h['jobs']} jobs, {h['outcomes']} outcomes, {h['tags']} tags "
+                        f"(median of {runs})")
+    for column in ("page", "path", "median ms", "slowest ms", "KiB"):
+        table.add_column(column, justify="left" if column in ("page", "path") else "right")
+    for name, p in result["pages"].items():
+        table.add_row(name, p["path"], f"{p['median_ms']:.0f}", f"{p['max_ms']:.0f}", f"{p['bytes'] / 1024:.0f}")
+    out.print(table)
+    _write(result, json_path)

@@ -160,10 +160,10 @@ class Job(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead | cancelled
     method: Mapped[str] = mapped_column(String(16))  # irmkg | rule | explicit
-    task_category: Mapped[str] = mapped_column(String(32))
-    task_instance: Mapped[str] = mapped_column(String(200))
+    task_category: Mapped[str] = mapped_column(String(32), index=True)  # indexed: the dashboard's options and
+    task_instance: Mapped[str] = mapped_column(String(200), index=True)  # filters (migration 0008)
     object_instance: Mapped[str | None] = mapped_column(String(200), nullable=True)
-    object_class: Mapped[str] = mapped_column(String(200))
+    object_class: Mapped[str] = mapped_column(String(200), index=True)
     description: Mapped[list] = mapped_column(JSON)  # the components: [{"category", "material", "class"}]
     parameters: Mapped[dict] = mapped_column(JSON)  # gripper, force, setpoint, component, component_category, probabilities
     model_version: Mapped[int | None] = mapped_column(ForeignKey("model_versions.version"), nullable=True)

@@ -26,6 +26,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 from sqlalchemy import select
+from sqlalchemy.orm import noload
 
 from app.db.engine import Database
 from app.db.models import Job, Outcome
@@ -68,23 +69,29 @@ class Collected:
 
 @dataclass
 class _Tried:
-    """One task instance's outcomes under one parameter set."""
+    """One task instance's outcomes under one parameter set: the ids of its jobs that succeeded and failed."""
 
-    succeeded: list[Job] = field(default_factory=list)
+    succeeded: list[int] = field(default_factory=list)
     failed: list[int] = field(default_factory=list)
 
 
-def _key(job: Job) -> Parameters:
-    p = job.parameters
-    return Parameters(p["gripper"], p["force"], p["component"])
+# A job's parameters as their JSON paths: only these leave the database for every outcome (a whole job's
+# parameters hold up to 24 alternatives; decoding 50,000 of them took 10 of 11 s).
+CHOSEN = tuple(Job.parameters[k].as_string() for k in ("gripper", "force", "component"))
+IN_CHUNK = 500  # ids per IN (…)
 
 
 def _said(p: Parameters) -> str:
     return f"{p.gripper} at {p.force} on {p.component}"
 
 
-def _ids(jobs: Sequence[Job]) -> tuple[int, ...]:
-    return tuple(j.id for j in jobs)
+def _jobs(session, ids: Sequence[int]) -> dict[int, Job]:
+    """The jobs `ids` by id, without their outcomes."""
+    found: dict[int, Job] = {}
+    for start in range(0, len(ids), IN_CHUNK):
+        found.update((j.id, j) for j in session.scalars(select(Job).options(noload(Job.outcome))
+                                                        .where(Job.id.in_(ids[start:start + IN_CHUNK]))))
+    return found
 
 
 def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeFilter()) -> Collected:
@@ -92,14 +99,14 @@ def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeF
     ignored: both successes and failures decide; tasks never tried do not count)."""
     filters = replace(filters, success=None, failure_reason=None, tried_only=True)
     with db.read() as session:
-        rows = session.execute(select(Job, Outcome.success).join(Outcome, Outcome.job_id == Job.id)
-                               .where(*filters.where()).order_by(Job.id)).all()
+        rows = session.execute(select(Job.id, Job.task_instance, *CHOSEN, Outcome.success)
+                               .join(Outcome, Outcome.job_id == Job.id).where(*filters.where()).order_by(Job.id)).all()
         tried: dict[str, dict[Parameters, _Tried]] = defaultdict(lambda: defaultdict(_Tried))
-        for job, success in rows:
-            entry = tried[job.task_instance][_key(job)]
-            (entry.succeeded.append(job) if success else entry.failed.append(job.id))
+        for job_id, task, gripper, force, component, success in rows:
+            entry = tried[task][Parameters(gripper, force, component)]
+            (entry.succeeded.append(job_id) if success else entry.failed.append(job_id))
         out = Collected()
-        chosen: dict[str, tuple[Parameters, list[Job]]] = {}
+        chosen: dict[str, tuple[Parameters, list[int]]] = {}
         for task, by_parameters in tried.items():
             clean = sorted(((p, t.succeeded) for p, t in by_parameters.items() if t.succeeded and not t.failed),
                            key=lambda pj: -len(pj[1]))
@@ -107,20 +114,22 @@ def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeF
             if not succeeded:
                 continue  # nothing to learn from failures alone
             if not clean:
-                out.unused.append(Unused(task, _ids(succeeded), "; ".join(
+                out.unused.append(Unused(task, tuple(succeeded), "; ".join(
                     f"{_said(p)} succeeded {len(t.succeeded)}×, failed {len(t.failed)}× (jobs {', '.join(map(str, t.failed))})"
                     for p, t in by_parameters.items() if t.succeeded) + ": no parameters that always worked"))
             elif len(clean) > 1 and len(clean[0][1]) == len(clean[1][1]):
                 tied = [pj for pj in clean if len(pj[1]) == len(clean[0][1])]
-                out.unused.append(Unused(task, tuple(j.id for _, js in tied for j in js), "ambiguous: " + " and ".join(
-                    f"{_said(p)} (jobs {', '.join(map(str, _ids(js)))})" for p, js in tied) + " each always succeeded"))
+                out.unused.append(Unused(task, tuple(j for _, js in tied for j in js), "ambiguous: " + " and ".join(
+                    f"{_said(p)} (jobs {', '.join(map(str, js))})" for p, js in tied) + " each always succeeded"))
             else:
                 chosen[task] = clean[0]
         graph = _Graph(session)
         held = {r: graph.neighbours(r, chosen) for r in PARAMETER_RELATIONS}
         described = graph.neighbours("Include", chosen)
-        candidates = [d for task, (params, jobs) in chosen.items()
-                      if (d := _demonstration(graph, task, params, jobs, {r: held[r].get(task, set()) for r in held},
+        newest = _jobs(session, [ids[-1] for _, ids in chosen.values()])  # each task's newest success speaks for it
+        candidates = [d for task, (params, ids) in chosen.items()
+                      if (d := _demonstration(graph, task, params, tuple(ids), newest[ids[-1]],
+                                              {r: held[r].get(task, set()) for r in held},
                                               min(described[task]) if task in described else None, out))]
         out.demonstrations = _checked(schema, graph, candidates, out)
     return out
@@ -150,11 +159,11 @@ def _checked(schema: GraphSchema, graph: _Graph, candidates: list[Demonstration]
     return accepted
 
 
-def _demonstration(graph: _Graph, task: str, params: Parameters, jobs: list[Job], held: dict[str, set[str]],
-                   described: str | None, out: Collected) -> Demonstration | None:
+def _demonstration(graph: _Graph, task: str, params: Parameters, ids: tuple[int, ...], job: Job,
+                   held: dict[str, set[str]], described: str | None, out: Collected) -> Demonstration | None:
     """`task`'s demonstration, not yet checked: what the graph lacks of it (or None, saying why in `out`).
-    `described`: the object the graph's Include gives the task, if the graph holds the task."""
-    ids, job = _ids(jobs), jobs[-1]
+    `ids`: the jobs that succeeded with `params`, `job` the newest of them; `described`: the object the
+    graph's Include gives the task, if the graph holds the task."""
     if described:
         obj, description = described, []
     else:  # a task the graph does not hold: describe it as the job's prediction did

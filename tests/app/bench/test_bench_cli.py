@@ -92,3 +92,15 @@ def test_table3_with_no_method_left_says_so(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "app.cli", "bench", "table3", "--no-sihake", "--no-peers"],
                           env={**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "nothing to run" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_dashboard_times_every_page_over_the_synthetic_history_it_seeds(tmp_path):
+    result, table = bench(tmp_path, "dashboard", "--jobs", "300", "--tags", "7", "--runs", "1")
+    history = result["history"]
+    assert history["jobs"] == 300 and history["tags"] == 7
+    assert 0.85 * 300 < history["outcomes"] < 300  # a few jobs are still queued, cancelled or dead
+    assert set(result["pages"]) == {"outcomes", "outcomes, every try", "outcomes, one work order", "outcomes, irmkg",
+                                    "demonstrations", "learning"}
+    for page in result["pages"].values():
+        assert page["median_ms"] > 0 and page["bytes"] > 1000
+    assert "outcomes" in table and "300 jobs" in table
