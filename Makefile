@@ -68,6 +68,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/irmkg bench speed --json bench/speed.json
 	$(BIN)/irmkg bench http --json bench/http.json
 	$(BIN)/irmkg bench load --json bench/load.json
+	$(BIN)/irmkg bench dashboard --json bench/dashboard.json
 
 install: $(VENV)/.installed
 install-test: $(VENV)/.installed-test
