@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 from sqlalchemy import select
-from sqlalchemy.orm import noload
+from sqlalchemy.orm import raiseload
 
 from app.db.engine import Database
 from app.db.models import Job, Outcome
@@ -89,7 +89,7 @@ def _jobs(session, ids: Sequence[int]) -> dict[int, Job]:
     """The jobs `ids` by id, without their outcomes."""
     found: dict[int, Job] = {}
     for start in range(0, len(ids), IN_CHUNK):
-        found.update((j.id, j) for j in session.scalars(select(Job).options(noload(Job.outcome))
+        found.update((j.id, j) for j in session.scalars(select(Job).options(raiseload(Job.outcome))
                                                         .where(Job.id.in_(ids[start:start + IN_CHUNK]))))
     return found
 
