@@ -158,8 +158,9 @@ def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, p
 def alternatives_left(job: Job) -> list[dict]:
     """The model's joint choices a method-irmkg job with retries left may still try, best first, as stored
     (`app.jobs.retries.ranked`, before what a failure rules out): [{"gripper", "force", "component",
-    "probability"}]; empty for every other job."""
-    if job.method != "irmkg" or job.retries <= 0:
+    "probability"}] while it is queued or leased; empty for every other job (an ended one has nothing left to
+    try: a follow-up, if it failed, holds the rest)."""
+    if job.method != "irmkg" or job.retries <= 0 or job.state not in ("queued", "leased"):
         return []
     return [{k: a[k] for k in ("gripper", "force", "component", "probability")}
             for a in (job.parameters or {}).get("alternatives") or []]

@@ -196,8 +196,9 @@ class JobDetailOut(JobOut):
     model_config = ConfigDict(json_schema_extra={"examples": [{**JOB_EXAMPLE, "retries": 1, "alternatives_left": [
         {"gripper": "Soft_Gripper", "force": "Medium", "component": "Saw_Handle", "probability": 0.412}]}]})
     alternatives_left: list[AlternativeOut] = Field(description=(
-        "Method irmkg with `retries` left: the model's other joint choices that this job's follow-ups choose from, best "
-        "first (before what a failure rules out; at most 24). Empty otherwise. Not in job lists."))
+        "Method irmkg with `retries` left, while queued or leased: the model's other joint choices that this job's "
+        "follow-ups choose from, best first (before what a failure rules out; at most 24). Empty otherwise (an ended "
+        "job's follow-up, if it failed, shows the rest). Not in job lists."))
 
 
 class JobPage(BaseModel):

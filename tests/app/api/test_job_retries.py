@@ -132,6 +132,8 @@ def test_a_job_shows_the_alternatives_its_retries_may_still_try_and_lists_leave_
     second = job(api, fail(api, first["id"], "slip")["retried_as"])
     assert (second["alternatives_left"][0]["gripper"], second["alternatives_left"][0]["force"],
             second["alternatives_left"][0]["component"]) != choice(second) and len(second["alternatives_left"]) < len(left)
+    assert job(api, first["id"])["alternatives_left"] == []  # it has ended: its follow-up holds what is left
+    assert fail(api, second["id"], None)["alternatives_left"] == []  # a success ends the chain: nothing is left to try
     plain = submit(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"})
     assert job(api, plain["id"])["alternatives_left"] == []
     listed = api.get("/v1/jobs", headers=api.key("client")).json()["items"]
