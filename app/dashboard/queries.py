@@ -4,7 +4,6 @@ sessions and graph growth in a time window, the values filters can take."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -15,7 +14,7 @@ from app.dashboard.filters import DashboardFilter
 from app.db.engine import Database
 from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, Triple
 from app.jobs import service as jobs
-from app.jobs.service import METHODS, as_utc
+from app.jobs.service import METHODS
 
 TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
 IN_CHUNK = 500  # ids per IN (…): far under any database's limit on bound parameters
@@ -55,8 +54,9 @@ def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, boo
     TIMELINE_MAX, the newest."""
     if f.method not in (None, "irmkg"):
         return []
-    # Only the probabilities leave the database: a job with retries holds up to 24 alternatives besides, and
-    # decoding whole parameters took 3.8 s of a 4.8 s page over 50,000 such outcomes (the JSON path: 0.x s).
+    # Only the three probabilities leave the database, as numbers: a job with retries holds up to 24
+    # alternatives besides, and decoding whole parameters took 3.8 s of a 4.8 s page over 50,000 such outcomes
+    # (these JSON paths: 0.16–0.44 s; `irmkg bench dashboard`).
     probabilities = [Job.parameters[("probabilities", k)].as_float() for k in ("gripper", "force", "component")]
     with db.read() as session:
         rows = session.execute(select(*probabilities, Outcome.success).join(Job, Job.id == Outcome.job_id)
