@@ -13,10 +13,9 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, date, datetime, timedelta
 from urllib.parse import urlencode
 
-from app.jobs.service import METHODS, OutcomeFilter, as_utc
+from app.jobs.service import METHODS, TAG_MAX, OutcomeFilter, as_utc, tag_problem
 
 NAME = re.compile(r"^[A-Za-z0-9_\-]{1,200}$")
-TAG_MAX = 200  # as a job's tag (JobIn), which is free text: a work order such as "WO-4711" or "line 3/WO 12.7"
 FORM_TIME = "%Y-%m-%dT%H:%M"  # what <input type="datetime-local"> shows and sends
 PRESETS = {"24 h": timedelta(hours=24), "7 d": timedelta(days=7), "30 d": timedelta(days=30)}
 VERSION = re.compile(r"^v?([1-9][0-9]{0,8})$")  # a model version as the charts label it (v3) or bare (3)
@@ -174,16 +173,15 @@ def _moment(query: Mapping[str, str], key: str, problems: list[str], *, end: boo
 
 
 def _tag(query: Mapping[str, str], problems: list[str]) -> str | None:
-    """A tag as a job takes it (any text up to TAG_MAX characters), stripped; control characters are refused:
-    no work order holds them, and a page cannot show them as they are."""
+    """A tag as a job takes it (`tag_problem`), stripped of the white space a form adds."""
     value = (query.get("tag") or "").strip()
-    if len(value) > TAG_MAX:
-        problems.append(f"tag: {value[:40]!r}… is longer than {TAG_MAX} characters, as no job's tag is; ignored")
+    if not value:
         return None
-    if any(unicodedata.category(c) == "Cc" for c in value):
-        problems.append(f"tag: {value!r} holds control characters; ignored")
+    if problem := tag_problem(value):
+        shown = f"{value[:40]!r}…" if len(value) > TAG_MAX else repr(value)
+        problems.append(f"tag: {shown} {problem}, so no job has it; ignored")
         return None
-    return value or None
+    return value
 
 
 def _form_time(moment: datetime | None) -> str | None:

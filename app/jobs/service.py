@@ -25,6 +25,7 @@ the cancel. If its lease expires instead, the job is `cancelled`, not requeued."
 from __future__ import annotations
 
 import secrets
+import unicodedata
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
@@ -50,6 +51,22 @@ from app.webhooks.outbox import emit
 METHODS = ("irmkg", "rule", "explicit")
 STATES = ("queued", "leased", "completed", "dead", "cancelled")
 GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag", "alternative")
+TAG_MAX = 200  # a job's tag is free text, a work order as the MES writes it: "WO-4711", "line 3/WO 12.7"
+
+
+def tag_problem(tag: str) -> str | None:
+    """What is wrong with a job's tag, or None. A tag is matched exactly (`?tag=`, cancelling a work order), so
+    it may not begin or end with white space, which no one sees on a page or types into a filter, nor hold control
+    characters (a newline, a tab), which a page cannot show as they are."""
+    if not tag:
+        return "is empty"
+    if len(tag) > TAG_MAX:
+        return f"is longer than {TAG_MAX} characters"
+    if tag != tag.strip():
+        return "begins or ends with white space"
+    if any(unicodedata.category(c) == "Cc" for c in tag):
+        return "holds a control character (a newline, a tab, …)"
+    return None
 
 
 class JobNotFound(IrmkgError):

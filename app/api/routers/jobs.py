@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 from fastapi.responses import StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field, SkipValidation, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, SkipValidation, model_validator
 
 from app.api.deps import ClientKey, DbDep, MaybeModelDep, SchemaDep, WorkerKey
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
@@ -26,6 +26,18 @@ outcomes_router = APIRouter(prefix="/v1/outcomes", tags=["outcomes"])
 Method = Literal["irmkg", "rule", "explicit"]
 State = Literal["queued", "leased", "completed", "dead", "cancelled"]
 TOKEN = "pV3m2xQ0c5kz7b1rTn8YwLhA4uJ9sE6d"
+
+
+def _tag(value: str) -> str:
+    if problem := service.tag_problem(value):
+        raise ValueError(f"the tag {problem}")
+    return value
+
+
+# A job's tag as it is written; it is matched exactly, so it is refused rather than trimmed.
+Tag = Annotated[str, Field(max_length=service.TAG_MAX), AfterValidator(_tag)]
+TAG_RULE = ("Matched exactly: at most 200 characters, no white space at either end and no control characters "
+            "(a 422 names the problem).")
 NEEDS_MODEL = {503: {"description": "Method irmkg (a batch: any irmkg item) while no model version is active"}}
 
 
@@ -52,8 +64,8 @@ class JobIn(PredictionRequest):
     method: Method = Field(default="irmkg", description="irmkg: the active model's parameters; rule: the RULE baseline "
                                                         "(paper §4.3); explicit: the `parameters` given.")
     parameters: ExplicitParameters | None = Field(default=None, description="Required with method explicit, refused otherwise.")
-    tag: str | None = Field(default=None, max_length=200, examples=["eval-1"],
-                            description="Groups jobs, e.g. one evaluation run.")
+    tag: Tag | None = Field(default=None, examples=["eval-1"],
+                            description="Groups jobs, e.g. one work order or evaluation run. " + TAG_RULE)
     seed: int = Field(default=0, ge=0, le=2**31 - 1, description="The simulation's random seed.")
     retries: int = Field(default=0, ge=0, le=retries.MAX_RETRIES, description=(
         "Method irmkg: after a manipulation failure (slip, damage, no_seal, …) queue a follow-up job with the model's "
@@ -424,8 +436,7 @@ def record_outcome(job_id: int, body: OutcomeIn, response: Response, db: DbDep, 
 
 class CancelTagIn(BaseModel):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"tag": "WO-4711"}]})
-    tag: str = Field(min_length=1, max_length=200, description="Cancel every queued job with this tag and stop the "
-                                                               "leased ones.")
+    tag: Tag = Field(description="Cancel every queued job with this tag and stop the leased ones. " + TAG_RULE)
 
 
 class CancelTagOut(BaseModel):

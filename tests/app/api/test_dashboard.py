@@ -597,7 +597,7 @@ def test_the_form_offers_the_newest_tags_and_an_older_one_chosen_still_counts_as
 
 def test_a_tag_with_control_characters_is_dropped_with_a_note_and_the_rest_still_filters(work_orders):
     html = page(work_orders, "/dashboard", tag="WO-4711\r\nX: 1", method="rule")
-    assert notes(html) == ["tag: 'WO-4711\\r\\nX: 1' holds control characters; ignored"]
+    assert notes(html) == ["tag: 'WO-4711\\r\\nX: 1' holds a control character (a newline, a tab, …), so no job has it; ignored"]
     assert bars(figures(html)["table4"]) == {"rule": {"Grasp": [1, 2], "Total": [1, 2]}}  # every tag, rule only
     assert 'name="tag" value=""' in html
 

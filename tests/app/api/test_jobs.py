@@ -127,6 +127,25 @@ def test_a_batch_accepts_or_refuses_each_item_on_its_own(api):
     assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
 
 
+def test_a_tag_that_no_filter_could_match_is_refused_with_what_is_wrong_and_writes_nothing(api):
+    """Tags are matched exactly (?tag=, cancelling a work order, the dashboards' filter), so one with white space
+    at an end or a control character is refused rather than stored out of reach; free text is still free."""
+    for tag, problem in ((" WO-4711", "begins or ends with white space"), ("WO-4711\t", "begins or ends with white space"),
+                         ("WO\n4711", "holds a control character"), ("WO\x7f4711", "holds a control character"),
+                         ("", "is empty"), ("W" * 201, "at most 200 characters")):
+        r = api.post("/v1/jobs", json={**LIFT_SCREWDRIVER, "tag": tag}, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["code"] == "invalid_request", (tag, r.text)
+        assert r.json()["errors"][0].startswith("body.tag:") and problem in r.json()["errors"][0], (tag, r.json())
+        r = api.post("/v1/jobs:batch", json={"items": [{**LIFT_SCREWDRIVER, "tag": tag}]}, headers=api.key("client"))
+        assert r.status_code == 200 and (r.json()["accepted"], r.json()["failed"]) == (0, 1), (tag, r.text)
+        assert r.json()["items"][0]["error"]["errors"][0].startswith("body.items.0.tag:"), (tag, r.text)
+        r = api.post("/v1/jobs:cancel", json={"tag": tag}, headers=api.key("client"))
+        assert r.status_code == 422 and r.json()["errors"][0].startswith("body.tag:"), (tag, r.text)
+    assert api.get("/v1/jobs", headers=api.key("client")).json()["total"] == 0
+    job = submit(api, {**LIFT_SCREWDRIVER, "tag": "line 3/WO 47.11 & Ü"})
+    assert api.get("/v1/jobs", params={"tag": "line 3/WO 47.11 & Ü"}, headers=api.key("client")).json()["items"][0]["id"] == job["id"]
+
+
 PLIERS = {"class": "Plier", "components": [{"category": "Handle", "material": "Plastic"},
                                          {"category": "Head", "material": "Metal"}]}
 GLUE = {"class": "Thread_Locker_Glue", "components": [{"category": "Body", "material": "Plastic"},

@@ -111,9 +111,10 @@ def test_a_tag_is_free_text_as_a_job_takes_it_and_round_trips_url_encoded():
 def test_a_tag_with_control_characters_or_longer_than_a_jobs_is_dropped_with_a_note():
     for raw in ("WO\x00-4711", "WO-4711\nSet-Cookie: x", "WO\x7f1", "W\x85O"):
         f = DashboardFilter.parse({"tag": raw, "method": "rule"})
-        assert (f.tag, f.method) == (None, "rule") and f.problems == (f"tag: {raw!r} holds control characters; ignored",)
+        assert (f.tag, f.method) == (None, "rule") and f.problems == (
+            f"tag: {raw!r} holds a control character (a newline, a tab, …), so no job has it; ignored",)
     f = DashboardFilter.parse({"tag": "W" * 201})
-    assert f.tag is None and f.problems == (f"tag: {'W' * 40!r}… is longer than 200 characters, as no job's tag is; ignored",)
+    assert f.tag is None and f.problems == (f"tag: {'W' * 40!r}… is longer than 200 characters, so no job has it; ignored",)
 
 
 def test_an_unknown_tag_matches_nothing_and_a_page_that_does_not_use_the_tag_says_so():
