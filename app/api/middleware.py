@@ -1,12 +1,15 @@
-"""ASGI middleware: request ids with one JSON log line per request, the request-body size limit, security
-headers on every response, and the limit on failed dashboard logins per client address."""
+"""ASGI middleware: request ids with one JSON log line per request, the request-body size limit, the refusal
+of NUL characters in API requests, security headers on every response, and the limit on failed dashboard
+logins per client address."""
 
 from __future__ import annotations
 
 import json
 import logging
+import re
 import time
 import uuid
+from urllib.parse import parse_qsl
 
 log = logging.getLogger("irmkg.access")
 QUIET_PATHS = frozenset({"/metrics"})  # scraped every few seconds: its latency is in the metrics, not the log
@@ -100,6 +103,64 @@ class BodyLimit:
 
 class _TooLarge(Exception):
     pass
+
+
+# A NUL character as a JSON body carries it: `\u0000` after an even number of backslashes (after an odd number
+# the backslash before `u` is itself escaped, and the text is a backslash and "u0000").
+_JSON_NUL = re.compile(rb"(?<!\\)(?:\\\\)*\\u0000")
+_TEXT_BODIES = (b"application/json", b"text/tab-separated-values", b"text/csv")
+
+
+class NoNul:
+    """Answers 422 (`invalid_text`) to an API request (`/v1/…`) whose path, query or text body (JSON, TSV, CSV)
+    holds a NUL character (U+0000), naming where, before any route sees it. No text the service keeps may hold
+    one: PostgreSQL refuses it in every text and JSON column, and SQLite would store what PostgreSQL refuses, so
+    the same request is refused the same way on both, and nothing is written."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    @staticmethod
+    async def _refuse(send, scope, where: str) -> None:
+        await send_problem(send, scope, 422, "invalid_text", f"{where} holds a NUL character (U+0000), which no "
+                           "text the service stores may hold", [f"{where}: holds a NUL character"])
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or not scope["path"].startswith("/v1/"):
+            return await self.app(scope, receive, send)
+        if "\x00" in scope["path"]:
+            return await self._refuse(send, scope, "the path")
+        query = scope.get("query_string") or b""
+        if b"%00" in query or b"\x00" in query:
+            name = next((k for k, v in parse_qsl(query.decode("latin-1"), keep_blank_values=True)
+                         if "\x00" in k + v), "?")
+            return await self._refuse(send, scope, f"the query parameter `{name}`")
+        kind = dict(scope.get("headers") or []).get(b"content-type", b"").split(b";")[0].strip().lower()
+        if scope["method"] not in ("POST", "PUT", "PATCH") or kind not in _TEXT_BODIES:
+            return await self.app(scope, receive, send)
+        # The body is read whole (BodyLimit, outside, bounds it) and replayed to the app once it passed.
+        chunks, more = [], True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                return  # the client went away
+            chunks.append(message.get("body", b""))
+            more = message.get("more_body", False)
+        body = b"".join(chunks)
+        at = body.find(b"\x00")
+        if kind == b"application/json" and (m := _JSON_NUL.search(body)) and (at < 0 or m.end() - 6 < at):
+            at = m.end() - 6
+        if at >= 0:
+            return await self._refuse(send, scope, f"the body (at byte {at})")
+        sent = [False]
+
+        async def replay():
+            if not sent[0]:
+                sent[0] = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
 
 
 # Every answer: no MIME sniffing, no framing by other sites, no URLs leaked in Referer. Routes that set their

@@ -61,7 +61,7 @@ MEANINGS = {
     413: "`payload_too_large`: the body or the batch is over its limit.",
     415: "`unsupported_media_type`: a body of a media type the route does not take.",
     422: "Input that does not fit the API's schema or the graph's: `invalid_request`, `invalid_description`, "
-         "`schema_violation`, `invalid_parameters`, `out_of_range`, …",
+         "`schema_violation`, `invalid_parameters`, `out_of_range`, `invalid_text` (a NUL character), …",
     429: "`rate_limited`: the key is over its request rate; retry after `Retry-After` seconds.",
     503: "`no_active_model`: no model version is active yet (the first one is still training).",
 }

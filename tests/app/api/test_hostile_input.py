@@ -124,3 +124,43 @@ def test_a_method_a_path_does_not_take_is_405_with_allow_and_healthz_answers_hea
     r = api.delete("/v1/predictions", headers=api.key("client"))
     assert r.status_code == 405 and r.json()["code"] == "method_not_allowed" and r.headers["allow"] == "POST"
     assert api.head("/healthz").status_code == 200
+
+
+NUL_JSON = "\\u0000"  # how JSON writes U+0000
+
+
+def test_a_nul_character_anywhere_in_an_api_request_is_refused_naming_where_and_writes_nothing(api):
+    """PostgreSQL refuses U+0000 in every text and JSON column and SQLite would store it: the service refuses it
+    at the door, on both, before any route runs."""
+    client, worker, admin = api.key("client"), api.key("worker"), api.key("admin")
+    api.post("/v1/jobs", json={**MOTOR, "method": "rule"}, headers=client)
+    lease = api.post("/v1/jobs/claim", json={"worker": "w"}, headers=worker).json()
+    job, outcome = lease["job"]["id"], {"lease_token": lease["lease_token"], "success": True, "evidence": {}}
+    keys = len(api.get("/v1/keys", headers=admin).json()["items"])
+    sessions = api.get("/v1/sessions", headers=admin).json()["total"]
+
+    def refused(r, where: str) -> None:
+        body = problem(r, 422)
+        assert body["code"] == "invalid_text" and body["errors"] == [f"{where}: holds a NUL character"], body
+
+    def post_json(path: str, value: dict, headers: dict):
+        text = json.dumps(value)
+        return api.post(path, content=text, headers={**headers, "Content-Type": "application/json"}), text.index(NUL_JSON)
+
+    for path, value, headers in ((f"/v1/jobs/{job}/outcome", {**outcome, "message": "a\u0000b"}, worker),
+                                 (f"/v1/jobs/{job}/outcome", {**outcome, "evidence": {"tilt\u0000": 1}}, worker),
+                                 ("/v1/keys", {"role": "client", "name": "line 3\u0000"}, admin)):
+        r, at = post_json(path, value, headers)
+        refused(r, f"the body (at byte {at})")
+    refused(api.get("/v1/jobs", params={"tag": "WO\u00004711"}, headers=client), "the query parameter `tag`")
+    refused(api.get("/v1/entities/Plier%00", headers=client), "the path")
+    tsv = b"head\trelation\ttail\nPlier\tInstantiate_Object\tPlier_\x00\n"
+    refused(api.post("/v1/sessions", content=tsv, headers={**admin, "Content-Type": "text/tab-separated-values"}),
+            f"the body (at byte {tsv.index(0)})")
+    assert api.get(f"/v1/jobs/{job}", headers=client).json()["state"] == "leased"  # no outcome was written
+    assert len(api.get("/v1/keys", headers=admin).json()["items"]) == keys
+    assert api.get("/v1/sessions", headers=admin).json()["total"] == sessions
+    # A backslash before "u0000" is text, not a NUL: a Windows path in a message is kept as it is.
+    r = api.post(f"/v1/jobs/{job}/outcome", json={**outcome, "message": "log in C:\\u0000\\cell"}, headers=worker)
+    assert r.status_code == 201, r.text
+    assert api.get(f"/v1/jobs/{job}", headers=client).json()["outcome"]["message"] == "log in C:\\u0000\\cell"
