@@ -7,6 +7,13 @@ set -euo pipefail
 PY=${1:-.venv/bin/python}
 shift || true  # the rest: pytest options (make test passes its -n 2)
 SUITES="tests/app/db tests/app/jobs tests/app/kg tests/app/idempotency tests/app/webhooks tests/app/api tests/app/bench/test_load_bench.py tests/e2e"
+# Left out here, run on SQLite only, to keep CI well under 20 minutes:
+# - the role check on every route (test_auth), decided before a route's database work;
+# - the end-to-end feature flows (an MES work order, learning from the robot, a cancel, a retry), whose database
+#   work the API suites above cover on PostgreSQL route by route. What is kept end to end is what depends on
+#   the database under real processes: killed servers, trainers and workers, a restart, the schema fuzzer.
+SKIP="tests/app/api/test_auth.py tests/e2e/test_mes_e2e.py
+      tests/e2e/test_demonstrations_e2e.py tests/e2e/test_cancel_e2e.py tests/e2e/test_retries_e2e.py"
 if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
   if ! command -v pg_ctlcluster >/dev/null; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
@@ -31,4 +38,4 @@ if [ -z "${IRMKG_TEST_POSTGRES:-}" ]; then
 fi
 echo "the database-facing and end-to-end suites on PostgreSQL ($IRMKG_TEST_POSTGRES)"
 # shellcheck disable=SC2086
-"$PY" -m pytest -q "$@" $SUITES
+"$PY" -m pytest -q "$@" $SUITES $(for f in $SKIP; do echo "--ignore=$f"; done)
