@@ -17,7 +17,7 @@ from fastapi import Header
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import known_key, presented_key
-from app.api.middleware import send_problem
+from app.api.middleware import read_body, replayed, send_problem
 from app.api.problems import STATUS
 from app.errors import IrmkgError
 from app.idempotency import service
@@ -55,7 +55,7 @@ class Idempotency:
         caller = await run_in_threadpool(known_key, state, presented) if presented else None
         if caller is None:  # the route answers 401 itself
             return await self.app(scope, receive, send)
-        body = await _read_body(receive)
+        body = await read_body(receive)
         query = scope.get("query_string", b"").decode("latin-1")
         canonical = service.canonical_body(headers.get("content-type"), body)
         digest = service.request_digest("POST", scope["path"], query, canonical, caller.id)
@@ -72,14 +72,6 @@ class Idempotency:
         await self._run(scope, receive, send, body, state, found)
 
     async def _run(self, scope, receive, send, body: bytes, state, reservation: service.Reservation) -> None:
-        sent_body = [False]
-
-        async def replay_receive():
-            if not sent_body[0]:
-                sent_body[0] = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
-
         start, chunks, stored = [None], [], [False]
 
         async def store_then_send(message):
@@ -102,22 +94,10 @@ class Idempotency:
             await send({"type": "http.response.body", "body": b"".join(chunks)})
 
         try:
-            await self.app(scope, replay_receive, store_then_send)
+            await self.app(scope, replayed(body, receive), store_then_send)
         finally:
             if not stored[0]:  # failed, interrupted, 5xx or "retry": nothing to replay, the caller may try again
                 await run_in_threadpool(service.release, state.db, reservation)
-
-
-async def _read_body(receive) -> bytes:
-    parts = []
-    while True:
-        message = await receive()
-        if message["type"] != "http.request":
-            break
-        parts.append(message.get("body", b""))
-        if not message.get("more_body", False):
-            break
-    return b"".join(parts)
 
 
 async def _replay(send, stored: service.Stored) -> None:

@@ -53,6 +53,32 @@ async def send_problem(send, scope, status: int, code: str, detail: str, errors:
     await send({"type": "http.response.body", "body": body})
 
 
+async def read_body(receive) -> bytes:
+    """A request's whole body, from its ASGI messages (what arrived before a disconnect)."""
+    parts = []
+    while True:
+        message = await receive()
+        if message["type"] != "http.request":
+            break
+        parts.append(message.get("body", b""))
+        if not message.get("more_body", False):
+            break
+    return b"".join(parts)
+
+
+def replayed(body: bytes, receive):
+    """An ASGI `receive` that hands the app `body`, already read, then passes on what comes after it."""
+    sent = [False]
+
+    async def replay():
+        if not sent[0]:
+            sent[0] = True
+            return {"type": "http.request", "body": body, "more_body": False}
+        return await receive()
+
+    return replay
+
+
 class BodyLimit:
     """Answers 413 (problem+json) to bodies over `max_bytes`, by Content-Length or while streaming."""
 
@@ -138,29 +164,13 @@ class NoNul:
         kind = dict(scope.get("headers") or []).get(b"content-type", b"").split(b";")[0].strip().lower()
         if scope["method"] not in ("POST", "PUT", "PATCH") or kind not in _TEXT_BODIES:
             return await self.app(scope, receive, send)
-        # The body is read whole (BodyLimit, outside, bounds it) and replayed to the app once it passed.
-        chunks, more = [], True
-        while more:
-            message = await receive()
-            if message["type"] != "http.request":
-                return  # the client went away
-            chunks.append(message.get("body", b""))
-            more = message.get("more_body", False)
-        body = b"".join(chunks)
+        body = await read_body(receive)  # whole: BodyLimit, outside, bounds it
         at = body.find(b"\x00")
         if kind == b"application/json" and (m := _JSON_NUL.search(body)) and (at < 0 or m.end() - 6 < at):
             at = m.end() - 6
         if at >= 0:
             return await self._refuse(send, scope, f"the body (at byte {at})")
-        sent = [False]
-
-        async def replay():
-            if not sent[0]:
-                sent[0] = True
-                return {"type": "http.request", "body": body, "more_body": False}
-            return await receive()
-
-        await self.app(scope, replay, send)
+        await self.app(scope, replayed(body, receive), send)
 
 
 # Every answer: no MIME sniffing, no framing by other sites, no URLs leaked in Referer. Routes that set their
