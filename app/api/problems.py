@@ -97,7 +97,8 @@ def problem_of(exc: IrmkgError, request: Request | None = None) -> Problem:
 
 
 def _field_errors(errors, prefix: tuple = ()) -> list[str]:
-    return [f"{'.'.join(str(p) for p in (*prefix, *e['loc']))}: {e['msg']}" for e in errors]
+    # A validator's own message without pydantic's "Value error, " before it.
+    return [f"{'.'.join(str(p) for p in (*prefix, *e['loc']))}: {e['msg'].removeprefix('Value error, ')}" for e in errors]
 
 
 def invalid_request(request: Request | None, errors, prefix: tuple = ()) -> Problem:

@@ -135,7 +135,8 @@ def test_a_tag_that_no_filter_could_match_is_refused_with_what_is_wrong_and_writ
                          ("", "is empty"), ("W" * 201, "at most 200 characters")):
         r = api.post("/v1/jobs", json={**LIFT_SCREWDRIVER, "tag": tag}, headers=api.key("client"))
         assert r.status_code == 422 and r.json()["code"] == "invalid_request", (tag, r.text)
-        assert r.json()["errors"][0].startswith("body.tag:") and problem in r.json()["errors"][0], (tag, r.json())
+        assert r.json()["errors"][0].startswith("body.tag: ") and problem in r.json()["errors"][0], (tag, r.json())
+        assert "Value error" not in r.text  # the validator's own words, not pydantic's wrapping
         r = api.post("/v1/jobs:batch", json={"items": [{**LIFT_SCREWDRIVER, "tag": tag}]}, headers=api.key("client"))
         assert r.status_code == 200 and (r.json()["accepted"], r.json()["failed"]) == (0, 1), (tag, r.text)
         assert r.json()["items"][0]["error"]["errors"][0].startswith("body.items.0.tag:"), (tag, r.text)
