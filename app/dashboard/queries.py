@@ -18,7 +18,10 @@ from app.jobs.service import METHODS
 
 TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
 IN_CHUNK = 500  # ids per IN (…): far under any database's limit on bound parameters
-TAG_OPTIONS = 200  # the newest work orders the filter form offers: years of them would weigh on every page
+# The filter form offers the newest work orders, and the task instances of the graph with the newest of the jobs
+# (objects described on a job, which the graph may never learn): years of them would weigh on every page.
+TAG_OPTIONS = 200
+TASK_INSTANCE_OPTIONS = 200
 
 
 @dataclass(frozen=True)
@@ -186,24 +189,30 @@ def graph_growth(db: Database, f: DashboardFilter) -> dict[str, dict[str, int]] 
 def filter_options(db: Database, f: DashboardFilter | None = None) -> dict[str, list[str]]:
     """The values the filter form offers: methods; the task categories and object classes that the graph or
     the job history knows; the model versions (registered or in outcomes, oldest first); the failure reasons
-    of the outcomes; the task instances of the graph and the job history; the tags of the jobs, the newest
-    TAG_OPTIONS (by their latest job) and `f`'s tag if any job has it, sorted."""
+    of the outcomes; the task instances of the graph and the newest TASK_INSTANCE_OPTIONS of the jobs; the
+    newest TAG_OPTIONS tags of the jobs; each "newest" by their latest job, with `f`'s value if a job has it.
+    Sorted."""
     with db.read() as session:
-        newest = select(Job.tag).where(Job.tag.is_not(None), Job.tag != "").group_by(Job.tag)
-        tags = set(session.scalars(newest.order_by(func.max(Job.id).desc()).limit(TAG_OPTIONS)).all())
-        if f is not None and f.tag and f.tag not in tags and session.scalar(select(Job.id).where(Job.tag == f.tag).limit(1)):
-            tags.add(f.tag)
+        def newest(column, limit: int, chosen: str | None) -> set[str]:
+            found = set(session.scalars(select(column).where(column.is_not(None), column != "").group_by(column)
+                                        .order_by(func.max(Job.id).desc()).limit(limit)).all())
+            if chosen and chosen not in found and session.scalar(select(Job.id).where(column == chosen).limit(1)):
+                found.add(chosen)
+            return found
 
-        def names(type_name: str, column) -> list[str]:
+        def names(type_name: str, history: Iterable[str]) -> list[str]:
             graph = session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all()
-            history = session.scalars(select(column).distinct()).all()
             return sorted({*graph, *history})
+
+        def distinct(column) -> list[str]:
+            return session.scalars(select(column).distinct()).all()
 
         versions = {*session.scalars(select(ModelVersion.version)).all(),
                     *session.scalars(select(Outcome.model_version).distinct().where(Outcome.model_version.is_not(None))).all()}
         reasons = session.scalars(select(Outcome.failure_reason).distinct().where(Outcome.failure_reason.is_not(None))).all()
-        return {"method": list(METHODS), "task_category": names("Task_Category", Job.task_category),
-                "object_class": names("Object_Class", Job.object_class),
+        return {"method": list(METHODS), "task_category": names("Task_Category", distinct(Job.task_category)),
+                "object_class": names("Object_Class", distinct(Job.object_class)),
                 "model_version": [str(v) for v in sorted(versions)], "failure_reason": sorted(reasons),
-                "task_instance": names("Task_Instance", Job.task_instance),
-                "tag": sorted(tags)}
+                "task_instance": names("Task_Instance", newest(Job.task_instance, TASK_INSTANCE_OPTIONS,
+                                                               f.task_instance if f else None)),
+                "tag": sorted(newest(Job.tag, TAG_OPTIONS, f.tag if f else None))}

@@ -595,6 +595,21 @@ def test_the_form_offers_the_newest_tags_and_an_older_one_chosen_still_counts_as
     assert notes(older) == [] and bars(figures(older)["table4"])["explicit"]["Total"] == [1, 2]
 
 
+def test_task_instances_of_described_objects_are_known_without_reading_every_one_the_history_holds(api, monkeypatch):
+    """The graph's task instances and the newest of the jobs' (objects described on a job) count as known; an
+    older one of the jobs too, once chosen, so no page says it matches nothing."""
+    motor = {"class": "Stepper_Motor", "components": [{"category": "Body", "material": "Metal"}]}
+    for name in ("Stepper_Motor_Line3_A", "Stepper_Motor_Line3_B"):  # A's job first
+        run(api, {"task": "Lift", "object": {**motor, "name": name}, "method": "rule"}, True)
+    monkeypatch.setattr(queries, "TASK_INSTANCE_OPTIONS", 1)
+    known = set(queries.filter_options(api.app.state.db)["task_instance"])
+    assert {"Lift_Stepper_Motor_Line3_B", "Grasp_Cross_Saw"} <= known and "Lift_Stepper_Motor_Line3_A" not in known
+    assert notes(page(api, "/dashboard", task_instance="Lift_Stepper_Motor_Line3_A")) == []
+    html = page(api, "/dashboard", task_instance="Lift_Stepper_Motor_Line3_C")
+    assert notes(html) == ["task_instance: 'Lift_Stepper_Motor_Line3_C' is not a task instance the graph or the job "
+                           "history knows; nothing matches"]
+
+
 def test_a_tag_with_control_characters_is_dropped_with_a_note_and_the_rest_still_filters(work_orders):
     html = page(work_orders, "/dashboard", tag="WO-4711\r\nX: 1", method="rule")
     assert notes(html) == ["tag: 'WO-4711\\r\\nX: 1' holds a control character (a newline, a tab, …), so no job has it; ignored"]
