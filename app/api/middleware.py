@@ -137,6 +137,14 @@ _JSON_NUL = re.compile(rb"(?<!\\)(?:\\\\)*\\u0000")
 _TEXT_BODIES = (b"application/json", b"text/tab-separated-values", b"text/csv")
 
 
+def _utf8(data: bytes) -> bool:
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return True
+
+
 class NoNul:
     """Answers 422 (`invalid_text`) to an API request (`/v1/…`) whose path, query or text body (JSON, TSV, CSV)
     holds a NUL character (U+0000), naming where, before any route sees it. No text the service keeps may hold
@@ -166,6 +174,8 @@ class NoNul:
             return await self.app(scope, receive, send)
         body = await read_body(receive)  # whole: BodyLimit, outside, bounds it
         at = body.find(b"\x00")
+        if at >= 0 and not _utf8(body):
+            at = -1  # not text at all (UTF-16, say): the route's own answer names that
         if kind == b"application/json" and (m := _JSON_NUL.search(body)) and (at < 0 or m.end() - 6 < at):
             at = m.end() - 6
         if at >= 0:

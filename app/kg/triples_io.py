@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import codecs
 import csv
 import io
 import re
@@ -74,16 +75,26 @@ def parse_triples(text: str, *, source: str, delimiter: str = "\t", file: str | 
     return triples
 
 
+def utf8_text(data: bytes, source: str, *, file: bool = True) -> str:
+    """`data` as UTF-8 text, or an error naming `source` (a file: `path:line`; else `source (line n)`), the line
+    and the byte; a UTF-16 file (what a spreadsheet saves as "Unicode text") is named as such, since every other
+    byte of it is a NUL."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+            raise InputFileError(f"{source}: UTF-16 text (it begins with a UTF-16 byte-order mark, as a spreadsheet's "
+                                 "\"Unicode text\" export does); save it as UTF-8") from None
+        line = data[: exc.start].count(b"\n") + 1
+        where = f"{source}:{line}" if file else f"{source} (line {line})"
+        raise InputFileError(f"{where}: not valid UTF-8 (byte {exc.start})") from None
+
+
 def read_triples_file(path: Path) -> list[SourcedTriple]:
     path = Path(path)
     try:
         data = path.read_bytes()
     except FileNotFoundError:
         raise InputFileError(f"{path}: file not found") from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        line = data[: exc.start].count(b"\n") + 1
-        raise InputFileError(f"{path}:{line}: not valid UTF-8") from None
-    return parse_triples(text, source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t", file=str(path))
+    return parse_triples(utf8_text(data, str(path)), source=str(path), delimiter="," if path.suffix.lower() == ".csv" else "\t", file=str(path))
 

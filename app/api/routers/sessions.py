@@ -14,7 +14,7 @@ from app.api.deps import AdminKey, DbDep, SchemaDep
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError
 from app.db.models import LearningSession
-from app.kg.triples_io import SourcedTriple, parse_triples
+from app.kg.triples_io import SourcedTriple, parse_triples, utf8_text
 from app.sessions import service
 
 router = APIRouter(prefix="/v1/sessions", tags=["learning sessions"])
@@ -109,10 +109,7 @@ async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
     was not activated, parameters held out earlier) and, with nothing to learn, ends without training."""
     raw = await request.body()
     kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ApiError(422, "invalid_file", f"the body is not UTF-8 (byte {exc.start})") from None
+    text = utf8_text(raw, "the body", file=False)
     if kind == "application/json":
         try:
             body = UploadJson.model_validate(json.loads(text))

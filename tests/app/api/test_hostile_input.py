@@ -164,3 +164,18 @@ def test_a_nul_character_anywhere_in_an_api_request_is_refused_naming_where_and_
     r = api.post(f"/v1/jobs/{job}/outcome", json={**outcome, "message": "log in C:\\u0000\\cell"}, headers=worker)
     assert r.status_code == 201, r.text
     assert api.get(f"/v1/jobs/{job}", headers=client).json()["outcome"]["message"] == "log in C:\\u0000\\cell"
+
+
+def test_an_upload_saved_as_utf16_is_named_as_such_not_as_nul_characters(api):
+    """A spreadsheet's "Unicode text" export is UTF-16: every other byte is 0, yet it holds no NUL character."""
+    admin = api.key("admin")
+    before = api.get("/v1/sessions", headers=admin).json()["total"]
+    tsv = "head\trelation\ttail\nPlier\tInstantiate_Object\tPlier_9\n".encode("utf-16")
+    body = problem(api.post("/v1/sessions", content=tsv, headers={**admin, "Content-Type": "text/tab-separated-values"}), 422)
+    assert body["code"] == "invalid_file" and body["detail"] == (
+        'the body: UTF-16 text (it begins with a UTF-16 byte-order mark, as a spreadsheet\'s "Unicode text" export '
+        "does); save it as UTF-8")
+    latin = "head\trelation\ttail\nPlier\tInstantiate_Object\tZange_\xe4\n".encode("latin-1")
+    body = problem(api.post("/v1/sessions", content=latin, headers={**admin, "Content-Type": "text/csv"}), 422)
+    assert body["detail"] == f"the body (line 2): not valid UTF-8 (byte {latin.index(0xe4)})"
+    assert api.get("/v1/sessions", headers=admin).json()["total"] == before

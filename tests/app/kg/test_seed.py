@@ -53,3 +53,20 @@ def test_a_seed_file_saved_with_a_byte_order_mark_loads(db, schema, settings, tm
     bom.write_bytes(b"\xef\xbb\xbf" + settings.seed_path.read_bytes().split(b"\n", 1)[1])  # from the header on
     result = load_seed(db, schema, bom)
     assert result.added == result.total > 4000
+
+
+def test_a_seed_file_that_is_not_utf8_is_refused_naming_the_line_or_the_utf16_it_is(db, schema, settings, tmp_path):
+    text = settings.seed_path.read_text()
+    latin = tmp_path / "latin1.tsv"
+    lines = text.splitlines(keepends=True)
+    latin.write_bytes("".join(lines[:9]).encode() + "Saw\tInstantiate_Object\tSäge_1\n".encode("latin-1"))
+    with pytest.raises(InputFileError) as info:
+        load_seed(db, schema, latin)
+    assert str(info.value).startswith(f"{latin}:10: not valid UTF-8 (byte ")
+    wide = tmp_path / "unicode-text.tsv"
+    wide.write_bytes(text.encode("utf-16"))  # what a spreadsheet's "Unicode text" export writes
+    with pytest.raises(InputFileError) as info:
+        load_seed(db, schema, wide)
+    assert str(info.value) == (f"{wide}: UTF-16 text (it begins with a UTF-16 byte-order mark, as a spreadsheet's "
+                               '"Unicode text" export does); save it as UTF-8')
+    assert graph_stats(db) == {"entities": {}, "triples": {}}
