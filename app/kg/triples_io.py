@@ -13,6 +13,10 @@ from app.errors import InputFileError
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,199}$")
 HEADER = ("head", "relation", "tail")
+# Field separators, for the hint when a line is one field: a spreadsheet set to a European locale writes its
+# "CSV" with semicolons, and a TSV pasted from elsewhere may have commas.
+SEPARATORS = {"\t": "tabs", ",": "commas", ";": "semicolons"}
+KINDS = {"\t": "TSV", ",": "CSV"}
 
 
 @dataclass(frozen=True)
@@ -61,7 +65,10 @@ def parse_triples(text: str, *, source: str, delimiter: str = "\t", file: str | 
             if not triples and not problems and tuple(c.lower() for c in cells) == HEADER:
                 continue
             if len(cells) != 3:
-                problems.append(f"{at(line)}: expected 3 fields (head, relation, tail), found {len(cells)}")
+                other = next((d for d in SEPARATORS if d != delimiter and len(row) == 1 and len(row[0].split(d)) == 3), None)
+                hint = (f": it has 3 separated by {SEPARATORS[other]}, where this {KINDS[delimiter]} file takes "
+                        f"{SEPARATORS[delimiter]}" if other else "")
+                problems.append(f"{at(line)}: expected 3 fields (head, relation, tail), found {len(cells)}{hint}")
                 continue
             bad = [m for m in (check_name(c) for c in cells) if m]
             if bad:

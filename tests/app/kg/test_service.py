@@ -90,3 +90,21 @@ def test_parse_triples_lists_every_malformed_line():
     assert info.value.details[0].startswith("line 3: expected 3 fields")
     assert info.value.details[1].startswith("line 4: 'bad name' is not a valid entity name")
     assert "upload.tsv" in str(info.value)
+
+
+def test_a_line_of_one_field_that_other_separators_split_in_three_says_so():
+    """A spreadsheet in a European locale saves "CSV" with semicolons; a TSV may arrive with commas."""
+    with pytest.raises(InputFileError) as info:
+        parse_triples("head;relation;tail\nSaw;Instantiate_Object;Cross_Saw\nSaw,Make\n", source="u.csv", delimiter=",")
+    assert info.value.details == [
+        "line 1: expected 3 fields (head, relation, tail), found 1: it has 3 separated by semicolons, where this CSV "
+        "file takes commas",
+        "line 2: expected 3 fields (head, relation, tail), found 1: it has 3 separated by semicolons, where this CSV "
+        "file takes commas",
+        "line 3: expected 3 fields (head, relation, tail), found 2"]
+    with pytest.raises(InputFileError) as info:
+        parse_triples("Saw,Instantiate_Object,Cross_Saw\nSaw\tMake\n", source="u.tsv")
+    assert info.value.details == [
+        "line 1: expected 3 fields (head, relation, tail), found 1: it has 3 separated by commas, where this TSV file "
+        "takes tabs",
+        "line 2: expected 3 fields (head, relation, tail), found 2"]
