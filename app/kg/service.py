@@ -3,6 +3,7 @@ written in one transaction: all of it or none of it."""
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 from collections import defaultdict
@@ -127,7 +128,7 @@ def validate_triples(
             continue
         rel = schema.relations.get(tr.relation)
         if rel is None:
-            problem(tr, f"unknown relation {tr.relation!r}")
+            problem(tr, f"unknown relation {tr.relation!r} ({_closest(tr.relation, schema.relations)})")
             continue
         ok = True
         for name, need in ((tr.head, rel.domain), (tr.tail, rel.range)):
@@ -159,6 +160,13 @@ def validate_triples(
         raise SchemaViolation(f"{where}{len(details)} triple(s) violate the {schema.name} schema", details=details)
     new = {n: t for n, (t, _) in inferred.items() if n not in known_types}
     return ValidatedBatch(list(triples), new, conflicts)
+
+
+def _closest(name: str, known) -> str:
+    """"did you mean X?" for a misspelt or miscased name, else the names known."""
+    by_lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.75)
+    return f"did you mean {by_lower[close[0]]}?" if close else "known: " + ", ".join(known)
 
 
 def _check_cardinality(schema, triples, graph, problem, conflicts) -> list[SourcedTriple]:

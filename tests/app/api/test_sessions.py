@@ -118,7 +118,7 @@ def test_json_uploads_name_the_failing_triple_by_its_index_for_every_kind_of_pro
     r = api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin"))
     assert r.status_code == 422 and r.json()["code"] == "schema_violation"
     errors = r.json()["errors"]
-    assert errors[0] == "triples[3]: (Grasp_X, Uses, Y): unknown relation 'Uses'"
+    assert errors[0].startswith("triples[3]: (Grasp_X, Uses, Y): unknown relation 'Uses' (known: ")
     assert errors[1].startswith("triples[4]: (Steel, Make, Plier_Handle): 'Steel' is not a Material_Class")
     assert errors[2] == ("triples[5]: (Plier_77, Which_Gripper, Soft_Gripper): Plier_77 would be a Task_Instance here but "
                          "an Object_Instance by triples[0]: (Plier, Instantiate_Object, Plier_77)")

@@ -39,7 +39,9 @@ def test_entity_types_are_inferred_from_domain_and_range(schema):
         (("Saw", "Which_Gripper", "Parallel_Jaw_Gripper"), "Saw is an Object_Class in the graph, Which_Gripper needs a Task_Instance"),
         (("Steel", "Make", "Saw_Handle"), "'Steel' is not a Material_Class"),
         (("Grasp_Cross_Saw", "Which_Gripper", "Vacuum_Hand"), "'Vacuum_Hand' is not a Gripper_Type"),
-        (("Grasp_Cross_Saw", "Holds", "Cross_Saw"), "unknown relation 'Holds'"),
+        (("Grasp_Cross_Saw", "Holds", "Cross_Saw"), "unknown relation 'Holds' (known: Instantiate_Object, "),
+        (("Grasp_Cross_Saw", "which_gripper", "Soft_Gripper"), "unknown relation 'which_gripper' (did you mean Which_Gripper?)"),
+        (("Grasp_Cross_Saw", "Which_Griper", "Soft_Gripper"), "unknown relation 'Which_Griper' (did you mean Which_Gripper?)"),
         (("Cross_Saw", "Include", "Saw_Handle"), "Which"),  # wrong types on both sides
     ],
 )
