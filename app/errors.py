@@ -2,6 +2,16 @@
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
+
+
+def did_you_mean(name: str, known: Iterable[str]) -> str | None:
+    """`did you mean X?` for the one of `known` that `name` misspells or miscases, if one is close enough."""
+    by_lower = {k.lower(): k for k in known}
+    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.75)
+    return f"did you mean {by_lower[close[0]]}?" if close else None
+
 
 class IrmkgError(Exception):
     """Base of every error the project raises on purpose."""

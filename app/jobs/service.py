@@ -45,7 +45,7 @@ from app.kg.schema import GraphSchema
 from app.kg.semantics import Parameters, TaskSpec
 from app.models.serving import Loaded, NoActiveModel
 from app.predictions.service import (GraphFacts, PredictionService, UnknownTaskInstance, check_against_graph,
-                                     check_description, shown)
+                                     check_description)
 from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
@@ -130,7 +130,7 @@ def _task(db: Database, schema: GraphSchema, request: JobRequest) -> TaskSpec:
     if request.task_instance is not None:
         spec = views.task_specs(description_from_db(db, request.task_instance)).get(request.task_instance)
         if spec is None:
-            raise UnknownTaskInstance(f"unknown task instance {shown(request.task_instance)}")
+            raise UnknownTaskInstance.named(db, request.task_instance)
         return spec
     if request.spec is None:
         raise InvalidQuery("give a task instance, or a task and an object")

@@ -23,6 +23,11 @@ def list_entities(db: Database, *, type_name: str | None, prefix: str | None, of
     return [{"name": n, "type": t, "session_id": s} for n, t, s in rows], total
 
 
+def names_of_type(db: Database, type_name: str) -> list[str]:
+    with db.read() as session:
+        return list(session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all())
+
+
 def _triples_stmt():
     h, t = aliased(Entity), aliased(Entity)
     stmt = (select(h.name, Triple.relation_name, t.name, Triple.session_id).select_from(Triple)

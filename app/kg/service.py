@@ -3,7 +3,6 @@ written in one transaction: all of it or none of it."""
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 from collections import defaultdict
@@ -16,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.db.engine import Database
 from app.db.models import Entity, LearningSession, Triple
-from app.errors import SchemaViolation
+from app.errors import SchemaViolation, did_you_mean
 from app.kg import repository as repo
 from app.kg.schema import GraphSchema, PathStep
 from app.kg.schema import with_article as an
@@ -128,7 +127,8 @@ def validate_triples(
             continue
         rel = schema.relations.get(tr.relation)
         if rel is None:
-            problem(tr, f"unknown relation {tr.relation!r} ({_closest(tr.relation, schema.relations)})")
+            hint = did_you_mean(tr.relation, schema.relations) or "known: " + ", ".join(schema.relations)
+            problem(tr, f"unknown relation {tr.relation!r} ({hint})")
             continue
         ok = True
         for name, need in ((tr.head, rel.domain), (tr.tail, rel.range)):
@@ -160,13 +160,6 @@ def validate_triples(
         raise SchemaViolation(f"{where}{len(details)} triple(s) violate the {schema.name} schema", details=details)
     new = {n: t for n, (t, _) in inferred.items() if n not in known_types}
     return ValidatedBatch(list(triples), new, conflicts)
-
-
-def _closest(name: str, known) -> str:
-    """"did you mean X?" for a misspelt or miscased name, else the names known."""
-    by_lower = {k.lower(): k for k in known}
-    close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.75)
-    return f"did you mean {by_lower[close[0]]}?" if close else "known: " + ", ".join(known)
 
 
 def _check_cardinality(schema, triples, graph, problem, conflicts) -> list[SourcedTriple]:

@@ -12,11 +12,11 @@ from dataclasses import dataclass
 import torch
 
 from app.db.engine import Database
-from app.errors import IrmkgError, SchemaViolation
+from app.errors import IrmkgError, SchemaViolation, did_you_mean
 from app.kg import repository as repo
 from app.kg import views
 from app.kg.describe import task_triples
-from app.kg.queries import description_from_db
+from app.kg.queries import description_from_db, names_of_type
 from app.kg.schema import GraphSchema
 from app.kg.schema import with_article as an
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
@@ -28,6 +28,12 @@ PARAMETERS = views.PARAMETER_RELATIONS
 
 class UnknownTaskInstance(IrmkgError):
     code = "unknown_task_instance"
+
+    @classmethod
+    def named(cls, db: Database, name: str) -> UnknownTaskInstance:
+        """The error for `name`, with the task instance of the graph it misspells or miscases, if one."""
+        hint = did_you_mean(name, names_of_type(db, "Task_Instance"))
+        return cls(f"unknown task instance {shown(name)}" + (f" ({hint})" if hint else ""))
 
 
 class InvalidDescription(IrmkgError):
@@ -216,7 +222,7 @@ class PredictionService:
             return self._answer(loaded, name, None, [])
         described = description_from_db(self.db, name)  # the graph may know it though the model predates it
         if not described:
-            raise UnknownTaskInstance(f"unknown task instance {shown(name)}")
+            raise UnknownTaskInstance.named(self.db, name)
         new = [x for x in described if x[0] not in graph.entity_id or x[2] not in graph.entity_id]
         return self._answer(loaded, name, loaded.predictor.fold_in(new), new)
 

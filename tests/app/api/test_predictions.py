@@ -77,6 +77,11 @@ def test_bad_descriptions_are_refused_naming_the_field(api):
     assert r.status_code == 422 and "'Juggle' is not a Task_Category" in r.json()["errors"][0]
     r = api.post("/v1/predictions", json={"task_instance": "Grasp_Unicorn"}, headers=api.key("client"))
     assert r.status_code == 404 and r.json()["code"] == "unknown_task_instance"
+    assert r.json()["detail"] == "unknown task instance 'Grasp_Unicorn'"  # nothing close: no guess
+    for typed in ("lift_plier_1", "Lift_Pliers_1"):  # miscased, misspelt: the one meant is named, on a job too
+        for path in ("/v1/predictions", "/v1/jobs"):
+            r = api.post(path, json={"task_instance": typed}, headers=api.key("client"))
+            assert r.status_code == 404 and r.json()["detail"] == f"unknown task instance {typed!r} (did you mean Lift_Plier_1?)"
     r = api.post("/v1/predictions", json={}, headers=api.key("client"))
     assert r.status_code == 422 and r.json()["code"] == "invalid_request"
 
