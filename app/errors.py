@@ -7,7 +7,10 @@ from collections.abc import Iterable
 
 
 def did_you_mean(name: str, known: Iterable[str]) -> str | None:
-    """`did you mean X?` for the one of `known` that `name` misspells or miscases, if one is close enough."""
+    """`did you mean X?` for the one of `known` that `name` misspells or miscases, if one is close enough (no name
+    is over 200 characters: a longer input gets no guess, and costs no comparisons)."""
+    if len(name) > 200:
+        return None
     by_lower = {k.lower(): k for k in known}
     close = difflib.get_close_matches(name.lower(), list(by_lower), n=1, cutoff=0.75)
     return f"did you mean {by_lower[close[0]]}?" if close else None

@@ -23,9 +23,11 @@ def list_entities(db: Database, *, type_name: str | None, prefix: str | None, of
     return [{"name": n, "type": t, "session_id": s} for n, t, s in rows], total
 
 
-def names_of_type(db: Database, type_name: str) -> list[str]:
+def names_of_type(db: Database, type_name: str | None = None) -> list[str]:
+    """The names of the graph's entities of `type_name` (None: of every type)."""
+    where = [Entity.type_name == type_name] if type_name else []
     with db.read() as session:
-        return list(session.scalars(select(Entity.name).where(Entity.type_name == type_name)).all())
+        return list(session.scalars(select(Entity.name).where(*where)).all())
 
 
 def _triples_stmt():

@@ -283,12 +283,15 @@ def rank_links(loaded: Loaded, schema: GraphSchema, relation: str, *, head: str 
     """(entity, score, probability) best first: tails of (head, relation, ?) among the relation's range
     type (narrowed like parameter candidates), or heads of (?, relation, tail) among its domain type."""
     if relation not in schema.relations:
-        raise SchemaViolation(f"unknown relation {shown(relation)}; known: {', '.join(schema.relations)}")
+        hint = did_you_mean(relation, schema.relations)
+        raise SchemaViolation(f"unknown relation {shown(relation)}" + (f" ({hint})" if hint else "")
+                              + f"; known: {', '.join(schema.relations)}")
     rel = schema.relation(relation)
     graph, model = loaded.state.graph, loaded.state.model
     anchor = head if head is not None else tail
     if anchor not in graph.entity_id:
-        raise UnknownEntity(f"the model does not know {shown(anchor)}")
+        hint = did_you_mean(anchor, graph.entity_id)
+        raise UnknownEntity(f"the model does not know {shown(anchor)}" + (f" ({hint})" if hint else ""))
     aid, rid = graph.entity_id[anchor], graph.relation_id[relation]
     side, wanted = ("head", rel.domain) if head is not None else ("tail", rel.range)
     if (found := graph.entity_types[aid]) != wanted:

@@ -10,8 +10,9 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import ClientKey, DbDep, SchemaDep
 from app.api.problems import ApiError
+from app.errors import did_you_mean
 from app.kg import service as kg_service
-from app.kg.queries import entity_detail, list_entities, list_triples
+from app.kg.queries import entity_detail, list_entities, list_triples, names_of_type
 from app.predictions.service import shown
 
 router = APIRouter(prefix="/v1", tags=["knowledge graph"])
@@ -107,7 +108,8 @@ def get_entity(name: str, db: DbDep, _: ClientKey):
     """An entity with its outgoing and incoming triples."""
     detail = entity_detail(db, name)
     if detail is None:
-        raise ApiError(404, "unknown_entity", f"unknown entity {shown(name)}")
+        hint = did_you_mean(name, names_of_type(db))
+        raise ApiError(404, "unknown_entity", f"unknown entity {shown(name)}" + (f" ({hint})" if hint else ""))
     return EntityDetail(**detail)
 
 

@@ -28,6 +28,13 @@ def test_a_prefix_is_case_sensitive_like_every_name_lookup(api):
     # the exact lookups the names found by prefix are used with
     assert get("/v1/entities/cross_saw").status_code == 404 and get("/v1/triples", head="grasp_cross_saw").json()["total"] == 0
     assert get("/v1/links", head="grasp_cross_saw", relation="Which_Gripper").status_code == 404
+    # … and the 404 names the one meant
+    assert get("/v1/entities/cross_saw").json()["detail"] == "unknown entity 'cross_saw' (did you mean Cross_Saw?)"
+    assert get("/v1/links", head="grasp_cross_saw", relation="Which_Gripper").json()["detail"] == \
+        "the model does not know 'grasp_cross_saw' (did you mean Grasp_Cross_Saw?)"
+    assert get("/v1/links", head="Grasp_Cross_Saw", relation="which_gripper").json()["detail"].startswith(
+        "unknown relation 'which_gripper' (did you mean Which_Gripper?); known: ")
+    assert get("/v1/entities/Nothing_Like_It").json()["detail"] == "unknown entity 'Nothing_Like_It'"
 
 
 def test_errors_quote_at_most_80_characters_of_a_name(api):
