@@ -134,7 +134,8 @@ class Worker:
                 give_up_at = now + stop_grace_s
             if (give_up_at is not None and now >= give_up_at) or (deadline is not None and now > deadline):
                 return None
-            log.warning("service unavailable (%s) for %s %s; retrying in %.0f s", reason, method, path, delay)
+            log.warning("service at %s unavailable (%s) for %s %s; retrying in %.0f s", self.config.server, reason,
+                        method, path, delay)
             if give_up_at is None:
                 self.stopping.wait(delay)  # a stop cuts the wait short
             else:
@@ -214,6 +215,8 @@ class Worker:
         return True
 
     def serve_forever(self) -> int:
+        log.info("worker %s: taking jobs from %s (a poll every %g s when the queue is empty, leases of %g s)",
+                 self.name, self.config.server, self.config.poll_s, self.config.lease_s)
         idle_since = time.monotonic()
         while not self.stopping.is_set():
             if self.config.max_jobs is not None and self.done >= self.config.max_jobs:

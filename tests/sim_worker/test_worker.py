@@ -173,8 +173,11 @@ def test_the_worker_logs_one_valid_json_object_per_line_and_no_per_poll_http_lin
     assert done.returncode == 0, done.stderr
     lines = [json.loads(line) for line in done.stderr.splitlines()]  # each line parses
     assert len(service.requests) >= 3  # the retry, then ≥ 1 s polls of an empty queue
-    assert [line["logger"] for line in lines] == ["irmkg.sim.worker"], lines  # httpx's INFO per poll is quiet
-    assert '"upstream" is warming up' in lines[0]["msg"] and lines[0]["level"] == "WARNING"
+    assert [line["logger"] for line in lines] == ["irmkg.sim.worker"] * 2, lines  # httpx's INFO per poll is quiet
+    assert lines[0]["msg"].startswith(f"worker {socket.gethostname()}-") and lines[0]["level"] == "INFO"
+    assert f"taking jobs from {service.url} (a poll every 1 s when the queue is empty" in lines[0]["msg"]
+    assert lines[1]["msg"].startswith(f"service at {service.url} unavailable (HTTP 200 with a body that is not")
+    assert '"upstream" is warming up' in lines[1]["msg"] and lines[1]["level"] == "WARNING"
 
 
 def test_a_job_of_an_unknown_task_category_is_a_failed_outcome_naming_it():
