@@ -107,8 +107,9 @@ def check(r: httpx.Response, *expected: int) -> httpx.Response:
     return r
 
 
-def submit(http: httpx.Client, items: list[dict], key: str) -> list[dict]:
-    """Submit the batch; then the same request again, as after a lost answer: replayed, not queued twice."""
+def submit(http: httpx.Client, items: list[dict], key: str) -> tuple[list[dict], int]:
+    """Submit the batch; then the same request again, as after a lost answer: replayed, not queued twice.
+    The jobs accepted, and how many tasks were refused (each printed with the service's reason)."""
     first = check(http.post("/v1/jobs:batch", json={"items": items}, headers={"Idempotency-Key": key}), 200)
     retry = check(http.post("/v1/jobs:batch", json={"items": items}, headers={"Idempotency-Key": key}), 200)
     replayed = retry.headers.get("idempotent-replayed") == "true" and retry.content == first.content
@@ -116,8 +117,10 @@ def submit(http: httpx.Client, items: list[dict], key: str) -> list[dict]:
           f"the retry was {'replayed' if replayed else 'NOT replayed'}")
     for item in first.json()["items"]:
         if not item["ok"]:
-            print(f"  task {item['index']} refused: {item['error']['code']}: {item['error']['detail']}", file=sys.stderr)
-    return [item["job"] for item in first.json()["items"] if item["ok"]]
+            error = item["error"]
+            why = "; ".join(error.get("errors") or []) or error["detail"]  # the specifics, where the problem has them
+            print(f"  task {item['index']} refused: {error['code']}: {why}", file=sys.stderr)
+    return [item["job"] for item in first.json()["items"] if item["ok"]], first.json()["failed"]
 
 
 def wait_for_events(receiver: WebhookReceiver, http: httpx.Client, jobs: list[dict], timeout: float) -> dict[int, dict]:
@@ -216,14 +219,16 @@ def main(argv: list[str] | None = None) -> int:
         items = [{"task_instance": t, "method": args.method, "tag": tag, **extra} for t in (args.tasks or DEFAULT_TASKS)]
         if not args.tasks:
             items.append({**NEW_MOTOR, "method": args.method, "tag": tag, **extra})
-        jobs = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
+        jobs, refused = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
         ended = wait_for_events(receiver, client, jobs, args.timeout)
         print(f"\nwork order {args.work_order}: {sum(1 for e in ended.values() if (e.get('outcome') or {}).get('success'))}"
               f"/{len(jobs)} succeeded\n")
         print(table(jobs, ended))
         if receiver.rejected:
             print(f"\n{receiver.rejected} webhook(s) with a bad signature were rejected", file=sys.stderr)
-        return 0 if len(ended) == len(jobs) else 1
+        if refused:
+            print(f"\n{refused} task(s) of the work order were refused, and did not run", file=sys.stderr)
+        return 0 if len(ended) == len(jobs) and not refused else 1
     finally:
         admin.delete(f"/v1/webhooks/{hook['id']}")
         receiver.close()

@@ -78,6 +78,16 @@ def test_the_example_mes_client_runs_a_work_order(mes):
         assert jobs["total"] == 5  # the retried submission did not queue the work order twice
         hooks = http.get("/v1/webhooks", headers={"Authorization": f"Bearer {admin}"}).json()
         assert hooks["total"] == 0  # the client cleaned up
+    # A work order the service refuses (a tag padded with a space, as a fixed-width MES field may be): every task
+    # says why, and the client fails.
+    run = subprocess.run([sys.executable, str(EXAMPLE), "--server", service.url, "--admin-key", admin, "--client-key",
+                          client, "--work-order", "WO-E2E ", "--task", "Lift_Plier_1", "--task", "lift_plier_1"],
+                         capture_output=True, text=True, timeout=300, env=service.env)
+    assert run.returncode == 1, run.stdout + run.stderr
+    assert run.stderr.splitlines()[:2] == [
+        "  task 0 refused: invalid_request: body.items.0.tag: the tag begins or ends with white space",
+        "  task 1 refused: invalid_request: body.items.1.tag: the tag begins or ends with white space"], run.stderr
+    assert "2 task(s) of the work order were refused, and did not run" in run.stderr
 
 
 def test_the_example_prints_each_jobs_warnings_under_its_results():
