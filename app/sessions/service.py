@@ -5,6 +5,8 @@ transaction, so nothing accepted is lost even if the trainer or the server dies 
 
 from __future__ import annotations
 
+from collections import Counter
+from dataclasses import dataclass
 from datetime import timedelta
 
 from sqlalchemy import and_, delete, exists, func, select, update
@@ -30,19 +32,27 @@ class SessionNotFound(IrmkgError):
     code = "session_not_found"
 
 
+def _validated(session, schema: GraphSchema, triples: list[SourcedTriple], replace: bool):
+    if not triples:
+        raise IrmkgError("the upload holds no triples")
+    batch = validate_triples(schema, triples, repo.StoredGraph(session))
+    if batch.conflicts and not replace:
+        raise UploadConflict(
+            f"{len(batch.conflicts)} parameter triple(s) contradict the graph; upload again with replace=true "
+            "to replace the graph's values", details=batch.conflicts)
+    return batch
+
+
 def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple], *, replace: bool = False,
                   note: str = "") -> LearningSession:
     """Validate, store and queue. Raises SchemaViolation / UploadConflict and writes nothing then."""
-    if not triples:
-        raise IrmkgError("the upload holds no triples")
     with db.write() as session:
         repo.sync_schema(session, schema)
-        batch = validate_triples(schema, triples, repo.StoredGraph(session))
-        if batch.conflicts and not replace:
-            raise UploadConflict(
-                f"{len(batch.conflicts)} parameter triple(s) contradict the graph; upload again with replace=true "
-                "to replace the graph's values", details=batch.conflicts)
-        replaced = _remove_conflicting(session, schema, batch.triples) if batch.conflicts else []
+        batch = _validated(session, schema, triples, replace)
+        replaced = []
+        for triple_id, triple in _contradicted(session, schema, batch.triples) if batch.conflicts else []:
+            session.execute(delete(Triple).where(Triple.id == triple_id))
+            replaced.append(triple)
         ls = LearningSession(kind="upload", status="queued", note=note,
                              triples_json=[[t.head, t.relation, t.tail] for t in batch.triples], replaced_json=replaced)
         session.add(ls)
@@ -55,12 +65,36 @@ def submit_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple
         return ls
 
 
-def _remove_conflicting(session, schema: GraphSchema, triples: list[SourcedTriple]) -> list[list[str]]:
-    """Delete the graph's parameter triples that the upload replaces; returns them."""
+@dataclass(frozen=True)
+class UploadCheck:
+    """What an upload would do to the graph, found without writing anything."""
+
+    triples: int  # distinct triples in the upload
+    new_triples: int  # of them, those the graph does not hold yet
+    new_entities: dict[str, int]  # entity type → how many names the graph does not know yet
+    replaces: list[list[str]]  # the graph's parameter triples it would replace (replace=true)
+
+
+def check_upload(db: Database, schema: GraphSchema, triples: list[SourcedTriple], *, replace: bool = False) -> UploadCheck:
+    """What `submit_upload` would do with `triples`, without writing: the same errors (SchemaViolation,
+    UploadConflict), or what would be new."""
+    with db.read() as session:
+        batch = _validated(session, schema, triples, replace)
+        replaces = [t for _, t in _contradicted(session, schema, batch.triples)] if batch.conflicts else []
+        ids = repo.entity_ids(session, {n for t in batch.triples for n in (t.head, t.tail)})
+        keys = {(t.head, t.relation, t.tail) for t in batch.triples}
+        present = repo.existing_triples(session, {(ids[h], r, ids[t]) for h, r, t in keys if h in ids and t in ids})
+        new = sum(1 for h, r, t in keys if h not in ids or t not in ids or (ids[h], r, ids[t]) not in present)
+    return UploadCheck(triples=len(keys), new_triples=new, new_entities=dict(sorted(Counter(batch.new_entities.values()).items())),
+                       replaces=replaces)
+
+
+def _contradicted(session, schema: GraphSchema, triples: list[SourcedTriple]) -> list[tuple[int, list[str]]]:
+    """The graph's parameter triples that the upload's contradict: (id, [head, relation, tail])."""
     params = {r.name for r in schema.parameter_relations}
     heads = aliased(Entity)
     tails = aliased(Entity)
-    removed: list[list[str]] = []
+    found: list[tuple[int, list[str]]] = []
     for tr in triples:
         if tr.relation not in params:
             continue
@@ -68,10 +102,8 @@ def _remove_conflicting(session, schema: GraphSchema, triples: list[SourcedTripl
             select(Triple.id, tails.name).join(heads, Triple.head_id == heads.id).join(tails, Triple.tail_id == tails.id)
             .where(heads.name == tr.head, Triple.relation_name == tr.relation, tails.name != tr.tail)
         ).all()
-        for tid, tail in rows:
-            session.execute(delete(Triple).where(Triple.id == tid))
-            removed.append([tr.head, tr.relation, tail])
-    return removed
+        found += [(tid, [tr.head, tr.relation, tail]) for tid, tail in rows]
+    return found
 
 
 def get_session(db: Database, session_id: int) -> LearningSession:

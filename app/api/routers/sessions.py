@@ -107,6 +107,39 @@ async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
     transaction and queued: the answer (202) carries the session id to poll. Uploading the same triples
     again is harmless: the session learns only what the active model still lacks (triples of a version that
     was not activated, parameters held out earlier) and, with nothing to learn, ends without training."""
+    triples, replace, note = await _upload(request, replace, note)
+    row = await run_in_threadpool(service.submit_upload, db, schema, triples, replace=bool(replace), note=note or "")
+    return out(row)
+
+
+class UploadCheckOut(BaseModel):
+    model_config = ConfigDict(json_schema_extra={"examples": [{
+        "triples": 12, "new_triples": 9, "new_entities": {"Component_Class": 2, "Object_Instance": 1, "Task_Instance": 2},
+        "replaces": [["Grasp_Cross_Saw", "Which_Force", "Medium"]]}]})
+    triples: int = Field(description="The upload's distinct triples.")
+    new_triples: int = Field(description="Of them, those the graph does not hold yet: what the upload would add.")
+    new_entities: dict[str, int] = Field(description="Per entity type, how many of the upload's names the graph does "
+                                                     "not know yet.")
+    replaces: list[list[str]] = Field(description="With replace=true: the graph's parameter triples the upload would "
+                                                  "replace, as [head, relation, tail].")
+
+
+@router.post(":check", response_model=UploadCheckOut, summary="Check an upload without storing it",
+             openapi_extra=UPLOAD_BODY)
+async def check_upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
+                       replace: Annotated[bool | None, Query(description="As for the upload.")] = None,
+                       note: Annotated[str | None, Query(max_length=2000, description="As for the upload.")] = None):
+    """The same body and checks as `POST /v1/sessions`, and the same refusals (422 with every offending triple,
+    409 for parameters that contradict the graph without `replace=true`), but nothing is stored and no session
+    starts: a knowledge engineer's dry run of a large upload. The answer says what the upload would add."""
+    triples, replace, _note = await _upload(request, replace, note)
+    done = await run_in_threadpool(service.check_upload, db, schema, triples, replace=bool(replace))
+    return UploadCheckOut(triples=done.triples, new_triples=done.new_triples, new_entities=done.new_entities,
+                          replaces=done.replaces)
+
+
+async def _upload(request: Request, replace: bool | None, note: str | None) -> tuple[list[SourcedTriple], bool | None, str | None]:
+    """The triples of an upload's body (JSON, TSV or CSV), and its replace and note settings."""
     raw = await request.body()
     kind = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
     text = utf8_text(raw, "the body", file=False)
@@ -125,8 +158,7 @@ async def upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminKey,
         raise ApiError(415, "unsupported_media_type", f"send application/json, text/tab-separated-values or text/csv, not {kind}")
     if not triples:
         raise ApiError(422, "invalid_file", "the upload holds no triples")
-    row = await run_in_threadpool(service.submit_upload, db, schema, triples, replace=bool(replace), note=note or "")
-    return out(row)
+    return triples, replace, note
 
 
 def _one_of(body: UploadJson, field: str, query: object):

@@ -237,3 +237,36 @@ def test_the_components_of_an_object_new_in_the_upload_are_its_candidates(api):
     rows = [("Lift_Plier", "Instantiate_Task", "Lift_Plier_78"), ("Lift_Plier_78", "Include", "Plier_77"),
             ("Lift_Plier_78", "Which_Component", "Plier_Handle")]
     assert api.post("/v1/sessions", json=as_json(rows), headers=api.key("admin")).status_code == 202
+
+
+def test_an_upload_can_be_checked_first_with_the_same_answers_and_nothing_stored(api):
+    """POST /v1/sessions:check: a dry run of an upload. It refuses what the upload refuses, in the same words,
+    and otherwise says what the upload would add. Nothing is written and no session starts."""
+    admin = api.key("admin")
+    before = (counts(api), api.get("/v1/sessions", headers=admin).json()["total"])
+    rows = pliers_tasks(2) + [("Plier", "Instantiate_Object", "Plier_1")]  # the last one the graph has already
+    r = api.post("/v1/sessions:check", json=as_json(rows), headers=admin)
+    assert r.status_code == 200, r.text
+    assert r.json() == {"triples": len(rows), "new_triples": len(rows) - 1, "replaces": [],
+                        "new_entities": {"Object_Instance": 1, "Task_Class": 1, "Task_Instance": 2}}  # Lift_Plier is new
+    tsv = "head\trelation\ttail\n" + "".join(f"{h}\t{rel}\t{t}\n" for h, rel, t in rows)
+    r = api.post("/v1/sessions:check", content=tsv, headers={**admin, "Content-Type": "text/tab-separated-values"})
+    assert r.status_code == 200 and r.json()["new_triples"] == len(rows) - 1
+    # refused as the upload is, word for word
+    bad = as_json(rows + [("Steel", "Make", "Plier_Handle"), ("Grasp_Plier_77", "Which_griper", "Soft_Gripper")])
+    checked, uploaded = (api.post(path, json=bad, headers=admin) for path in ("/v1/sessions:check", "/v1/sessions"))
+    assert checked.status_code == uploaded.status_code == 422
+    assert {k: v for k, v in checked.json().items() if k != "request_id"} == \
+        {k: v for k, v in uploaded.json().items() if k != "request_id"}
+    assert "(did you mean Which_Gripper?)" in checked.json()["errors"][1]
+    # a parameter the graph has otherwise: 409 as for the upload, and with replace=true what it would replace
+    contradicting = as_json([("Grasp_Cross_Saw", "Which_Force", "Strong")])
+    assert api.post("/v1/sessions:check", json=contradicting, headers=admin).status_code == 409
+    r = api.post("/v1/sessions:check", json=contradicting, params={"replace": "true"}, headers=admin)
+    graph = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw", "relation": "Which_Force"}, headers=api.key("client"))
+    assert graph.json()["items"][0]["tail"] != "Strong"
+    assert r.status_code == 200 and r.json()["new_triples"] == 1
+    assert r.json()["replaces"] == [["Grasp_Cross_Saw", "Which_Force", graph.json()["items"][0]["tail"]]]
+    assert (counts(api), api.get("/v1/sessions", headers=admin).json()["total"]) == before
+    assert api.get("/v1/entities/Plier_77", headers=api.key("client")).status_code == 404
+    assert api.post("/v1/sessions:check", json=as_json(rows), headers=api.key("client")).status_code == 403
