@@ -102,8 +102,8 @@ def _contradicted(session, schema: GraphSchema, triples: list[SourcedTriple]) ->
             select(Triple.id, tails.name).join(heads, Triple.head_id == heads.id).join(tails, Triple.tail_id == tails.id)
             .where(heads.name == tr.head, Triple.relation_name == tr.relation, tails.name != tr.tail)
         ).all()
-        found += [(tid, [tr.head, tr.relation, tail]) for tid, tail in rows]
-    return found
+        found += [(tid, [tr.head, tr.relation, tail]) for tid, tail in rows if tid not in {f[0] for f in found}]
+    return found  # each once, though an upload may repeat a triple
 
 
 def get_session(db: Database, session_id: int) -> LearningSession:

@@ -260,7 +260,7 @@ def test_an_upload_can_be_checked_first_with_the_same_answers_and_nothing_stored
         {k: v for k, v in uploaded.json().items() if k != "request_id"}
     assert "(did you mean Which_Gripper?)" in checked.json()["errors"][1]
     # a parameter the graph has otherwise: 409 as for the upload, and with replace=true what it would replace
-    contradicting = as_json([("Grasp_Cross_Saw", "Which_Force", "Strong")])
+    contradicting = as_json([("Grasp_Cross_Saw", "Which_Force", "Strong")] * 2)  # a repeated line counts once
     assert api.post("/v1/sessions:check", json=contradicting, headers=admin).status_code == 409
     r = api.post("/v1/sessions:check", json=contradicting, params={"replace": "true"}, headers=admin)
     graph = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw", "relation": "Which_Force"}, headers=api.key("client"))
