@@ -10,7 +10,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from app.errors import InputFileError, SchemaViolation
+from app.errors import InputFileError, SchemaViolation, did_you_mean
 
 
 @dataclass(frozen=True)
@@ -79,11 +79,17 @@ class GraphSchema:
     def parameter_relations(self) -> list[Relation]:
         return [r for r in self.relations.values() if r.parameter]
 
-    def relation(self, name: str) -> Relation:
+    def relation(self, name: str, quoted: str | None = None) -> Relation:
         try:
             return self.relations[name]
         except KeyError:
-            raise SchemaViolation(f"unknown relation {name!r}; known: {', '.join(self.relations)}") from None
+            raise SchemaViolation(self.unknown_relation(name, quoted)) from None
+
+    def unknown_relation(self, name: str, quoted: str | None = None) -> str:
+        """The message for a relation the schema lacks (`quoted`: the name as the message shows it): the one
+        meant when it is misspelt or miscased, else the relations the schema has."""
+        hint = did_you_mean(name, self.relations) or "known: " + ", ".join(self.relations)
+        return f"unknown relation {quoted or repr(name)} ({hint})"
 
     def setpoint(self, gripper: str, level: str) -> tuple[float, str] | None:
         """The physical value and unit (N, MPa, Nm) of a force level on a gripper, if the schema gives one."""

@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 
 from app.db.engine import Database
 from app.db.models import Entity, LearningSession, Triple
-from app.errors import SchemaViolation, did_you_mean
+from app.errors import SchemaViolation
 from app.kg import repository as repo
 from app.kg.schema import GraphSchema, PathStep
 from app.kg.schema import with_article as an
@@ -127,8 +127,7 @@ def validate_triples(
             continue
         rel = schema.relations.get(tr.relation)
         if rel is None:
-            hint = did_you_mean(tr.relation, schema.relations) or "known: " + ", ".join(schema.relations)
-            problem(tr, f"unknown relation {tr.relation!r} ({hint})")
+            problem(tr, schema.unknown_relation(tr.relation))
             continue
         ok = True
         for name, need in ((tr.head, rel.domain), (tr.tail, rel.range)):

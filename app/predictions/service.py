@@ -282,11 +282,7 @@ def rank_links(loaded: Loaded, schema: GraphSchema, relation: str, *, head: str 
                k: int) -> list[tuple[str, float, float]]:
     """(entity, score, probability) best first: tails of (head, relation, ?) among the relation's range
     type (narrowed like parameter candidates), or heads of (?, relation, tail) among its domain type."""
-    if relation not in schema.relations:
-        hint = did_you_mean(relation, schema.relations)
-        raise SchemaViolation(f"unknown relation {shown(relation)}" + (f" ({hint})" if hint else "")
-                              + f"; known: {', '.join(schema.relations)}")
-    rel = schema.relation(relation)
+    rel = schema.relation(relation, shown(relation))
     graph, model = loaded.state.graph, loaded.state.model
     anchor = head if head is not None else tail
     if anchor not in graph.entity_id:

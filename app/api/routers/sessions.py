@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 from datetime import datetime
 from typing import Annotated, Literal
 
@@ -134,8 +135,7 @@ async def check_upload(request: Request, db: DbDep, schema: SchemaDep, _: AdminK
     starts: a knowledge engineer's dry run of a large upload. The answer says what the upload would add."""
     triples, replace, _note = await _upload(request, replace, note)
     done = await run_in_threadpool(service.check_upload, db, schema, triples, replace=bool(replace))
-    return UploadCheckOut(triples=done.triples, new_triples=done.new_triples, new_entities=done.new_entities,
-                          replaces=done.replaces)
+    return UploadCheckOut(**asdict(done))
 
 
 async def _upload(request: Request, replace: bool | None, note: str | None) -> tuple[list[SourcedTriple], bool | None, str | None]:

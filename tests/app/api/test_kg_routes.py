@@ -33,7 +33,7 @@ def test_a_prefix_is_case_sensitive_like_every_name_lookup(api):
     assert get("/v1/links", head="grasp_cross_saw", relation="Which_Gripper").json()["detail"] == \
         "the model does not know 'grasp_cross_saw' (did you mean Grasp_Cross_Saw?)"
     assert get("/v1/links", head="Grasp_Cross_Saw", relation="which_gripper").json()["detail"].startswith(
-        "unknown relation 'which_gripper' (did you mean Which_Gripper?); known: ")
+        "unknown relation 'which_gripper' (did you mean Which_Gripper?)")
     assert get("/v1/entities/Nothing_Like_It").json()["detail"] == "unknown entity 'Nothing_Like_It'"
 
 
