@@ -215,12 +215,12 @@ cli.add_typer(openapi_cli, name="openapi")
 OPENAPI_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
 
 
-def _configure_logging() -> None:
+def _configure_logging(settings) -> None:
     import logging.config
 
-    from app.config import LOG_CONFIG
+    from app.config import log_config
 
-    logging.config.dictConfig(LOG_CONFIG)
+    logging.config.dictConfig(log_config(settings.log_level))
 
 
 def _train_bar(title: str):
@@ -275,8 +275,8 @@ def trainer(
         from app.supervisor import lifeline
 
         lifeline()
-    _configure_logging()
     settings = get_settings()
+    _configure_logging(settings)
     db = _open_db(settings)
     serve_forever(db, _schema(settings), settings)
 
@@ -295,12 +295,12 @@ def serve(
 
     from app.api.app import create_app, prepare
     from app.auth import keys
-    from app.config import LOG_CONFIG
+    from app.config import log_config
     from app.supervisor import Child, Supervisor
     from app.trainer import ensure_initial_model
 
-    _configure_logging()
     settings = get_settings()
+    _configure_logging(settings)
     host, port = host or settings.host, port or settings.port
     _check_can_listen(host, port)  # before minutes of migrating, seeding and training the first model
     db, schema = prepare(settings)
@@ -336,8 +336,8 @@ def serve(
         # the same settings); each loads the active model and follows activations on its own.
         target = create_app(settings) if workers == 1 else "app.api.app:create_app"
         # access_log off: the service writes its own JSON line per request (request id, status, ms).
-        uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level="info",
-                    log_config=LOG_CONFIG, access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20,
+        uvicorn.run(target, factory=workers > 1, workers=workers, host=host, port=port, log_level=settings.log_level,
+                    log_config=log_config(settings.log_level), access_log=False, timeout_keep_alive=settings.keep_alive_s, timeout_graceful_shutdown=20,
                     forwarded_allow_ips=settings.forwarded_allow_list)
     finally:
         supervisor.stop()

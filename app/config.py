@@ -10,6 +10,7 @@ import tempfile
 from datetime import datetime, timezone
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -105,9 +106,17 @@ class Settings(BaseSettings):
         "(cloud metadata), shared, multicast and reserved addresses are refused otherwise. JSON list in the environment.")
 
     # Operations
+    log_level: Literal["debug", "info", "warning", "error"] = Field(
+        default="info", description="The lowest level written to the JSON log on stderr; at debug it also holds an "
+        "idle sim worker's empty job polls (one per worker per second).")
     metrics_enabled: bool = Field(default=True, description="Serve /metrics (Prometheus text format).")
     metrics_allow_from: list[str] = Field(default=[], description="Networks (CIDR) allowed to scrape /metrics; "
                                                                   "empty: anyone. JSON list in the environment.")
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _level_in_any_case(cls, value):
+        return value.lower() if isinstance(value, str) else value
 
     @field_validator("database_url")
     @classmethod
@@ -237,14 +246,16 @@ class JsonLogFormatter(logging.Formatter):
         return json.dumps(entry, default=str)
 
 
-# The service's logging, for dictConfig: JSON lines on stderr, uvicorn's loggers included. uvicorn applies
-# it itself in each of its worker processes (`irmkg serve --workers N`), which do not inherit it.
-LOG_CONFIG: dict = {
-    "version": 1,
-    "disable_existing_loggers": False,
-    "formatters": {"json": {"()": "app.config.JsonLogFormatter"}},
-    "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stderr"}},
-    "root": {"level": "INFO", "handlers": ["stderr"]},
-    "loggers": {name: {"level": "INFO", "handlers": [], "propagate": True}
-                for name in ("uvicorn", "uvicorn.error", "uvicorn.access")},
-}
+def log_config(level: str = "info") -> dict:
+    """The service's logging, for dictConfig: JSON lines on stderr from `level` up, uvicorn's loggers included.
+    uvicorn applies it itself in each of its worker processes (`irmkg serve --workers N`), which do not inherit it."""
+    level = level.upper()
+    return {
+        "version": 1,
+        "disable_existing_loggers": False,
+        "formatters": {"json": {"()": "app.config.JsonLogFormatter"}},
+        "handlers": {"stderr": {"class": "logging.StreamHandler", "formatter": "json", "stream": "ext://sys.stderr"}},
+        "root": {"level": level, "handlers": ["stderr"]},
+        "loggers": {name: {"level": level, "handlers": [], "propagate": True}
+                    for name in ("uvicorn", "uvicorn.error", "uvicorn.access")},
+    }

@@ -93,6 +93,8 @@ def _render(episode, path: Path) -> None:
                      + chunk(b"IDAT", zlib.compress(raw, 6)) + chunk(b"IEND", b""))
     out.print(f"image written to {path}")
 
+LOG_LEVELS = ("debug", "info", "warning", "error")  # as the service's IRMKG_LOG_LEVEL
+
 
 @cli.command("work")
 def work(
@@ -105,6 +107,8 @@ def work(
     idle_exit: Annotated[float | None, typer.Option(help="Stop after this many seconds with an empty queue.")] = None,
     stop_when_stdin_closes: Annotated[bool, typer.Option(help="Stop as on SIGTERM when stdin closes (how `irmkg "
                                                               "serve` ties its local worker to itself).")] = False,
+    log_level: Annotated[str, typer.Option(envvar="IRMKG_LOG_LEVEL", help="The lowest level logged (JSON lines on "
+                                           "stderr): debug, info, warning or error.")] = "info",
 ) -> None:
     """Poll the service for task jobs, execute them in MuJoCo and post the outcomes (until SIGTERM)."""
     from sim_worker.worker import WorkerConfig, configure_logging, lifeline, run_workers
@@ -115,9 +119,11 @@ def work(
     key = api_key or os.environ.get(KEY_ENV)
     if not key:
         raise typer.BadParameter(f"give --api-key or set {KEY_ENV}", param_hint="--api-key")
-    configure_logging()
+    if log_level.lower() not in LOG_LEVELS:
+        raise typer.BadParameter(f"'{log_level}' is not one of {', '.join(LOG_LEVELS)}", param_hint="--log-level")
+    configure_logging(log_level.lower())
     code = run_workers(WorkerConfig(server=server.rstrip("/"), api_key=key, name=name, lease_s=lease,
-                                    max_jobs=max_jobs, idle_exit_s=idle_exit), concurrency)
+                                    max_jobs=max_jobs, idle_exit_s=idle_exit, log_level=log_level.lower()), concurrency)
     raise typer.Exit(code)
 
 

@@ -28,6 +28,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 
 import httpx
@@ -47,26 +48,25 @@ class ClaimRefused(Exception):
 
 
 class JsonLogFormatter(logging.Formatter):
-    """One JSON object per line: t (UTC, ISO 8601), level, logger, msg, and exc (a traceback) when there is one."""
+    """One JSON object per line, as the service writes them: ts (UTC, ISO 8601), level, logger, message, and
+    exception (a traceback) when there is one."""
 
     def format(self, record: logging.LogRecord) -> str:
-        line = {"t": self.formatTime(record), "level": record.levelname, "logger": record.name,
-                "msg": record.getMessage()}
+        line = {"ts": datetime.fromtimestamp(record.created, timezone.utc).isoformat(timespec="milliseconds"),
+                "level": record.levelname.lower(), "logger": record.name, "message": record.getMessage()}
         if record.exc_info:
-            line["exc"] = self.formatException(record.exc_info)
+            line["exception"] = self.formatException(record.exc_info)
         return json.dumps(line, ensure_ascii=False)
 
-    def formatTime(self, record: logging.LogRecord, datefmt: str | None = None) -> str:  # noqa: N802
-        return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(record.created)) + f".{int(record.msecs):03d}Z"
 
-
-def configure_logging() -> None:
-    """JSON lines on stderr; httpx's and httpcore's per-request INFO lines (one per 1 s claim poll) are hidden."""
+def configure_logging(level: str = "info") -> None:
+    """JSON lines on stderr from `level` up; httpx's and httpcore's per-request INFO lines (one per 1 s claim
+    poll) are hidden."""
     handler = logging.StreamHandler()
     handler.setFormatter(JsonLogFormatter())
     root = logging.getLogger()
     root.handlers[:] = [handler]
-    root.setLevel(logging.INFO)
+    root.setLevel(level.upper())
     for name in ("httpx", "httpcore"):
         logging.getLogger(name).setLevel(logging.WARNING)
 
@@ -81,6 +81,7 @@ class WorkerConfig:
     world_path: Path = WORLD_PATH
     max_jobs: int | None = None  # stop after this many jobs (tests, batch runs)
     idle_exit_s: float | None = None  # stop after this long with an empty queue
+    log_level: str = "info"
 
 
 def execute(job: dict, world: ObjectWorld, stop: Callable[[], bool] | None = None) -> Result:
@@ -255,7 +256,7 @@ def stop_on_signals(stopping: threading.Event) -> None:
 
 def _serve(config: WorkerConfig, index: int) -> int:
     """One worker process's life; its exit status: 0, or EXIT_REFUSED when the service refused its claims."""
-    configure_logging()
+    configure_logging(config.log_level)
     worker = Worker(WorkerConfig(**{**config.__dict__, "name": config.name and f"{config.name}-{index}"}))
     stop_on_signals(worker.stopping)
     try:

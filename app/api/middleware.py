@@ -13,6 +13,9 @@ from urllib.parse import parse_qsl
 
 log = logging.getLogger("irmkg.access")
 QUIET_PATHS = frozenset({"/metrics"})  # scraped every few seconds: its latency is in the metrics, not the log
+# An idle sim worker asks for a job every second and is told there is none (204): those polls are logged at
+# DEBUG, so the request log holds what happened rather than one line per worker per second.
+IDLE_POLL = ("/v1/jobs/claim", 204)
 
 
 class RequestContext:
@@ -40,7 +43,8 @@ class RequestContext:
             await self.app(scope, receive, send_with_id)
         finally:
             if scope["path"] not in QUIET_PATHS:
-                log.info(json.dumps({"request_id": rid, "method": scope["method"], "path": scope["path"],
+                level = logging.DEBUG if (scope["path"], status[0]) == IDLE_POLL else logging.INFO
+                log.log(level, json.dumps({"request_id": rid, "method": scope["method"], "path": scope["path"],
                                      "status": status[0], "ms": round((time.perf_counter() - start) * 1000, 2)}))
 
 

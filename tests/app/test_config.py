@@ -22,6 +22,7 @@ from app.config import ConfigError, Settings, load_settings
     ("IRMKG_DATA_DIR", "/sys/irmkg-data", "IRMKG_DATA_DIR=/sys/irmkg-data: not a writable directory"),
     ("IRMKG_FORWARDED_ALLOW_IPS", "10.0.0.1,proxy", "IRMKG_FORWARDED_ALLOW_IPS='10.0.0.1,proxy': 'proxy' is not an IP address or network"),
     ("IRMKG_FORWARDED_ALLOW_IPS", "10.0.0.1/8", "IRMKG_FORWARDED_ALLOW_IPS='10.0.0.1/8': '10.0.0.1/8' has host bits set (the network is 10.0.0.0/8)"),
+    ("IRMKG_LOG_LEVEL", "verbose", "IRMKG_LOG_LEVEL='verbose': Input should be 'debug', 'info', 'warning' or 'error'"),
     ("FORWARDED_ALLOW_IPS", "10.0.0.1", "FORWARDED_ALLOW_IPS: not read by irmkg; set IRMKG_FORWARDED_ALLOW_IPS"),
 ])
 @pytest.mark.parametrize("command", [("db", "current"), ("kg", "stats", "--json")])
@@ -33,6 +34,11 @@ def test_a_bad_setting_is_one_line_naming_the_variable(tmp_path, variable, value
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error [config]: {says}"), proc.stderr
     assert not (tmp_path / "data").exists()  # nothing written
+
+
+def test_the_log_level_is_read_in_any_case(monkeypatch):
+    monkeypatch.setenv("IRMKG_LOG_LEVEL", "DEBUG")
+    assert load_settings().log_level == "debug"
 
 
 def test_the_variables_other_programs_read_are_not_unknown_settings(monkeypatch):

@@ -174,10 +174,26 @@ def test_the_worker_logs_one_valid_json_object_per_line_and_no_per_poll_http_lin
     lines = [json.loads(line) for line in done.stderr.splitlines()]  # each line parses
     assert len(service.requests) >= 3  # the retry, then ≥ 1 s polls of an empty queue
     assert [line["logger"] for line in lines] == ["irmkg.sim.worker"] * 2, lines  # httpx's INFO per poll is quiet
-    assert lines[0]["msg"].startswith(f"worker {socket.gethostname()}-") and lines[0]["level"] == "INFO"
-    assert f"taking jobs from {service.url} (a poll every 1 s when the queue is empty" in lines[0]["msg"]
-    assert lines[1]["msg"].startswith(f"service at {service.url} unavailable (HTTP 200 with a body that is not")
-    assert '"upstream" is warming up' in lines[1]["msg"] and lines[1]["level"] == "WARNING"
+    # the service's field names, so one log pipeline reads both programs
+    assert all(set(line) == {"ts", "level", "logger", "message"} for line in lines), lines
+    assert lines[0]["message"].startswith(f"worker {socket.gethostname()}-") and lines[0]["level"] == "info"
+    assert f"taking jobs from {service.url} (a poll every 1 s when the queue is empty" in lines[0]["message"]
+    assert lines[1]["message"].startswith(f"service at {service.url} unavailable (HTTP 200 with a body that is not")
+    assert '"upstream" is warming up' in lines[1]["message"] and lines[1]["level"] == "warning"
+
+
+def test_the_worker_takes_the_service_log_level_and_refuses_an_unknown_one(monkeypatch):
+    service = Scripted(NOT_JSON, EMPTY)
+    monkeypatch.setenv("IRMKG_LOG_LEVEL", "WARNING")
+    try:
+        done = sim_work(service.url, "--api-key", "irmkg_w_x", "--idle-exit", "1.5")
+    finally:
+        service.close()
+    assert done.returncode == 0, done.stderr
+    assert [json.loads(line)["level"] for line in done.stderr.splitlines()] == ["warning"], done.stderr
+    monkeypatch.setenv("IRMKG_LOG_LEVEL", "verbose")
+    refused = sim_work("http://127.0.0.1:9", "--api-key", "irmkg_w_x")
+    assert refused.returncode == 2 and "'verbose' is not one of" in refused.stderr, refused.stderr
 
 
 def test_a_job_of_an_unknown_task_category_is_a_failed_outcome_naming_it():

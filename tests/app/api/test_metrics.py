@@ -3,6 +3,7 @@ request, prediction, job, outcome, session and model families with the values th
 
 from __future__ import annotations
 
+import json
 import logging
 
 from fastapi.testclient import TestClient
@@ -80,6 +81,17 @@ def test_scrapes_stay_out_of_the_request_log(api, caplog):
         api.get("/healthz")
     paths = [r.getMessage() for r in caplog.records if r.name == "irmkg.access"]
     assert len(paths) == 1 and '"/healthz"' in paths[0]
+
+
+def test_idle_job_polls_are_logged_at_debug_and_claims_at_info(api, caplog):
+    with caplog.at_level(logging.DEBUG, logger="irmkg.access"):
+        assert api.post("/v1/jobs/claim", json={"worker": "w1"}, headers=api.key("worker")).status_code == 204
+        job = api.post("/v1/jobs", json={"task_instance": "Lift_Plier_1", "method": "rule"}, headers=api.key("client"))
+        assert api.post("/v1/jobs/claim", json={"worker": "w1"}, headers=api.key("worker")).status_code == 200
+    lines = [(r.levelno, json.loads(r.getMessage())) for r in caplog.records if r.name == "irmkg.access"]
+    assert [(level, line["path"], line["status"]) for level, line in lines] == [
+        (logging.DEBUG, "/v1/jobs/claim", 204), (logging.INFO, "/v1/jobs", job.status_code),
+        (logging.INFO, "/v1/jobs/claim", 200)]
 
 
 def test_metrics_can_be_restricted_by_network_or_turned_off(api, monkeypatch):
