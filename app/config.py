@@ -98,6 +98,9 @@ class Settings(BaseSettings):
         default=[5.0, 30.0, 120.0, 600.0, 3600.0, 6 * 3600.0],
         description="Delay before the 2nd, 3rd, … attempt (s); the last one repeats. JSON list in the environment.")
     webhook_max_attempts: int = Field(default=8, description="Attempts before a delivery is given up (failed).")
+    webhook_retention_days: float = Field(default=30, ge=0, description="How long the delivery log keeps a delivery "
+                                          "after it ended (succeeded, failed, cancelled), with its attempts and event "
+                                          "(days); 0 keeps it for ever.")
     webhook_allow_http: bool = Field(default=False, description="Accept http:// webhook URLs to hosts other than "
                                                                 "loopback (e.g. a private container network).")
     webhook_allow_networks: list[str] = Field(

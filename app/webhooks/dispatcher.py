@@ -1,5 +1,6 @@
 """The dispatcher: a background thread in each API process that sends due webhook deliveries, signed,
 one attempt per claim, and logs every attempt. Several processes may run one each: claims are atomic.
+At its start and then hourly it forgets the delivery log past IRMKG_WEBHOOK_RETENTION_DAYS.
 
 `stop()` lets the attempt in flight finish (bounded by IRMKG_WEBHOOK_TIMEOUT_S); what is still due
 stays in the database for the next start or another process."""
@@ -22,6 +23,7 @@ from app.webhooks import service, signing, vault
 log = logging.getLogger("irmkg.webhooks")
 USER_AGENT = "irmkg-webhooks/1"
 ANSWER_BYTES = 200  # what the delivery log keeps of a receiver's answer; no more is read
+PRUNE_EVERY_S = 3600.0
 
 
 class Dispatcher:
@@ -36,6 +38,7 @@ class Dispatcher:
         self.server_secret = load_secret(settings.secret_key, settings.data_dir)  # unseals the signing secrets
         # Claim no more than can be sent before the lease runs out, even if every receiver times out.
         self.batch = max(1, min(10, int(settings.webhook_lease_s // (settings.webhook_timeout_s + 1))))
+        self._pruned_at: float | None = None  # time.monotonic() of the last pruning
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self._loop, name="webhook-dispatcher", daemon=True)
@@ -51,12 +54,26 @@ class Dispatcher:
     def _loop(self) -> None:
         while not self._stop.is_set():
             try:
+                self.prune_if_due()
                 sent = self.run_once()
             except Exception:  # noqa: BLE001 - e.g. a locked or unreachable database: try again next poll
                 log.exception("webhook dispatch failed")
                 sent = 0
             if not sent:
                 self._stop.wait(self.settings.webhook_poll_s)
+
+    def prune_if_due(self) -> service.Pruned | None:
+        """Forget the delivery log past its retention, if an hour has gone by since the last time (or this is
+        the first); None when it was not due or the retention is 0 (for ever)."""
+        days = self.settings.webhook_retention_days
+        if not days or (self._pruned_at is not None and time.monotonic() - self._pruned_at < PRUNE_EVERY_S):
+            return None
+        self._pruned_at = time.monotonic()
+        pruned = service.prune(self.db, retention_days=days)
+        if pruned.deliveries:
+            log.info("webhook delivery log: forgot %d deliveries, %d attempts and %d events that ended over %g days ago",
+                     pruned.deliveries, pruned.attempts, pruned.events, days)
+        return pruned
 
     def run_once(self) -> int:
         """Claim due deliveries and make one attempt at each; returns how many were attempted."""

@@ -1,5 +1,5 @@
 """Webhook subscriptions and deliveries: register, list, delete; claim due deliveries and record each
-attempt (the delivery log) with exponential backoff between attempts.
+attempt (the delivery log) with exponential backoff between attempts; forget the log past its retention.
 
 A claim is atomic (SQLite: one UPDATE … RETURNING in an immediate transaction; PostgreSQL: FOR UPDATE
 SKIP LOCKED) and leases the delivery under a token, so two API processes never send the same attempt; a
@@ -17,7 +17,7 @@ from datetime import datetime, timedelta
 from urllib.parse import urlsplit
 
 import httpx
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import and_, delete as sql_delete, exists, func, or_, select, update
 
 from app.db.engine import Database
 from app.db.models import WebhookAttempt, WebhookDelivery, WebhookEvent, WebhookSubscription, utcnow
@@ -327,6 +327,41 @@ def record_attempt(db: Database, claimed: Claimed, *, status_code: int | None, e
             state=state, claim_token=None, lease_expires_at=None, next_attempt_at=retry_at, last_status_code=status_code,
             last_error=error, finished_at=None if retry_at else finished_at).execution_options(synchronize_session=False))
     return attempt
+
+
+ENDED = ("succeeded", "failed", "cancelled")
+PRUNE_BATCH = 500  # deliveries forgotten per transaction: a backlog of months never holds the write lock long
+
+
+@dataclass(frozen=True)
+class Pruned:
+    deliveries: int
+    attempts: int
+    events: int
+
+
+def prune(db: Database, *, retention_days: float, now: datetime | None = None, batch: int = PRUNE_BATCH) -> Pruned:
+    """Forget the delivery log older than the retention: the deliveries that ended (succeeded, failed or
+    cancelled) more than `retention_days` ago, their attempts, and the events none of whose deliveries are
+    left. A delivery still pending or being sent stays, however old. In transactions of `batch` deliveries."""
+    cutoff = _now(now) - timedelta(days=retention_days)
+    plain = {"synchronize_session": False}
+    done = [0, 0, 0]
+    while True:
+        with db.write() as session:
+            rows = session.execute(select(WebhookDelivery.id, WebhookDelivery.event_id).where(
+                WebhookDelivery.state.in_(ENDED), WebhookDelivery.finished_at < cutoff)
+                .order_by(WebhookDelivery.id).limit(batch)).all()
+            if not rows:
+                return Pruned(*done)
+            ids, event_ids = [r[0] for r in rows], {r[1] for r in rows}
+            done[1] += session.execute(sql_delete(WebhookAttempt).where(WebhookAttempt.delivery_id.in_(ids))
+                                       .execution_options(**plain)).rowcount
+            done[0] += session.execute(sql_delete(WebhookDelivery).where(WebhookDelivery.id.in_(ids))
+                                       .execution_options(**plain)).rowcount
+            done[2] += session.execute(sql_delete(WebhookEvent).where(
+                WebhookEvent.id.in_(event_ids), ~exists().where(WebhookDelivery.event_id == WebhookEvent.id))
+                .execution_options(**plain)).rowcount
 
 
 def counts(db: Database) -> dict[str, int]:

@@ -1,6 +1,7 @@
 """The outbox and the delivery queue on a real SQLite file: events are written with the change that
 causes them (and only then), one delivery per live subscriber; each attempt is claimed by one sender
-only, retried on the schedule, given up after the last. Time is passed in (`now=`)."""
+only, retried on the schedule, given up after the last; the log is forgotten past its retention. Time is
+passed in (`now=`)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from app.jobs import service as jobs
 from app.jobs.service import JobRequest, StaleLease
 from app.kg.semantics import ComponentSpec, ObjectSpec, TaskSpec
 from app.sessions import service as sessions
-from app.webhooks import service
+from app.webhooks import outbox, service
 
 T0 = datetime(2026, 12, 13, 8, 0, tzinfo=UTC)
 SAW = TaskSpec("Grasp", ObjectSpec("Saw", (ComponentSpec("Handle", "Wood", "Saw_Handle"),
@@ -160,3 +161,55 @@ def test_concurrent_senders_never_claim_the_same_attempt(db, schema):
     for t in threads:
         t.join()
     assert sorted(got) == sorted(d.id for d in deliveries(db)) and len(got) == 12
+
+
+def count(db, table) -> int:
+    with db.read() as session:
+        return session.scalar(select(func.count()).select_from(table))
+
+
+def test_the_delivery_log_forgets_what_ended_past_its_retention_and_never_what_is_still_due(db):
+    a, b = service.create(db, URL, ["session.failed"]), service.create(db, URL + "/b", ["session.failed"])
+    with db.write() as session:
+        for n in (1, 2):
+            outbox.emit(session, "session.failed", {"session_id": n}, now=T0)
+    claimed = {(c.url, c.body): c for c in service.claim_due(db, limit=10, lease_s=60, max_attempts=3, now=T0)}
+    by = {(hook, n): claimed[(hook.url, outbox.body_of(e))] for hook in (a, b) for n, e in enumerate(events(db), 1)}
+    day = timedelta(days=1)
+    ok = dict(status_code=200, error=None, schedule=[5.0], max_attempts=3)
+    service.record_attempt(db, by[a, 1], started_at=T0, finished_at=T0, **ok)  # succeeded on day 0
+    service.record_attempt(db, by[b, 1], started_at=T0 + 20 * day, finished_at=T0 + 20 * day, **ok)  # on day 20
+    fail(db, by[a, 2], at=0, schedule=[10 * 86400.0])  # to be tried again in 10 days: pending, however old
+    fail(db, by[b, 2], at=0, max_attempts=1)  # given up on day 0
+    assert count(db, WebhookAttempt) == 4
+
+    first = service.prune(db, retention_days=30, now=T0 + 31 * day, batch=1)  # one delivery per transaction
+    assert first == service.Pruned(deliveries=2, attempts=2, events=0)  # each event still has a delivery
+    assert {(d.subscription_id, d.state) for d in deliveries(db)} == {(b.id, "succeeded"), (a.id, "pending")}
+    assert service.deliveries(db, a.id)[1] == 1 and count(db, WebhookAttempt) == 2
+
+    second = service.prune(db, retention_days=30, now=T0 + 51 * day)
+    assert second == service.Pruned(deliveries=1, attempts=1, events=1)
+    assert [(d.subscription_id, d.state) for d in deliveries(db)] == [(a.id, "pending")]
+    assert [e.data for e in events(db)] == [{"session_id": 2}]  # the pending delivery's event stays
+    assert service.prune(db, retention_days=30, now=T0 + 400 * day) == service.Pruned(0, 0, 0)
+
+
+def test_the_dispatcher_prunes_at_its_start_then_hourly_and_not_at_all_with_a_retention_of_0(db, tmp_path, monkeypatch):
+    from app.config import Settings
+    from app.webhooks import dispatcher as dispatcher_module
+
+    d = dispatcher_module.Dispatcher(db, Settings(data_dir=tmp_path, webhook_retention_days=30))
+    clock = [1000.0]
+    monkeypatch.setattr(dispatcher_module.time, "monotonic", lambda: clock[0])
+    try:
+        assert d.prune_if_due() == service.Pruned(0, 0, 0)
+        clock[0] += dispatcher_module.PRUNE_EVERY_S - 1
+        assert d.prune_if_due() is None
+        clock[0] += 1
+        assert d.prune_if_due() == service.Pruned(0, 0, 0)
+    finally:
+        d._http.close()
+    never = dispatcher_module.Dispatcher(db, Settings(data_dir=tmp_path, webhook_retention_days=0))
+    assert never.prune_if_due() is None
+    never._http.close()
