@@ -209,8 +209,10 @@ def kg_build_seed(
 
 
 keys_cli = typer.Typer(help="API keys.", no_args_is_help=True)
+models_cli = typer.Typer(help="Model versions.", no_args_is_help=True)
 openapi_cli = typer.Typer(help="The OpenAPI document.", no_args_is_help=True)
 cli.add_typer(keys_cli, name="keys")
+cli.add_typer(models_cli, name="models")
 cli.add_typer(openapi_cli, name="openapi")
 OPENAPI_PATH = Path(__file__).resolve().parents[1] / "openapi" / "openapi.json"
 
@@ -247,6 +249,43 @@ def keys_create(
         err.print(f"error: {exc}")
         raise typer.Exit(2) from None
     typer.echo(key)
+
+
+@models_cli.command("prune")
+def models_prune(
+    keep: Annotated[int, typer.Option(min=1, help="How many of the newest versions keep their artifacts.")],
+    yes: Annotated[bool, typer.Option("--yes", help="Prune; without it, only say what would be pruned.")] = False,
+) -> None:
+    """Free the space of old model versions: empty the artifacts (about 4 MB each at the default size) of all
+    but the newest KEEP versions and the active one. Their rows stay — metrics, lineage, checksum — but they
+    can no longer be activated (rolled back to)."""
+    from app.models import registry
+
+    db = _open_db(get_settings())
+    done = registry.prune_artifacts(db, keep=keep, apply=yes)
+    one = len(done.kept) == 1
+    kept = f"{_versions(done.kept)} {'keeps its artifact' if one else 'keep their artifacts'}"
+    if not done.pruned:
+        out.print(f"nothing to prune: {kept}")
+        return
+    what = f"the artifacts of {_versions(done.pruned)} ({done.freed_bytes / 1e6:.1f} MB)"
+    if not done.applied:
+        out.print(f"would prune {what}; {_versions(done.kept)} would keep {'its' if one else 'theirs'}. "
+                  "Run again with --yes.")
+        return
+    out.print(f"pruned {what}; their metrics and lineage stay, and {kept}. The database reuses the freed space.")
+
+
+def _versions(numbers: list[int]) -> str:
+    """[1, 2, 3, 5] → "versions 1–3, 5"; [4] → "version 4"."""
+    runs: list[list[int]] = []
+    for n in numbers:
+        if runs and n == runs[-1][-1] + 1:
+            runs[-1].append(n)
+        else:
+            runs.append([n])
+    listed = ", ".join(f"{r[0]}–{r[-1]}" if len(r) > 2 else ", ".join(map(str, r)) for r in runs)
+    return ("version " if len(numbers) == 1 else "versions ") + listed
 
 
 @openapi_cli.command("export")

@@ -162,9 +162,10 @@ def learning_sessions(db: Database, f: DashboardFilter, limit: int = 20) -> list
 
 
 def model_versions(db: Database) -> list[dict]:
-    """Every model version without its artifact: version, parent, session, status, metrics, created_at."""
+    """Every model version without its artifact: version, parent, session, status, metrics, created_at, and
+    when its artifact was pruned."""
     cols = (ModelVersion.version, ModelVersion.parent_version, ModelVersion.session_id, ModelVersion.status,
-            ModelVersion.metrics, ModelVersion.created_at)
+            ModelVersion.metrics, ModelVersion.created_at, ModelVersion.artifact_pruned_at)
     with db.read() as session:
         rows = session.execute(select(*cols).order_by(ModelVersion.version)).all()
     return [dict(r._mapping) for r in rows]

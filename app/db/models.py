@@ -102,8 +102,10 @@ class ModelVersion(Base):
     hyperparameters: Mapped[dict] = mapped_column(JSON, default=dict)
     graph_sha256: Mapped[str] = mapped_column(String(64))
     artifact: Mapped[bytes] = mapped_column(LargeBinary)
-    artifact_sha256: Mapped[str] = mapped_column(String(64))
+    artifact_sha256: Mapped[str] = mapped_column(String(64))  # of the artifact as stored, kept when it is pruned
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
+    # set when `irmkg models prune` emptied the artifact: the version can no longer be loaded or activated
+    artifact_pruned_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
 
 
 class ServiceState(Base):

@@ -1,11 +1,12 @@
-"""Storing, listing and activating model versions. The artifact lives in the database row, so every
-API process (and replica) loads the same bytes; activation is one row update."""
+"""Storing, listing and activating model versions, and pruning old ones' artifacts. The artifact lives in the
+database row, so every API process (and replica) loads the same bytes; activation is one row update."""
 
 from __future__ import annotations
 
 import hashlib
+from dataclasses import dataclass
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 
 from app.db.engine import Database
 from app.db.models import ModelVersion, ServiceState, utcnow
@@ -85,9 +86,12 @@ def activate(db: Database, version: int, *, force: bool = False) -> ModelVersion
     """Make `version` the one that answers queries (roll back or forward). A version the activation gate
     rejected needs `force`: the admin has read why and overrules it."""
     with db.write() as session:
+        _hold_service_state(session)
         row = session.get(ModelVersion, version)
         if row is None:
             raise ModelNotFound(f"model version {version} does not exist")
+        if row.artifact_pruned_at is not None:
+            raise ModelNotActivatable(_pruned(row.version, row.artifact_pruned_at, "activated"))
         if row.status != "ready" and not force:
             raise ModelNotActivatable(f"model version {version} is {row.status} ({row.reason}); "
                                       "activate it with force=true to overrule that")
@@ -95,6 +99,48 @@ def activate(db: Database, version: int, *, force: bool = False) -> ModelVersion
         session.flush()
         session.expunge(row)
         return row
+
+
+def _hold_service_state(session) -> None:
+    """Lock the service-state row (PostgreSQL; SQLite's write transactions are serial anyway): activations and
+    pruning take it first, so a version cannot be activated while it is being pruned, or pruned as it becomes
+    the active one."""
+    session.execute(select(ServiceState.id).where(ServiceState.id == 1).with_for_update())
+
+
+def _pruned(version: int, when, what: str) -> str:
+    return (f"model version {version}'s artifact was pruned on {when:%Y-%m-%d %H:%M} UTC (irmkg models prune): it "
+            f"cannot be {what}; its metrics and lineage stay")
+
+
+@dataclass(frozen=True)
+class Pruning:
+    pruned: list[int]  # the versions whose artifacts were emptied (or, in a dry run, would be), oldest first
+    kept: list[int]  # the versions that keep theirs (pruned before: in neither list)
+    freed_bytes: int
+    applied: bool
+
+
+def prune_artifacts(db: Database, *, keep: int, apply: bool) -> Pruning:
+    """Empty the artifacts of every version but the newest `keep` and the active one, to free space; each
+    version keeps its row (metrics, lineage, checksum) with `artifact_pruned_at` set, and can no longer be
+    loaded or activated. With `apply` false, only say what it would do."""
+    if keep < 1:
+        raise ValueError("keep at least one version")
+    with (db.write() if apply else db.read()) as session:
+        if apply:
+            _hold_service_state(session)
+        active = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
+        newest = set(session.scalars(select(ModelVersion.version).order_by(ModelVersion.version.desc()).limit(keep)))
+        rows = session.execute(select(ModelVersion.version, func.length(ModelVersion.artifact))
+                               .where(ModelVersion.artifact_pruned_at.is_(None)).order_by(ModelVersion.version)).all()
+        spared = newest | ({active} if active is not None else set())
+        kept = [v for v, _ in rows if v in spared]
+        pruned = [(v, size or 0) for v, size in rows if v not in spared]
+        if apply and pruned:
+            session.execute(update(ModelVersion).where(ModelVersion.version.in_([v for v, _ in pruned]))
+                            .values(artifact=b"", artifact_pruned_at=utcnow()).execution_options(synchronize_session=False))
+    return Pruning([v for v, _ in pruned], kept, sum(size for _, size in pruned), apply)
 
 
 def active_version(db: Database) -> int | None:
@@ -105,10 +151,13 @@ def active_version(db: Database) -> int | None:
 def load(db: Database, version: int, schema: GraphSchema) -> ModelState:
     with db.read() as session:
         row = session.execute(
-            select(ModelVersion.artifact, ModelVersion.artifact_sha256).where(ModelVersion.version == version)
+            select(ModelVersion.artifact, ModelVersion.artifact_sha256, ModelVersion.artifact_pruned_at)
+            .where(ModelVersion.version == version)
         ).first()
     if row is None:
         raise ModelNotFound(f"model version {version} does not exist")
+    if row.artifact_pruned_at is not None:
+        raise ModelNotActivatable(_pruned(version, row.artifact_pruned_at, "loaded"))
     if hashlib.sha256(row.artifact).hexdigest() != row.artifact_sha256:
         raise IrmkgError(f"model version {version}: artifact checksum mismatch")
     return ModelState.from_bytes(row.artifact, schema)

@@ -27,6 +27,8 @@ class ModelOut(BaseModel):
     graph_sha256: str
     artifact_sha256: str
     created_at: datetime
+    artifact_pruned_at: datetime | None = Field(description="When `irmkg models prune` emptied its artifact to free "
+                                                            "space; such a version can no longer be activated.")
 
 
 class ModelPage(BaseModel):
@@ -39,7 +41,8 @@ def out(row, active: int | None) -> ModelOut:
     return ModelOut(version=row.version, parent_version=row.parent_version, session_id=row.session_id, status=row.status,
                     active=row.version == active, reason=row.reason, metrics=row.metrics or {},
                     hyperparameters=row.hyperparameters or {}, graph_sha256=row.graph_sha256,
-                    artifact_sha256=row.artifact_sha256, created_at=row.created_at)
+                    artifact_sha256=row.artifact_sha256, created_at=row.created_at,
+                    artifact_pruned_at=row.artifact_pruned_at)
 
 
 @router.get("", response_model=ModelPage, summary="List model versions")
@@ -62,7 +65,7 @@ def activate(version: int, request: Request, db: DbDep, _: AdminKey,
     """Make this version answer all queries (roll back or forward). Every API process switches within
     about a second, without a restart; requests in flight finish on the version they started with. A
     rejected version (it forgot, or lost held-out accuracy) answers 409 model_not_activatable unless
-    force=true."""
+    force=true; a version whose artifact was pruned answers 409 model_not_activatable whatever force says."""
     row = registry.activate(db, version, force=force)
     request.app.state.models.refresh()
     return out(row, version)
