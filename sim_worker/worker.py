@@ -126,8 +126,9 @@ class Worker:
                     if not (expect_json and r.status_code == 200) or _json_object(r) is not None:
                         return r
                     reason = f"HTTP 200 with a body that is not a JSON object ({r.text[:80]!r})"
-                else:
-                    reason = f"HTTP {r.status_code}"
+                else:  # with the service's problem code, if it sent one (database_unavailable, storage_full)
+                    code = (_json_object(r) or {}).get("code")
+                    reason = f"HTTP {r.status_code}" + (f" {code}" if isinstance(code, str) else "")
             except httpx.TransportError as exc:
                 reason = type(exc).__name__
             now = time.monotonic()

@@ -15,7 +15,7 @@ from app.api import problems
 from app.api.deps import get_loaded
 from app.api.idempotency import Idempotency
 from app.api.metrics import Metrics, RequestMetrics
-from app.api.middleware import BodyLimit, LoginGuard, NoNul, RequestContext, SecurityHeaders
+from app.api.middleware import BodyLimit, DatabaseUnusable, LoginGuard, NoNul, RequestContext, SecurityHeaders
 from app.api.routers import demonstrations, health, jobs, keys, kg, models, predictions, sessions, webhooks
 from app.api.routers import metrics as metrics_routes
 from app.api.routers import dashboard
@@ -124,6 +124,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(NoNul)  # inside BodyLimit, which bounds the body it reads
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(LoginGuard, max_failures=settings.login_max_failures, window_s=settings.login_failure_window_s)
+    app.add_middleware(DatabaseUnusable)  # outside every layer that reads or writes the database
     app.add_middleware(SecurityHeaders, cookie_secure=settings.cookie_secure)
     app.add_middleware(RequestMetrics)
     app.add_middleware(RequestContext)

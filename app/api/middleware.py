@@ -1,6 +1,6 @@
 """ASGI middleware: request ids with one JSON log line per request, the request-body size limit, the refusal
-of NUL characters in API requests, security headers on every response, and the limit on failed dashboard
-logins per client address."""
+of NUL characters in API requests, security headers on every response, the limit on failed dashboard
+logins per client address, and the answer to a database that cannot be used."""
 
 from __future__ import annotations
 
@@ -11,7 +11,12 @@ import time
 import uuid
 from urllib.parse import parse_qsl
 
+from sqlalchemy.exc import OperationalError
+
+from app.api.problems import database_unusable
+
 log = logging.getLogger("irmkg.access")
+errors_log = logging.getLogger("irmkg.api")
 QUIET_PATHS = frozenset({"/metrics"})  # scraped every few seconds: its latency is in the metrics, not the log
 # An idle sim worker asks for a job every second and is told there is none (204): those polls are logged at
 # DEBUG, so the request log holds what happened rather than one line per worker per second.
@@ -48,13 +53,48 @@ class RequestContext:
                                      "status": status[0], "ms": round((time.perf_counter() - start) * 1000, 2)}))
 
 
-async def send_problem(send, scope, status: int, code: str, detail: str, errors: list[str] | None = None) -> None:
+async def send_problem(send, scope, status: int, code: str, detail: str, errors: list[str] | None = None,
+                       headers: list[tuple[bytes, bytes]] | None = None) -> None:
     """Answer with a problem+json body from ASGI middleware (outside FastAPI's exception handlers)."""
     body = json.dumps({"type": "about:blank", "title": code.replace("_", " "), "status": status, "code": code,
                        "detail": detail, "errors": errors or [], "request_id": scope.get("state", {}).get("request_id")}).encode()
     await send({"type": "http.response.start", "status": status,
-                "headers": [(b"content-type", b"application/problem+json"), (b"content-length", str(len(body)).encode())]})
+                "headers": [(b"content-type", b"application/problem+json"), (b"content-length", str(len(body)).encode()),
+                            *(headers or [])]})
     await send({"type": "http.response.body", "body": body})
+
+
+class DatabaseUnusable:
+    """Answers a database error raised anywhere inside it — a route, or the idempotency layer's own reads and
+    writes — as a problem, if no answer has begun: 503 with Retry-After when the database's state is the cause
+    and passes (its disk is full, it is locked, restarting or unreachable), else 500, logged."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        started = [False]
+
+        async def tracked(message):
+            if message["type"] == "http.response.start":
+                started[0] = True
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracked)
+        except OperationalError as exc:
+            if started[0]:
+                raise
+            unusable = database_unusable(exc)
+            if unusable is None:
+                errors_log.exception("database error")
+                return await send_problem(send, scope, 500, "internal_error",
+                                          "the service failed to answer; the error is logged")
+            code, detail, retry_s = unusable
+            errors_log.error("%s: %s", code, str(exc.orig).strip()[:300])  # the database's state, not a bug
+            await send_problem(send, scope, 503, code, detail, headers=[(b"retry-after", str(retry_s).encode())])
 
 
 async def read_body(receive) -> bytes:

@@ -12,7 +12,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ValidationError
-from sqlalchemy.exc import DataError, StatementError
+from sqlalchemy.exc import DataError, OperationalError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app.errors import IrmkgError
@@ -63,9 +63,12 @@ MEANINGS = {
     422: "Input that does not fit the API's schema or the graph's: `invalid_request`, `invalid_description`, "
          "`schema_violation`, `invalid_parameters`, `out_of_range`, `invalid_text` (a NUL character), …",
     429: "`rate_limited`: the key is over its request rate; retry after `Retry-After` seconds.",
-    503: "`no_active_model`: no model version is active yet (the first one is still training).",
+    503: "`no_active_model`: no model version is active yet (the first one is still training); "
+         "`database_unavailable`: the database is locked, restarting or unreachable; `storage_full`: its disk is "
+         "full. Retry after `Retry-After` seconds (with the same `Idempotency-Key`).",
 }
-HEADERS = {429: {"Retry-After": {"description": "Seconds to wait before retrying.", "schema": {"type": "integer"}}}}
+RETRY_AFTER = {"Retry-After": {"description": "Seconds to wait before retrying.", "schema": {"type": "integer"}}}
+HEADERS = {429: RETRY_AFTER, 503: RETRY_AFTER}
 
 
 def documented(*statuses: int) -> dict[int, dict]:
@@ -150,6 +153,12 @@ def install(app: FastAPI) -> None:
     async def _overflow(request: Request, exc: OverflowError):
         return _out_of_range(request)
 
+    @app.exception_handler(OperationalError)
+    async def _operational(request: Request, exc: OperationalError):
+        # Answered by the DatabaseUnusable middleware (app.api.middleware), which also sees the database errors
+        # of the layers outside the routes: the idempotency layer's reads and writes.
+        raise exc
+
     @app.exception_handler(StatementError)
     async def _statement(request: Request, exc: StatementError):
         # A number the database cannot hold (SQLite: 64-bit integers; PostgreSQL: "out of range").
@@ -162,6 +171,20 @@ def install(app: FastAPI) -> None:
     async def _unexpected(request: Request, exc: Exception):
         log.exception("unhandled error")
         return problem_response(request, 500, "internal_error", "the service failed to answer; the error is logged")
+
+
+def database_unusable(exc: OperationalError) -> tuple[str, str, int] | None:
+    """What a database error tells the client, when it is the database's state and passes: its disk is full, or
+    it is locked, restarting or unreachable — (code, detail, seconds to wait). None for a fault of the service
+    (SQLite reports a missing table or a bad statement as an OperationalError too)."""
+    text = str(exc.orig).lower()
+    if any(fault in text for fault in ("no such table", "no such column", "syntax error", "has no column")):
+        return None
+    if "disk is full" in text or "no space left" in text or getattr(exc.orig, "sqlstate", None) == "53100":
+        return ("storage_full", "the database's disk is full, so the request was not carried out; free space (old "
+                "backups, `irmkg models prune`) and retry", 60)
+    return ("database_unavailable", "the database cannot be used right now (it is locked, restarting or unreachable), "
+            "so the request may not have been carried out; retry it, with the same Idempotency-Key", 5)
 
 
 def _out_of_range(request: Request):
