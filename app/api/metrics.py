@@ -5,7 +5,8 @@ Two kinds, and what each process reports:
   API process has its own registry, so with several processes (replicas, or uvicorn workers) scrape each
   one — Prometheus tells them apart by `instance` — and sum in queries;
 - read from the database at scrape time (jobs by state, queue depth, outcomes by method and success,
-  learning sessions and their durations, the active model version, webhook deliveries by state): the
+  learning sessions and their durations, the active model version, webhook deliveries by state, the
+  database's size and its disk's free space): the
   same numbers from every process, since they are the shared state (take `max` across instances, not `sum`).
 """
 
@@ -88,6 +89,16 @@ class DatabaseCollector:
         for state, n in webhooks.counts(db).items():
             deliveries.add_metric([state], n)
         yield deliveries
+        size, free = db.storage()
+        stored = GaugeMetricFamily("irmkg_database_size_bytes", "What the database takes (SQLite: the file and its "
+                                   "-wal; PostgreSQL: pg_database_size).")
+        stored.add_metric([], size)
+        yield stored
+        if free is not None:
+            disk = GaugeMetricFamily("irmkg_database_disk_free_bytes", "Free space on the disk that holds the SQLite "
+                                     "file: at 0 every write is refused (503 storage_full).")
+            disk.add_metric([], free)
+            yield disk
 
     @staticmethod
     def _durations(rows) -> HistogramMetricFamily:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 import os
+import shutil
 from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
@@ -72,6 +73,18 @@ class Database:
         """One all-or-nothing write transaction: committed on success, rolled back on any error."""
         with self._write_sessions() as session, session.begin():
             yield session
+
+    def storage(self) -> tuple[int, int | None]:
+        """(bytes the database takes, bytes free on the disk that holds it). SQLite: the file with its -wal;
+        PostgreSQL: pg_database_size, and None for the free space, which is the server's disk."""
+        if not self.is_sqlite:
+            with self.read() as session:
+                return int(session.connection().exec_driver_sql("SELECT pg_database_size(current_database())").scalar()), None
+        path = Path(self.url.database or "")
+        if not self.url.database or self.url.database == ":memory:" or not path.exists():
+            return 0, None
+        size = sum(p.stat().st_size for p in (path, path.with_name(path.name + "-wal")) if p.exists())
+        return size, shutil.disk_usage(path.parent).free
 
     def dispose(self) -> None:
         self.engine.dispose()

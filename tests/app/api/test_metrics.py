@@ -66,6 +66,23 @@ def test_a_scrape_parses_and_counts_what_happened(api):
     assert sid
 
 
+def test_a_scrape_reports_the_database_size_and_on_sqlite_the_free_disk(api):
+    import shutil
+    from pathlib import Path
+
+    db = api.app.state.db
+    families = scrape(api)
+    size = value(families["irmkg_database_size_bytes"], "irmkg_database_size_bytes")
+    if not db.is_sqlite:
+        assert size > 1_000_000 and "irmkg_database_disk_free_bytes" not in families  # the seed and a model
+        return
+    path = Path(db.url.database)
+    files = sum(p.stat().st_size for p in (path, path.with_name(path.name + "-wal")) if p.exists())
+    assert size > 1_000_000 and abs(size - files) <= files * 0.1  # the file and its -wal, a write or two apart
+    free = value(families["irmkg_database_disk_free_bytes"], "irmkg_database_disk_free_bytes")
+    assert abs(free - shutil.disk_usage(path.parent).free) < 500_000_000
+
+
 def _finished_session(api) -> int:
     db = api.app.state.db
     row = sessions.submit_upload(db, api.app.state.schema,
