@@ -7,6 +7,7 @@
 #   docker compose exec api irmkg keys create --role worker   # → IRMKG_SIM_API_KEY=… in ./.env
 #   docker compose up -d --scale sim-worker=3                 # trainer + three workers
 #   open http://localhost:8000/docs  ·  /dashboard  ·  /metrics
+#   docker compose exec api irmkg models prune --keep 10 --yes  # free old model versions' artifacts
 #
 # PostgreSQL instead of SQLite (optional profile):
 #   IRMKG_DATABASE_URL=postgresql+psycopg://irmkg:irmkg@postgres:5432/irmkg docker compose --profile postgres up -d
@@ -31,6 +32,8 @@ x-irmkg: &irmkg
     IRMKG_COOKIE_SECURE: ${IRMKG_COOKIE_SECURE:-false}                # true behind a TLS proxy
     # peers whose X-Forwarded-For/-Proto count (the sign-in limit's client address): a reverse proxy's address
     IRMKG_FORWARDED_ALLOW_IPS: ${IRMKG_FORWARDED_ALLOW_IPS:-127.0.0.1,::1}
+    IRMKG_LOG_LEVEL: ${IRMKG_LOG_LEVEL:-info}                         # debug adds idle workers' empty polls
+    IRMKG_WEBHOOK_RETENTION_DAYS: ${IRMKG_WEBHOOK_RETENTION_DAYS:-30} # the delivery log's; 0: for ever
   volumes:
     - irmkg-data:/data
   restart: unless-stopped
