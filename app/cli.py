@@ -251,6 +251,29 @@ def keys_create(
     typer.echo(key)
 
 
+@keys_cli.command("list")
+def keys_list() -> None:
+    """List the API keys: id, prefix, role, name, when created and revoked (never the keys themselves)."""
+    from app.auth import keys
+
+    rows = keys.list_keys(_open_db(get_settings()))
+    typer.echo(f"{'id':>4}  {'prefix':<16} {'role':<7} {'created (UTC)':<17} {'revoked (UTC)':<17} name")
+    for k in rows:
+        revoked = f"{k.revoked_at:%Y-%m-%d %H:%M}" if k.revoked_at else "—"
+        typer.echo(f"{k.id:>4}  {k.prefix:<16} {k.role:<7} {k.created_at:%Y-%m-%d %H:%M}  {revoked:<17} {k.name}")
+
+
+@keys_cli.command("revoke")
+def keys_revoke(key_id: Annotated[int, typer.Argument(help="The key's id (irmkg keys list).")]) -> None:
+    """Revoke an API key: the service refuses it within IRMKG_KEY_CACHE_S (5 s), in every API process."""
+    from app.auth import keys
+
+    if not keys.revoke(_open_db(get_settings()), key_id):
+        err.print(f"error: no live key with id {key_id} (irmkg keys list shows them)")
+        raise typer.Exit(2)
+    out.print(f"revoked key {key_id}")
+
+
 @models_cli.command("prune")
 def models_prune(
     keep: Annotated[int, typer.Option(min=1, help="How many of the newest versions keep their artifacts.")],

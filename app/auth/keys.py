@@ -96,6 +96,15 @@ def verify(db: Database, secret: bytes, presented: str) -> ApiKey | None:
     return match
 
 
+def list_keys(db: Database) -> list[ApiKey]:
+    """Every key, oldest first (hashes, never the keys themselves)."""
+    with db.read() as session:
+        rows = list(session.scalars(select(ApiKey).order_by(ApiKey.id)))
+        for row in rows:
+            session.expunge(row)
+        return rows
+
+
 def count_keys(db: Database) -> int:
     with db.read() as session:
         return session.scalar(select(func.count()).select_from(ApiKey).where(ApiKey.revoked_at.is_(None))) or 0

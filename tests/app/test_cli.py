@@ -117,3 +117,28 @@ def test_a_database_that_cannot_be_reached_is_one_line_without_the_password(tmp_
         assert proc.returncode == 3, proc.stderr
         assert proc.stderr.splitlines() == [proc.stderr.strip()] and "hunter2" not in proc.stderr
         assert proc.stderr.startswith("error [database]: postgresql+psycopg://irmkg:***@127.0.0.1:1/irmkg: connection")
+
+
+def test_keys_are_listed_and_revoked_on_the_command_line(run, tmp_path):
+    from app.auth import keys
+    from app.db.engine import Database
+
+    key = run("keys", "create", "--role", "client", "--name", "MES line 3").stdout.strip()
+    run("keys", "create", "--role", "worker", "--name", "cell 2")
+    table = run("keys", "list").stdout.splitlines()
+    assert table[0].split() == ["id", "prefix", "role", "created", "(UTC)", "revoked", "(UTC)", "name"]
+    [line] = [t for t in table if t.endswith("MES line 3")]
+    key_id = int(line.split()[0])
+    assert line.split()[1] == key[:12] and " client " in line and " — " in line  # not revoked
+    db = Database(f"sqlite:///{tmp_path / 'data' / 'irmkg.sqlite3'}")
+    secret = keys.load_secret(None, tmp_path / "data")
+    try:
+        assert keys.verify(db, secret, key) is not None
+        assert run("keys", "revoke", str(key_id)).stdout.strip() == f"revoked key {key_id}"
+        assert keys.verify(db, secret, key) is None  # the service refuses it
+    finally:
+        db.dispose()
+    [line] = [t for t in run("keys", "list").stdout.splitlines() if t.endswith("MES line 3")]
+    assert " — " not in line
+    again = run("keys", "revoke", str(key_id), check=False)
+    assert again.returncode == 2 and f"no live key with id {key_id}" in again.stderr

@@ -7,7 +7,6 @@ from typing import Literal
 
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
-from sqlalchemy import select
 
 from app.api.deps import AdminKey, DbDep
 from app.api.problems import ApiError
@@ -57,9 +56,8 @@ def create(body: KeyCreate, request: Request, response: Response, db: DbDep, _: 
 @router.get("", response_model=KeyPage, summary="List API keys")
 def list_keys(db: DbDep, _: AdminKey):
     """All keys (prefix, role, name, when created or revoked); never the keys themselves."""
-    with db.read() as session:
-        rows = session.scalars(select(ApiKey).order_by(ApiKey.id)).all()
-        return KeyPage(items=[out(r) for r in rows], total=len(rows))
+    rows = keys.list_keys(db)
+    return KeyPage(items=[out(r) for r in rows], total=len(rows))
 
 
 @router.delete("/{key_id}", status_code=204, summary="Revoke an API key")
