@@ -97,7 +97,8 @@ def loss_curves(curves: Sequence[tuple[str, Sequence[Sequence[float]]]]) -> dict
                          line={"color": PALETTE[i % len(PALETTE)]},
                          hovertemplate="%{fullData.name}<br>step %{x}: loss %{y:.4f}<extra></extra>")
               for i, (name, curve) in enumerate(curves)]
-    return _figure(traces, xaxis={"title": "training step"}, yaxis={"title": "loss (Eq. 7–8)"})
+    # the legend names the run even when there is one (plotly hides a single trace's legend)
+    return _figure(traces, xaxis={"title": "training step"}, yaxis={"title": "loss (Eq. 7–8)"}, showlegend=True)
 
 
 def counts(values: dict[str, int], *, x_title: str, colour: str = "#1f6fb4", added: dict[str, int] | None = None) -> dict:

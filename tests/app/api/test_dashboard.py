@@ -323,6 +323,7 @@ def test_the_learning_page_shows_loss_curves_and_continual_metrics(api):
     session = next(t for t in loss if t["name"].endswith("(upload)"))
     assert session["x"] == [10, 20, 30] and session["y"] == [0.9, 0.7, 0.5]
     assert any(t["name"].startswith("initial training (v1)") for t in loss)  # the first model's own curve
+    assert figures(html)["loss"]["layout"]["showlegend"] is True  # each run named, even a lone one
     row = unescape(re.search(r'<tr data-session="2">.*?</tr>', html, re.DOTALL).group(0))
     for text in ("upload", "succeeded", "0.970", "0.812", "0.750", "0.900", "forgets: REM 0.970 < 0.98"):
         assert text in row, text
