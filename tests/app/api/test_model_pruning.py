@@ -4,23 +4,21 @@ the service answers on as before. Without --yes nothing changes."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 from sqlalchemy import func, select
+from typer.testing import CliRunner
 
+from app.cli import cli
 from app.db.models import ModelVersion
 from app.errors import IrmkgError
 from app.models import registry
 
 
 def prune(*args: str) -> str:
-    done = subprocess.run([sys.executable, "-m", "app.cli", "models", "prune", *args], env=os.environ.copy(),
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    return " ".join(done.stdout.split())
+    """`irmkg models prune …`, in this process (the CLI as typed, without loading torch again per call)."""
+    done = CliRunner().invoke(cli, ["models", "prune", *args])
+    assert done.exit_code == 0, done.output
+    return " ".join(done.output.split())
 
 
 def artifact_sizes(db) -> dict[int, int]:
@@ -68,7 +66,6 @@ def test_pruning_keeps_the_newest_and_the_active_version_and_refuses_to_bring_ba
 
 
 def test_keep_must_be_at_least_one(api):
-    done = subprocess.run([sys.executable, "-m", "app.cli", "models", "prune", "--keep", "0", "--yes"],
-                          env=os.environ.copy(), capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and "--keep" in done.stderr
+    done = CliRunner().invoke(cli, ["models", "prune", "--keep", "0", "--yes"])
+    assert done.exit_code == 2 and "--keep" in done.output
     assert all(artifact_sizes(api.app.state.db).values())
