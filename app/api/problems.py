@@ -6,6 +6,7 @@ error responses by hand."""
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from typing import TypeVar
 
 from fastapi import FastAPI, Request
@@ -15,7 +16,7 @@ from pydantic import BaseModel, ValidationError
 from sqlalchemy.exc import DataError, OperationalError, StatementError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from app.errors import IrmkgError
+from app.errors import IrmkgError, did_you_mean, shown
 
 log = logging.getLogger("irmkg.api")
 PROBLEM = "application/problem+json"
@@ -109,6 +110,16 @@ def invalid_request(request: Request | None, errors, prefix: tuple = ()) -> Prob
     return Problem(title="invalid request", status=422, code="invalid_request",
                    detail="the request does not match the API's schema", errors=_field_errors(errors, prefix),
                    request_id=getattr(request.state, "request_id", None) if request else None)
+
+
+def check_closed(parameter: str, value: str | None, allowed: Sequence[str], what: str) -> None:
+    """A query filter over a closed vocabulary (task categories, failure reasons) takes one of its values: a
+    miscased or misspelt one is 422 naming the one meant, rather than an empty page."""
+    if value is None or value in allowed:
+        return
+    hint = did_you_mean(value, allowed) or "allowed: " + ", ".join(allowed)
+    raise ApiError(422, "invalid_request", f"{shown(value)} is not {what} ({hint})",
+                   details=[f"query.{parameter}: {shown(value)} is not {what}"])
 
 
 def parse_item(model: type[M], raw: object, index: int, request: Request) -> M | Problem:

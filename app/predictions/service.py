@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 
 from app.db.engine import Database
-from app.errors import IrmkgError, SchemaViolation, did_you_mean
+from app.errors import IrmkgError, SchemaViolation, did_you_mean, shown
 from app.kg import repository as repo
 from app.kg import views
 from app.kg.describe import task_triples
@@ -44,14 +44,6 @@ class DescriptionConflict(IrmkgError):
     """A description of an object the graph knows that contradicts what the graph holds about it."""
 
     code = "description_conflicts_with_graph"
-
-
-ECHO_CHARS = 80
-
-
-def shown(value: str) -> str:
-    """`value` quoted for an error message, cut to ECHO_CHARS characters: errors never echo a long input whole."""
-    return repr(value if len(value) <= ECHO_CHARS else value[:ECHO_CHARS] + "…")
 
 
 @dataclass

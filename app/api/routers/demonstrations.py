@@ -11,7 +11,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import AdminKey, DbDep, SchemaDep
-from app.api.routers.jobs import Method
+from app.api.problems import check_closed
+from app.api.routers.jobs import Method, task_categories
 from app.api.routers.sessions import TripleIn
 from app.jobs.service import OutcomeFilter
 from app.sessions import demonstrations as demos
@@ -95,6 +96,7 @@ async def demonstrations(
     named them. Tasks the graph already holds with those parameters are `confirmed`; tasks it holds with
     other parameters, or whose triples the upload's checks refuse, are `unused`, with the reason. `format=tsv`
     gives the triples as an upload file, each task's under a comment naming its jobs."""
+    check_closed("task_category", task_category, task_categories(schema), "a task category")
     filters = OutcomeFilter(method=method, task_category=task_category, model_version=model_version,
                             object_class=object_class, tag=tag, task_instance=task_instance, since=since, until=until)
     found = await run_in_threadpool(demos.collect, db, schema, filters)

@@ -12,7 +12,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, SkipValidatio
 
 from app.api.deps import ClientKey, DbDep, MaybeModelDep, SchemaDep, WorkerKey
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
-from app.api.problems import ApiError, Problem, parse_item, problem_of
+from app.api.problems import ApiError, Problem, check_closed, parse_item, problem_of
 from app.api.routers.predictions import NAME, PredictionRequest, Setpoint
 from app.db.models import Job, Outcome
 from app.jobs import outcomes, retries, service
@@ -318,13 +318,14 @@ def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDe
 
 
 @router.get("", response_model=JobPage, summary="List simulation jobs")
-def list_jobs(db: DbDep, _: ClientKey, state: State | None = None, method: Method | None = None,
+def list_jobs(db: DbDep, schema: SchemaDep, _: ClientKey, state: State | None = None, method: Method | None = None,
               tag: Annotated[str | None, Query(max_length=200)] = None, task_category: str | None = None,
               task_instance: Annotated[str | None, Query(max_length=200, description="The job's task instance (as "
                                                          "`/v1/outcomes?task_instance=`).")] = None,
               offset: Annotated[int, Query(ge=0)] = 0, limit: Annotated[int, Query(ge=1, le=500)] = 50):
     """Jobs newest first, each with its outcome once completed; filter by `state`, `method`, `tag`,
     `task_category` and `task_instance`; paginated."""
+    check_closed("task_category", task_category, task_categories(schema), "a task category")
     rows, total = service.list_jobs(db, state=state, method=method, tag=tag, task_category=task_category,
                                     task_instance=task_instance, offset=offset, limit=limit)
     return JobPage(items=[job_out(r) for r in rows], total=total)
@@ -498,7 +499,11 @@ class OutcomePage(BaseModel):
     total: int
 
 
-def outcome_filter(method: Method | None = None, task_category: str | None = None,
+def task_categories(schema) -> tuple[str, ...]:
+    return schema.entity_types["Task_Category"].members or ()
+
+
+def outcome_filter(schema: SchemaDep, method: Method | None = None, task_category: str | None = None,
                    model_version: Annotated[int | None, Query(ge=1, le=2**31 - 1)] = None,
                    object_class: str | None = None, success: bool | None = None,
                    failure_reason: Annotated[str | None, Query(max_length=64)] = None,
@@ -509,6 +514,8 @@ def outcome_filter(method: Method | None = None, task_category: str | None = Non
                    since: Annotated[datetime | None, Query(description="Recorded at or after (ISO 8601; naive = UTC).")] = None,
                    until: Annotated[datetime | None, Query(description="Recorded before (ISO 8601; naive = UTC).")] = None,
                    ) -> service.OutcomeFilter:
+    check_closed("task_category", task_category, task_categories(schema), "a task category")
+    check_closed("failure_reason", failure_reason, outcomes.FAILURE_REASONS, "a failure reason")
     return service.OutcomeFilter(method=method, task_category=task_category, model_version=model_version,
                                  object_class=object_class, success=success, failure_reason=failure_reason, tag=tag,
                                  task_instance=task_instance, alternative=alternative, since=since, until=until)

@@ -10,10 +10,9 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import ClientKey, DbDep, SchemaDep
 from app.api.problems import ApiError
-from app.errors import did_you_mean
+from app.errors import did_you_mean, shown
 from app.kg import service as kg_service
 from app.kg.queries import entity_detail, list_entities, list_triples, names_of_type
-from app.predictions.service import shown
 
 router = APIRouter(prefix="/v1", tags=["knowledge graph"])
 
@@ -114,9 +113,13 @@ def get_entity(name: str, db: DbDep, _: ClientKey):
 
 
 @router.get("/triples", response_model=TriplePage, summary="List triples")
-def get_triples(db: DbDep, _: ClientKey, head: str | None = None, relation: str | None = None, tail: str | None = None,
-                session_id: int | None = None, offset: Offset = 0, limit: Limit = 100):
-    """Triples filtered by head, relation, tail and the learning session that added them; paginated."""
+def get_triples(db: DbDep, schema: SchemaDep, _: ClientKey, head: str | None = None, relation: str | None = None,
+                tail: str | None = None, session_id: int | None = None, offset: Offset = 0, limit: Limit = 100):
+    """Triples filtered by head, relation, tail and the learning session that added them; paginated. A
+    relation the schema lacks is 422, naming the one meant (`which_gripper`: did you mean Which_Gripper?),
+    rather than an empty page."""
+    if relation is not None:
+        schema.relation(relation, shown(relation))
     items, total = list_triples(db, head=head, relation=relation, tail=tail, session_id=session_id, offset=offset, limit=limit)
     return TriplePage(items=[TripleOut(**i) for i in items], total=total)
 

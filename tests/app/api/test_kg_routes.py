@@ -53,6 +53,9 @@ def test_entity_detail_and_triples_filters(api):
     assert r["total"] == 625 and len(r["items"]) == 5
     r = api.get("/v1/triples", params={"head": "Grasp_Cross_Saw"}, headers=api.key("client")).json()
     assert {t["relation"] for t in r["items"]} == {"Include", "Which_Gripper", "Which_Force", "Which_Component"}
+    r = api.get("/v1/triples", params={"relation": "which_gripper"}, headers=api.key("client"))  # not an empty page
+    assert r.status_code == 422 and r.json()["code"] == "schema_violation"
+    assert r.json()["detail"] == "unknown relation 'which_gripper' (did you mean Which_Gripper?)"
 
 
 def test_export_streams_tsv_and_jsonl(api):

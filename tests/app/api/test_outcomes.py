@@ -173,3 +173,22 @@ def test_the_export_writes_no_nan_even_for_outcomes_stored_before_it_was_refused
     assert not re.search(r"\b(nan|inf|infinity)\b", r.text, re.IGNORECASE)
     assert json.loads(row["evidence_json"]) == {"tilt_deg": None, "lift_height_m": None,
                                                 "peak_contact_force_N": {"Saw_Handle": None}}
+
+
+@pytest.mark.parametrize(("path", "parameter", "wrong", "right", "detail"), [
+    ("/v1/outcomes", "task_category", "lift", "Lift", "'lift' is not a task category (did you mean Lift?)"),
+    ("/v1/outcomes/summary", "failure_reason", "slipped", "slip", "'slipped' is not a failure reason (did you mean slip?)"),
+    ("/v1/outcomes/export", "task_category", "Fly", "Pour", "'Fly' is not a task category (allowed: Grasp, Lift, Open, "
+                                                            "Pour, Push, Pull, Rotate, Squeeze, Screw)"),
+    ("/v1/jobs", "task_category", "grasp", "Grasp", "'grasp' is not a task category (did you mean Grasp?)"),
+])
+def test_a_filter_over_a_closed_vocabulary_names_the_value_meant_rather_than_answering_an_empty_page(
+        api, path, parameter, wrong, right, detail):
+    r = api.get(path, params={parameter: wrong}, headers=api.key("client"))
+    assert r.status_code == 422 and r.json()["code"] == "invalid_request" and r.json()["detail"] == detail, r.text
+    assert api.get(path, params={parameter: right}, headers=api.key("client")).status_code == 200
+
+
+def test_the_demonstrations_filter_takes_a_task_category_too(api):
+    r = api.get("/v1/demonstrations", params={"task_category": "pour"}, headers=api.key("admin"))
+    assert r.status_code == 422 and "did you mean Pour?" in r.json()["detail"]
