@@ -152,8 +152,12 @@ def test_the_parent_fails_when_its_worker_processes_are_refused():
     assert done.stderr.count("error: API key rejected (401)") == 2 and "Traceback" not in done.stderr, done.stderr
 
 
-def test_a_claim_answered_with_a_page_that_is_not_json_is_retried_like_a_server_error(caplog):
-    service = Scripted(NOT_JSON, EMPTY)
+@pytest.mark.parametrize(("answer", "warned"), [
+    (NOT_JSON, "HTTP 200 with a body that is not a JSON object"),  # a proxy's page: retried like a server error
+    (problem(503, "storage_full", "the database's disk is full"), "HTTP 503 storage_full"),  # the code named
+])
+def test_a_claim_the_service_cannot_answer_now_is_retried_and_the_warning_says_why(caplog, answer, warned):
+    service = Scripted(answer, EMPTY)
     try:
         w = Worker(WorkerConfig(server=service.url, api_key="irmkg_w_x"))
         with caplog.at_level(logging.WARNING, logger="irmkg.sim.worker"):
@@ -161,19 +165,7 @@ def test_a_claim_answered_with_a_page_that_is_not_json_is_retried_like_a_server_
     finally:
         service.close()
     assert service.requests == ["/v1/jobs/claim", "/v1/jobs/claim"]
-    assert any("not a JSON object" in r.getMessage() and "retrying" in r.getMessage() for r in caplog.records)
-
-
-def test_a_database_the_service_cannot_use_is_retried_and_named_in_the_warning(caplog):
-    service = Scripted(problem(503, "storage_full", "the database's disk is full"), EMPTY)
-    try:
-        w = Worker(WorkerConfig(server=service.url, api_key="irmkg_w_x"))
-        with caplog.at_level(logging.WARNING, logger="irmkg.sim.worker"):
-            assert w.claim() is None  # the retry found the queue empty
-    finally:
-        service.close()
-    assert service.requests == ["/v1/jobs/claim", "/v1/jobs/claim"]
-    assert any("unavailable (HTTP 503 storage_full)" in r.getMessage() for r in caplog.records), caplog.records
+    assert any(f"unavailable ({warned}" in r.getMessage() and "retrying" in r.getMessage() for r in caplog.records)
 
 
 def test_the_worker_logs_one_valid_json_object_per_line_and_no_per_poll_http_lines():
