@@ -31,6 +31,7 @@ STATUS = {
     "webhook_not_found": 404, "invalid_webhook": 422, "idempotency_key_reused": 422, "idempotency_in_progress": 409,
     "invalid_outcome": 422, "outcome_conflict": 409, "job_not_cancellable": 409,
 }
+RETRY_AFTER_S = {"no_active_model": 30}  # a 503 says when to try again (the first model trains for about 30 s)
 
 
 class Problem(BaseModel):
@@ -138,7 +139,8 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(IrmkgError)
     async def _domain(request: Request, exc: IrmkgError):
-        return problem_response(request, STATUS.get(exc.code, 400), exc.code, exc.message, exc.details)
+        retry = {"Retry-After": str(RETRY_AFTER_S[exc.code])} if exc.code in RETRY_AFTER_S else None
+        return problem_response(request, STATUS.get(exc.code, 400), exc.code, exc.message, exc.details, retry)
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):

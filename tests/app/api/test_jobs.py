@@ -63,7 +63,7 @@ def test_an_irmkg_job_on_an_object_the_graph_never_saw_is_folded_in(api):
 def test_irmkg_needs_an_active_model_but_rule_and_explicit_do_not(api):
     api.app.state.models.current = lambda: None  # as before the first model finished training
     r = api.post("/v1/jobs", json={"task_instance": "Grasp_Cross_Saw"}, headers=api.key("client"))
-    assert r.status_code == 503 and r.json()["code"] == "no_active_model"
+    assert r.status_code == 503 and r.json()["code"] == "no_active_model" and r.headers["retry-after"] == "30"
     assert r.json()["detail"] == api.post("/v1/predictions", json={"task_instance": "Grasp_Cross_Saw"},
                                           headers=api.key("client")).json()["detail"]
     submit(api, LIFT_SCREWDRIVER)
