@@ -7,6 +7,7 @@ import hashlib
 from dataclasses import dataclass
 
 from sqlalchemy import func, select, update
+from sqlalchemy.orm import defer
 
 from app.db.engine import Database
 from app.db.models import ModelVersion, ServiceState, utcnow
@@ -87,7 +88,7 @@ def activate(db: Database, version: int, *, force: bool = False) -> ModelVersion
     rejected needs `force`: the admin has read why and overrules it."""
     with db.write() as session:
         _hold_service_state(session)
-        row = session.get(ModelVersion, version)
+        row = session.get(ModelVersion, version, options=[defer(ModelVersion.artifact, raiseload=True)])
         if row is None:
             raise ModelNotFound(f"model version {version} does not exist")
         if row.artifact_pruned_at is not None:
@@ -164,8 +165,9 @@ def load(db: Database, version: int, schema: GraphSchema) -> ModelState:
 
 
 def get(db: Database, version: int) -> ModelVersion:
+    """A version's row without its artifact (megabytes that a listing or a status never needs)."""
     with db.read() as session:
-        row = session.get(ModelVersion, version)
+        row = session.get(ModelVersion, version, options=[defer(ModelVersion.artifact, raiseload=True)])
         if row is None:
             raise ModelNotFound(f"model version {version} does not exist")
         session.expunge(row)
