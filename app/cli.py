@@ -325,6 +325,34 @@ def openapi_text(app) -> str:
     return json.dumps(app.openapi(), indent=2, sort_keys=False) + "\n"
 
 
+@cli.command("config")
+def config_show(as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False) -> None:
+    """Every IRMKG_* setting: its value now (* where the environment sets it), its default, what it does.
+    Secrets are not shown; a database URL's password is hidden."""
+    from pydantic_core import to_jsonable_python
+    from rich.table import Table
+
+    from app.config import PREFIX, Settings, shown_setting
+
+    settings = get_settings()
+    rows = {PREFIX + name.upper(): {"value": shown_setting(name, getattr(settings, name)),
+                                    "default": shown_setting(name, field.default),
+                                    "set": name in settings.model_fields_set, "description": field.description}
+            for name, field in Settings.model_fields.items()}
+    if as_json:
+        sys.stdout.write(json.dumps(to_jsonable_python(rows), indent=2) + "\n")
+        return
+    table = Table("variable", "value", "default", "what it does", title="Settings (* set in the environment)")
+    for variable, row in rows.items():
+        table.add_row(variable, ("* " if row["set"] else "") + _setting_text(row["value"]), _setting_text(row["default"]),
+                      row["description"])
+    out.print(table)
+
+
+def _setting_text(value) -> str:
+    return "—" if value is None else json.dumps(value) if isinstance(value, (list, bool)) else str(value)
+
+
 @cli.command("trainer")
 def trainer(
     stop_when_stdin_closes: Annotated[bool, typer.Option(help="Stop as on SIGTERM when stdin closes (how `irmkg "

@@ -36,14 +36,17 @@ class Settings(BaseSettings):
 
     data_dir: Path = Field(default=Path("data"), description="Where the SQLite file and model artifacts live.")
     database_url: str | None = Field(default=None, description="SQLAlchemy URL; default: SQLite file in data_dir.")
-    schema_path: Path = Field(default=PACKAGE_DIR / "kg" / "schemas" / "irmkg.toml")
-    seed_path: Path = Field(default=PACKAGE_DIR / "kg" / "data" / "irmkg_seed.tsv")
-    sqlite_busy_timeout_ms: int = 10_000
+    schema_path: Path = Field(default=PACKAGE_DIR / "kg" / "schemas" / "irmkg.toml",
+                              description="The IRMKG schema: entity types, relations, closed vocabularies, setpoints.")
+    seed_path: Path = Field(default=PACKAGE_DIR / "kg" / "data" / "irmkg_seed.tsv",
+                            description="The seed graph `irmkg seed` and the first start load.")
+    sqlite_busy_timeout_ms: int = Field(default=10_000, ge=0, description="How long a SQLite write waits for the lock "
+                                        "before the request is answered 503 database_unavailable (ms).")
     secret_key: str | None = Field(default=None, description="Server secret for API-key hashes; default: data_dir/secret.key.")
 
     # HTTP service
-    host: str = "127.0.0.1"
-    port: int = Field(default=8000, ge=1, le=65535)
+    host: str = Field(default="127.0.0.1", description="The address `irmkg serve` listens on (0.0.0.0: every interface).")
+    port: int = Field(default=8000, ge=1, le=65535, description="The port `irmkg serve` listens on.")
     web_workers: int = Field(default=1, ge=1, description="API worker processes `irmkg serve` runs (uvicorn workers); "
                              "each loads the active model and swaps it on its own.")
     keep_alive_s: int = Field(default=75, gt=0, description="How long an idle keep-alive connection stays open (s). "
@@ -51,8 +54,8 @@ class Settings(BaseSettings):
                                 "connection the server is closing at that moment.")
     prediction_memo: bool = Field(default=True, description="Keep each known task instance's rendered answer for the "
                                   "life of the model version (answers are a pure function of the version).")
-    max_body_bytes: int = 5 * 1024 * 1024
-    batch_max_items: int = 500
+    max_body_bytes: int = Field(default=5 * 1024 * 1024, description="The largest request body taken; beyond it 413.")
+    batch_max_items: int = Field(default=500, description="Items a batch (predictions, jobs) may hold; beyond it 413.")
     model_poll_s: float = Field(default=1.0, description="How often an API process checks for a newly activated model.")
     key_cache_s: float = Field(default=5.0, description="How long a verified API key is trusted without a lookup.")
     rate_limit_per_s: float = Field(default=500.0, ge=0, description="Requests per second per API key and API process "
@@ -71,15 +74,17 @@ class Settings(BaseSettings):
                                      "(CIDR), e.g. the reverse proxy's; empty: none; *: any peer.")
 
     # Training and the trainer process
-    dim: int = 100
-    initial_steps: int = 3000
-    session_steps: int = 1500
-    session_heldout_share: float = 0.15
-    remember_sample: int = 300
-    activation_min_rem: float = 0.95
-    trainer_poll_s: float = 1.0
-    trainer_stale_after_s: float = 120.0
-    trainer_max_attempts: int = 3
+    dim: int = Field(default=100, description="The embedding dimension of the first model (sessions keep their parent's).")
+    initial_steps: int = Field(default=3000, description="Training steps of the first model.")
+    session_steps: int = Field(default=1500, description="Training steps of one continual learning session.")
+    session_heldout_share: float = Field(default=0.15, description="The share of an upload's parameter triples a "
+                                         "session holds out to test its model (the next session learns them).")
+    remember_sample: int = Field(default=300, description="Earlier parameter triples a session's REM is measured on.")
+    activation_min_rem: float = Field(default=0.95, description="The REM a session's model needs to be activated.")
+    trainer_poll_s: float = Field(default=1.0, description="How often an idle trainer looks for a queued session (s).")
+    trainer_stale_after_s: float = Field(default=120.0, description="A running session whose trainer sent no heartbeat "
+                                         "for this long goes back to the queue (s).")
+    trainer_max_attempts: int = Field(default=3, description="Trainer deaths a session survives before it fails.")
 
     # Simulation jobs
     job_lease_s: float = Field(default=60.0, description="A claimed job's lease unless the worker asks for another (s).")
@@ -219,6 +224,22 @@ def load_settings() -> Settings:
         shown = f"={value[:80]!r}" if "DATABASE_URL" not in name and "SECRET" not in name else ""
         more = f" (and {exc.error_count() - 1} more)" if exc.error_count() > 1 else ""
         raise ConfigError(f"{name}{shown}: {first['msg'].removeprefix('Value error, ')}{more}") from None
+
+
+SECRET_SETTINGS = frozenset({"secret_key"})
+
+
+def shown_setting(name: str, value):
+    """A setting's value as `irmkg config` shows it: a secret as "(hidden)", a database URL without its password."""
+    if value is None:
+        return None
+    if name in SECRET_SETTINGS:
+        return "(hidden)"
+    if name == "database_url":
+        from sqlalchemy.engine import make_url
+
+        return make_url(value).render_as_string(hide_password=True)
+    return str(value) if isinstance(value, Path) else value
 
 
 @lru_cache(maxsize=1)

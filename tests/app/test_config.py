@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -81,3 +82,20 @@ def test_serve_refuses_an_untrustworthy_forwarded_allow_ips_in_one_line(tmp_path
     assert proc.stderr.splitlines() == ["error [config]: IRMKG_FORWARDED_ALLOW_IPS='127.0.0.1, proxy.local': "
                                         "'proxy.local' is not an IP address or network (e.g. 127.0.0.1,10.0.0.0/8 or *)"]
     assert not (tmp_path / "data").exists()
+
+
+def test_irmkg_config_lists_every_setting_with_what_it_does_and_shows_no_secret(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IRMKG_")}
+    env.update({"IRMKG_DATA_DIR": str(tmp_path / "data"), "IRMKG_PORT": "8123", "IRMKG_SECRET_KEY": "s3cret-value",
+                "IRMKG_DATABASE_URL": "postgresql+psycopg://irmkg:pa55word@db.plant/irmkg"})
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "config", "--json"], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    shown = json.loads(proc.stdout)
+    assert list(shown) == ["IRMKG_" + name.upper() for name in Settings.model_fields]
+    assert all(row["description"] for row in shown.values())  # a new setting comes with what it does
+    assert shown["IRMKG_PORT"] == {**shown["IRMKG_PORT"], "value": 8123, "default": 8000, "set": True}
+    assert shown["IRMKG_HOST"]["set"] is False and shown["IRMKG_HOST"]["value"] == "127.0.0.1"
+    assert shown["IRMKG_SECRET_KEY"]["value"] == "(hidden)"
+    assert shown["IRMKG_DATABASE_URL"]["value"] == "postgresql+psycopg://irmkg:***@db.plant/irmkg"
+    assert "s3cret-value" not in proc.stdout and "pa55word" not in proc.stdout
