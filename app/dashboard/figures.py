@@ -73,8 +73,9 @@ def over_time(points: Sequence[OutcomePoint]) -> tuple[dict, str]:
                                  customdata=[buckets[x] for x in xs], mode="lines+markers",
                                  line={"color": METHOD_COLOURS.get(method)}, hovertemplate=RATE_HOVER))
     span = [(starts[0] - size / 2).isoformat(), (starts[-1] + size / 2).isoformat()]  # one bucket still reads as a time
+    # The y range starts a little below 0 so that the "0" label clears the first time label beneath it.
     return _figure(traces, xaxis={"title": f"time (UTC), per {name}", "type": "date", "range": span},
-                   yaxis={"title": "success (%)", "range": [0, 105]}), name
+                   yaxis={"title": "success (%)", "range": [-6, 105], "tickvals": [0, 20, 40, 60, 80, 100]}), name
 
 
 def failure_reasons(groups: dict[str, dict[str, int]]) -> dict:
