@@ -17,8 +17,10 @@ import threading
 import time
 from dataclasses import replace
 
+from sqlalchemy.exc import OperationalError
+
 from app.config import Settings
-from app.db.engine import Database
+from app.db.engine import Database, database_unusable
 from app.kg import views
 from app.kg.schema import GraphSchema
 from app.kge.graph import Triple
@@ -196,15 +198,30 @@ def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: t
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: stop.set())
     while not stop.is_set():
-        for stale in sessions.requeue_stale(db, stale_after_s=settings.trainer_stale_after_s, max_attempts=settings.trainer_max_attempts):
-            log.warning("learning session %s: its trainer stopped heart-beating; requeued (or failed after %d attempts)",
-                        stale, settings.trainer_max_attempts)
-        session_id = sessions.claim_next(db)
-        if session_id is None:
-            stop.wait(settings.trainer_poll_s)
-            continue
-        log.info("running learning session %s", session_id)
-        run_session(db, schema, settings, session_id, stop)
+        try:
+            _run_next(db, schema, settings, stop)
+        except OperationalError as exc:
+            unusable = database_unusable(exc)
+            if unusable is None:
+                raise
+            # A full disk or a locked, restarting database passes: wait for it here rather than crash and be
+            # restarted every few seconds with a traceback. A session it interrupted goes back to the queue
+            # when its heartbeat goes stale, as after a crash.
+            code, _, retry_s = unusable
+            log.error("database unusable (%s: %s); trying again in %d s", code, str(exc.orig).strip()[:300], retry_s)
+            stop.wait(retry_s)
+
+
+def _run_next(db: Database, schema: GraphSchema, settings: Settings, stop: threading.Event) -> None:
+    for stale in sessions.requeue_stale(db, stale_after_s=settings.trainer_stale_after_s, max_attempts=settings.trainer_max_attempts):
+        log.warning("learning session %s: its trainer stopped heart-beating; requeued (or failed after %d attempts)",
+                    stale, settings.trainer_max_attempts)
+    session_id = sessions.claim_next(db)
+    if session_id is None:
+        stop.wait(settings.trainer_poll_s)
+        return
+    log.info("running learning session %s", session_id)
+    run_session(db, schema, settings, session_id, stop)
 
 
 def default_configs(settings: Settings) -> tuple[HakeConfig, TrainConfig]:

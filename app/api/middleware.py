@@ -13,7 +13,7 @@ from urllib.parse import parse_qsl
 
 from sqlalchemy.exc import OperationalError
 
-from app.api.problems import database_unusable
+from app.db.engine import database_unusable
 
 log = logging.getLogger("irmkg.access")
 errors_log = logging.getLogger("irmkg.api")

@@ -186,20 +186,6 @@ def install(app: FastAPI) -> None:
         return problem_response(request, 500, "internal_error", "the service failed to answer; the error is logged")
 
 
-def database_unusable(exc: OperationalError) -> tuple[str, str, int] | None:
-    """What a database error tells the client, when it is the database's state and passes: its disk is full, or
-    it is locked, restarting or unreachable — (code, detail, seconds to wait). None for a fault of the service
-    (SQLite reports a missing table or a bad statement as an OperationalError too)."""
-    text = str(exc.orig).lower()
-    if any(fault in text for fault in ("no such table", "no such column", "syntax error", "has no column")):
-        return None
-    if "disk is full" in text or "no space left" in text or getattr(exc.orig, "sqlstate", None) == "53100":
-        return ("storage_full", "the database's disk is full, so the request was not carried out; free space (old "
-                "backups, `irmkg models prune`) and retry", 60)
-    return ("database_unavailable", "the database cannot be used right now (it is locked, restarting or unreachable), "
-            "so the request may not have been carried out; retry it, with the same Idempotency-Key", 5)
-
-
 def _out_of_range(request: Request):
     return problem_response(request, 422, "out_of_range", "a number in the request is out of the range the service stores")
 

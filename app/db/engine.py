@@ -11,6 +11,7 @@ from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.config import ConfigError, Settings
@@ -31,6 +32,20 @@ def _configure_sqlite(engine: Engine, busy_timeout_ms: int) -> None:
     def _on_begin(conn):  # noqa: ANN001
         mode = conn.get_execution_options().get("sqlite_begin", "DEFERRED")
         conn.exec_driver_sql(f"BEGIN {mode}")
+
+
+def database_unusable(exc: OperationalError) -> tuple[str, str, int] | None:
+    """What a database error tells the client, when it is the database's state and passes: its disk is full, or
+    it is locked, restarting or unreachable — (code, detail, seconds to wait). None for a fault of the service
+    (SQLite reports a missing table or a bad statement as an OperationalError too)."""
+    text = str(exc.orig).lower()
+    if any(fault in text for fault in ("no such table", "no such column", "syntax error", "has no column")):
+        return None
+    if "disk is full" in text or "no space left" in text or getattr(exc.orig, "sqlstate", None) == "53100":
+        return ("storage_full", "the database's disk is full, so the request was not carried out; free space (old "
+                "backups, `irmkg models prune`) and retry", 60)
+    return ("database_unavailable", "the database cannot be used right now (it is locked, restarting or unreachable), "
+            "so the request may not have been carried out; retry it, with the same Idempotency-Key", 5)
 
 
 class Database:

@@ -10,7 +10,7 @@ import pytest
 from sqlalchemy import event, func, select
 from sqlalchemy.exc import OperationalError
 
-from app.api.problems import database_unusable
+from app.db.engine import database_unusable
 from app.db.models import Job
 
 JOB = {"task_instance": "Lift_Plier_1", "method": "rule"}
