@@ -41,4 +41,3 @@ def test_forgetting_refuses_whatever_the_heldout_set_says():
 def test_a_session_without_heldout_triples_is_gated_by_rem_alone():
     assert gate({"rem": 0.96}, min_rem=0.95) == []
     assert gate({}, min_rem=0.95) == []
-
