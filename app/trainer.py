@@ -5,7 +5,9 @@ lacks — its upload, and any backlog (`what_to_learn`) — with some of its upl
 parameters held back for evaluation, and unlearns replaced parameters. It stores the result as a new model
 version and activates it only if it does not forget (REM on a held-back sample of earlier parameter triples
 ≥ the configured threshold), is not significantly worse than its parent on its own held-out triples (`gate`),
-and its parent is still the active version."""
+and its parent is still the active version. A database that is full or locked for a while neither fails a
+session nor loses its training: heartbeats are best effort, and the trained model waits in memory until the
+database takes it (`run_session`)."""
 
 from __future__ import annotations
 
@@ -130,9 +132,15 @@ class Stopping(Exception):
     """The trainer was told to stop while a session trained."""
 
 
+# How often a trained model the database could not take (full, locked) is offered to it again.
+STORE_RETRY_S = 5.0
+
+
 def run_session(db: Database, schema: GraphSchema, settings: Settings, session_id: int,
                 stop: threading.Event | None = None) -> None:
+    stop = stop or threading.Event()
     row = sessions.get_session(db, session_id)
+    attempt = row.attempts  # this trainer's claim: stored only while it still holds the session
     parent_version = registry.active_version(db)
     if parent_version is None:
         sessions.finish(db, session_id, status="failed", error="no active model to continue from")
@@ -150,15 +158,14 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     train_own, heldout = split_heldout(session_id, own, settings.session_heldout_share)
     train_part = train_own + backlog
     curve: list[list[float]] = []
-    last = [0.0]
+    beat = _Heartbeat(db, session_id)
 
     def on_progress(p: Progress) -> None:
-        if stop is not None and stop.is_set():
+        if stop.is_set():
             raise Stopping
         curve.append([p.step, p.loss])
-        if time.monotonic() - last[0] > 1.0 or p.step == p.steps:
-            last[0] = time.monotonic()
-            sessions.heartbeat(db, session_id, progress=0.95 * p.step / p.steps, loss_curve=curve)
+        if time.monotonic() - beat.last > 1.0 or p.step == p.steps:
+            beat(progress=0.95 * p.step / p.steps, loss_curve=curve)
 
     config = replace(parent.training, steps=settings.session_steps, seed=parent.training.seed + session_id)
     try:
@@ -179,13 +186,75 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
     metrics.update(trained_on_triples=len(train_part), backlog_triples=len(backlog), removed_triples=len(removed))
     child.metrics = metrics
     reasons = gate(metrics, settings.activation_min_rem)
-    version, activated, why_not = registry.save_session_version(db, child, parent=parent_version, session_id=session_id,
-                                                               refused="; ".join(reasons))
-    metrics["activated"] = activated
-    if why_not:
-        metrics["not_activated_because"] = why_not
-    sessions.finish(db, session_id, status="succeeded", metrics=metrics, model_version=version, loss_curve=curve)
+    artifact = registry.Artifact.of(child)
+    failing = None  # the problem code of the database's last refusal, logged once per change
+    while True:
+        try:
+            with db.write() as session:
+                if not sessions.still_held(session, session_id, attempt):
+                    log.warning("session %s: another trainer took it over while this one could not reach the database; "
+                                "this one's model is dropped", session_id)
+                    return
+                version, activated, why_not = registry.add_session_version(
+                    session, artifact, parent=parent_version, session_id=session_id, refused="; ".join(reasons))
+                done = {**metrics, "activated": activated, **({"not_activated_because": why_not} if why_not else {})}
+                sessions.finish_in(session, session_id, status="succeeded", metrics=done, model_version=version,
+                                   loss_curve=curve)
+            break
+        except OperationalError as exc:
+            unusable = database_unusable(exc)
+            if unusable is None:
+                raise
+            # The trained model waits in memory rather than be lost and retrained: the database may be full or
+            # locked for a while. The heartbeat keeps the claim, so no trainer requeues the session meanwhile.
+            if unusable[0] != failing:
+                failing = unusable[0]
+                log.error("session %s: trained, but the database cannot store its model (%s: %s); keeping it and "
+                          "trying again every %g s", session_id, failing, str(exc.orig).strip()[:300], STORE_RETRY_S)
+            if stop.wait(STORE_RETRY_S):
+                _requeue_stopped(db, session_id)
+                return
+            beat(progress=0.95, loss_curve=curve)
+    if failing:
+        log.info("session %s: the database took its model after all", session_id)
     log.info("session %s → model version %s (%s)", session_id, version, "active" if activated else why_not)
+
+
+def _requeue_stopped(db: Database, session_id: int) -> None:
+    try:
+        sessions.requeue_interrupted(db, session_id)
+    except OperationalError as exc:
+        if database_unusable(exc) is None:
+            raise
+        log.warning("session %s: stopped before the database could take its model; it trains again once its "
+                    "heartbeat goes stale", session_id)
+        return
+    log.warning("session %s: stopped before the database could take its model; back in the queue, it trains again "
+                "first on the next start", session_id)
+
+
+class _Heartbeat:
+    """A running session's progress and liveness, written best effort: a database that is full or locked for a
+    moment does not fail a session in training (the claim goes stale only if it lasts `trainer_stale_after_s`)."""
+
+    def __init__(self, db: Database, session_id: int):
+        self.db, self.session_id, self.last, self.failing = db, session_id, 0.0, False
+
+    def __call__(self, *, progress: float, loss_curve: list) -> None:
+        self.last = time.monotonic()
+        try:
+            sessions.heartbeat(self.db, self.session_id, progress=progress, loss_curve=loss_curve)
+        except OperationalError as exc:
+            unusable = database_unusable(exc)
+            if unusable is None:
+                raise
+            if not self.failing:
+                log.warning("session %s: heartbeat not written (%s); training goes on", self.session_id, unusable[0])
+            self.failing = True
+            return
+        if self.failing:
+            log.info("session %s: heartbeat written again", self.session_id)
+        self.failing = False
 
 
 def serve_forever(db: Database, schema: GraphSchema, settings: Settings, stop: threading.Event | None = None) -> None:

@@ -43,28 +43,42 @@ def save_version(
         return row.version
 
 
-def save_session_version(db: Database, state: ModelState, *, parent: int, session_id: int,
-                         refused: str = "") -> tuple[int, bool, str]:
-    """Store a learning session's model and activate it unless the gate `refused` it (then it is stored as
-    rejected, with that reason) or the active version is no longer its parent — an admin activated another
-    while it trained; activating it then would drop that choice. Checked and done in one transaction.
+@dataclass(frozen=True)
+class Artifact:
+    """A trained state with its artifact serialised (outside any transaction: it takes a while), ready to be
+    stored — again, if a first transaction failed."""
+
+    state: ModelState
+    data: bytes
+
+    @classmethod
+    def of(cls, state: ModelState) -> "Artifact":
+        return cls(state, state.to_bytes())
+
+
+def add_session_version(session, artifact: Artifact, *, parent: int, session_id: int,
+                        refused: str = "") -> tuple[int, bool, str]:
+    """Store a learning session's model, in the caller's transaction, and activate it unless the gate
+    `refused` it (then it is stored as rejected, with that reason) or the active version is no longer its
+    parent — an admin activated another while it trained; activating it then would drop that choice.
     Returns (version, activated, why it was not)."""
-    row = _row(state, parent=parent, session_id=session_id, status="rejected" if refused else "ready")
-    with db.write() as session:
-        current = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
-        why_not = refused or ("" if current == parent else
-                              f"model version {current} was activated while it trained on version {parent}")
-        row.reason = why_not
-        session.add(row)
-        session.flush()
-        if not why_not:
-            _set_active(session, row.version)
-        return row.version, not why_not, why_not
+    row = _row(artifact.state, parent=parent, session_id=session_id, status="rejected" if refused else "ready",
+               data=artifact.data)
+    _hold_service_state(session)
+    current = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
+    why_not = refused or ("" if current == parent else
+                          f"model version {current} was activated while it trained on version {parent}")
+    row.reason = why_not
+    session.add(row)
+    session.flush()
+    if not why_not:
+        _set_active(session, row.version)
+    return row.version, not why_not, why_not
 
 
-def _row(state: ModelState, *, parent: int | None, session_id: int | None, status: str) -> ModelVersion:
-    """A new version's row, its artifact serialised (outside the write transaction: it takes a while)."""
-    data = state.to_bytes()
+def _row(state: ModelState, *, parent: int | None, session_id: int | None, status: str, data: bytes | None = None) -> ModelVersion:
+    """A new version's row, its artifact serialised unless given (outside the write transaction: it takes a while)."""
+    data = state.to_bytes() if data is None else data
     return ModelVersion(
         parent_version=parent, session_id=session_id, status=status, reason="", metrics=state.metrics,
         hyperparameters={"hake": state.hake.to_dict(), "training": state.training.to_dict(), "sessions": state.sessions},

@@ -152,15 +152,34 @@ def heartbeat(db: Database, session_id: int, *, progress: float, loss_curve: lis
 
 def finish(db: Database, session_id: int, *, status: str, metrics: dict | None = None, error: str | None = None,
            model_version: int | None = None, loss_curve: list | None = None) -> None:
+    with db.write() as session:
+        finish_in(session, session_id, status=status, metrics=metrics, error=error, model_version=model_version,
+                  loss_curve=loss_curve)
+
+
+def finish_in(session, session_id: int, *, status: str, metrics: dict | None = None, error: str | None = None,
+              model_version: int | None = None, loss_curve: list | None = None) -> None:
+    """`finish`, in the caller's transaction."""
     values = {"status": status, "metrics": metrics, "error": error, "model_version": model_version,
               "finished_at": utcnow(), "progress": 1.0 if status == "succeeded" else None}
     if loss_curve is not None:
         values["loss_curve"] = loss_curve
     values = {k: v for k, v in values.items() if v is not None or k in ("error",)}
-    with db.write() as session:
-        session.execute(update(LearningSession).where(LearningSession.id == session_id).values(**values))
-        if status in ("succeeded", "failed"):
-            emit(session, f"session.{status}", finished_event(session_id, status, model_version, metrics, error))
+    session.execute(update(LearningSession).where(LearningSession.id == session_id).values(**values))
+    if status in ("succeeded", "failed"):
+        emit(session, f"session.{status}", finished_event(session_id, status, model_version, metrics, error))
+
+
+def still_held(session, session_id: int, attempt: int) -> bool:
+    """Whether the trainer that claimed `session_id` as its `attempt`-th try still holds it, in the caller's
+    transaction — false once the session went stale and was requeued (and perhaps taken by another trainer).
+    The check touches the row, so on PostgreSQL a concurrent `requeue_stale` waits for the caller's commit
+    and then finds the session finished."""
+    touched = session.execute(update(LearningSession)
+                              .where(LearningSession.id == session_id, LearningSession.status == "running",
+                                     LearningSession.attempts == attempt)
+                              .values(heartbeat_at=utcnow()))
+    return touched.rowcount == 1
 
 
 def finished_event(session_id: int, status: str, model_version: int | None, metrics: dict | None, error: str | None) -> dict:

@@ -7,11 +7,12 @@ from __future__ import annotations
 import sqlite3
 
 import pytest
-from sqlalchemy import event, func, select
+from sqlalchemy import func, select
 from sqlalchemy.exc import OperationalError
 
 from app.db.engine import database_unusable
 from app.db.models import Job
+from tests.sqlite import on_every_new_connection
 
 JOB = {"task_instance": "Lift_Plier_1", "method": "rule"}
 
@@ -19,21 +20,6 @@ JOB = {"task_instance": "Lift_Plier_1", "method": "rule"}
 def jobs_stored(db) -> int:
     with db.read() as session:
         return session.scalar(select(func.count()).select_from(Job))
-
-
-def on_every_new_connection(db, statement: str):
-    """Run `statement` on each connection the engine opens from now on; returns the undo."""
-    def run(dbapi_conn, _record):
-        dbapi_conn.execute(statement)
-
-    event.listen(db.engine, "connect", run)
-    db.engine.dispose()
-
-    def undo():
-        event.remove(db.engine, "connect", run)
-        db.engine.dispose()
-
-    return undo
 
 
 def test_a_full_disk_is_503_storage_full_and_nothing_is_written(api, caplog):
