@@ -89,6 +89,9 @@ class Settings(BaseSettings):
     # Simulation jobs
     job_lease_s: float = Field(default=60.0, description="A claimed job's lease unless the worker asks for another (s).")
     job_max_attempts: int = Field(default=3, description="Claims a job gets before an expired lease makes it dead.")
+    job_review_below: float = Field(default=0.0, ge=0.0, le=1.0, description=(
+        "Method-irmkg jobs whose probability that all three choices are right is under this are held for a person "
+        "to release (POST /v1/jobs/{id}/release) instead of queued; 0 holds none. A job's review_below overrides it."))
 
     # MES integration: idempotent submissions and webhooks
     idempotency_ttl_s: float = Field(default=24 * 3600.0, description="How long an Idempotency-Key is remembered (s).")

@@ -14,7 +14,9 @@ What it does, in the order an MES integration would:
    (what a model-planned job extrapolates beyond the graph), and deletes the webhook. With `--retries N`
    (method irmkg) a task whose try fails physically is tried again with the model's next alternative: the
    event names the follow-up job (`retried_as`), the client waits for that one, and the table shows the
-   try that ended the task and how many it took.
+   try that ended the task and how many it took. With `--review-below P` (method irmkg) a job whose three
+   choices the model gives a joint probability under P is held for a person: the client lists it with the
+   service's reason and how to release it, and does not wait for it.
 
 Usage, against the whole system on one machine (`irmkg serve` starts a local MuJoCo sim worker and on its
 first start writes an admin key to data/initial-admin.key; more keys: `irmkg keys create --role admin`):
@@ -22,14 +24,15 @@ first start writes an admin key to data/initial-admin.key; more keys: `irmkg key
     IRMKG_WEBHOOK_ALLOW_NETWORKS='["127.0.0.0/8"]' irmkg serve &   # the receiver below is on this host
     python examples/mes_client.py --server http://127.0.0.1:8000 --admin-key <ADMIN_KEY> \\
         [--client-key <CLIENT_KEY>] [--work-order WO-4711] [--method irmkg|rule] [--retries 0-5] \\
-        [--task Grasp_Cross_Saw ...]
+        [--review-below 0.9] [--task Grasp_Cross_Saw ...]
 
 Keys may also come from IRMKG_ADMIN_KEY and IRMKG_CLIENT_KEY. When the service runs elsewhere (e.g. in
 Docker), let it reach the receiver: `--listen 0.0.0.0:9000 --callback-url http://<this host>:9000/hooks`
 (a non-loopback http:// URL needs IRMKG_WEBHOOK_ALLOW_HTTP=true on the service; use https in production), and
 list this host's network in IRMKG_WEBHOOK_ALLOW_NETWORKS unless it has a public address (the service refuses
 receivers on loopback, private and link-local addresses by default).
-Exit status 0 when every task ended, 1 when some did not arrive in time (--timeout, default 300 s).
+Exit status 0 when every task ended, 1 when some did not arrive in time (--timeout, default 300 s), were
+refused or wait for review.
 Needs httpx and the standard library."""
 
 from __future__ import annotations
@@ -161,7 +164,12 @@ def wait_for_events(receiver: WebhookReceiver, http: httpx.Client, jobs: list[di
     return ended
 
 
-def table(jobs: list[dict], ended: dict[int, dict]) -> str:
+def still_held(http: httpx.Client, jobs: list[dict]) -> list[dict]:
+    """The jobs that wait for a person's review now (a replayed order's may have been released since)."""
+    return [job for j in jobs if j["state"] == "held" and (job := check(http.get(f"/v1/jobs/{j['id']}"), 200).json())["state"] == "held"]
+
+
+def table(jobs: list[dict], ended: dict[int, dict], held: set[int] = frozenset()) -> str:
     head = ["job", "task instance", "method", "gripper", "force", "setpoint", "component", "result", "lift_height_m"]
     rows = []
     for j in jobs:
@@ -169,8 +177,8 @@ def table(jobs: list[dict], ended: dict[int, dict]) -> str:
         p = (e or {}).get("parameters") or j["parameters"]  # the parameters of the try that ended the task
         sp = p.get("setpoint") or {}
         outcome = (e or {}).get("outcome") or {}
-        result = "—" if e is None else "dead" if e["dead"] else "ok" if outcome.get("success") else \
-            f"failed: {outcome.get('failure_reason')}"
+        result = "held for review" if j["id"] in held else "—" if e is None else "dead" if e["dead"] else \
+            "ok" if outcome.get("success") else f"failed: {outcome.get('failure_reason')}"
         if e is not None and e.get("tries", 1) > 1:
             result += f" (try {e['tries']})"
         lift = (outcome.get("evidence") or {}).get("lift_height_m")
@@ -194,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="irmkg", choices=["irmkg", "rule"])
     ap.add_argument("--retries", type=int, default=0, choices=range(6), metavar="0-5",
                     help="Method irmkg: after a physical failure, try the model's next alternatives up to N times.")
+    ap.add_argument("--review-below", type=float, metavar="P",
+                    help="Method irmkg: hold a job for a person when the model's probability that all three choices "
+                         "are right is under P (0 to 1; default: the service's IRMKG_JOB_REVIEW_BELOW).")
     ap.add_argument("--task", action="append", dest="tasks", help="A task instance (repeat); default: a small work order.")
     ap.add_argument("--idempotency-key", help="Default: the work order and a random suffix.")
     ap.add_argument("--listen", default="127.0.0.1:0", help="host:port of the webhook receiver.")
@@ -204,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("an admin key is needed (--admin-key or IRMKG_ADMIN_KEY)")
     if args.retries and args.method != "irmkg":
         ap.error("--retries needs --method irmkg (the model's ranked alternatives)")
+    if args.review_below is not None and (args.method != "irmkg" or not 0 <= args.review_below <= 1):
+        ap.error("--review-below needs --method irmkg and a probability from 0 to 1")
     host, _, port = args.listen.rpartition(":")
     receiver = WebhookReceiver(host or "127.0.0.1", int(port))
     admin = httpx.Client(base_url=args.server, headers={"Authorization": f"Bearer {args.admin_key}"}, timeout=60)
@@ -215,19 +228,27 @@ def main(argv: list[str] | None = None) -> int:
     print(f"webhook {hook['id']} → {hook['url']}")
     try:
         tag = args.work_order
-        extra = {"retries": args.retries} if args.retries else {}
+        extra = {**({"retries": args.retries} if args.retries else {}),
+                 **({"review_below": args.review_below} if args.review_below is not None else {})}
         items = [{"task_instance": t, "method": args.method, "tag": tag, **extra} for t in (args.tasks or DEFAULT_TASKS)]
         if not args.tasks:
             items.append({**NEW_MOTOR, "method": args.method, "tag": tag, **extra})
         jobs, refused = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
-        ended = wait_for_events(receiver, client, jobs, args.timeout)
+        held = still_held(client, jobs)
+        for job in held:
+            print(f"  job {job['id']} ({job['task_instance']}) is held for review: {job['held_reason']}; a person "
+                  f"releases it with POST /v1/jobs/{job['id']}/release (as planned, or with their own parameters)")
+        held_ids = {job["id"] for job in held}
+        ended = wait_for_events(receiver, client, [j for j in jobs if j["id"] not in held_ids], args.timeout)
         print(f"\nwork order {args.work_order}: {sum(1 for e in ended.values() if (e.get('outcome') or {}).get('success'))}"
-              f"/{len(jobs)} succeeded\n")
-        print(table(jobs, ended))
+              f"/{len(jobs)} succeeded{f', {len(held)} held for review' if held else ''}\n")
+        print(table(jobs, ended, held_ids))
         if receiver.rejected:
             print(f"\n{receiver.rejected} webhook(s) with a bad signature were rejected", file=sys.stderr)
         if refused:
             print(f"\n{refused} task(s) of the work order were refused, and did not run", file=sys.stderr)
+        if held:
+            print(f"\n{len(held)} job(s) of the work order wait for a person's review, and did not run yet", file=sys.stderr)
         return 0 if len(ended) == len(jobs) and not refused else 1
     finally:
         admin.delete(f"/v1/webhooks/{hook['id']}")

@@ -38,8 +38,11 @@ def load_suite(name: str) -> dict:
 
 
 def job_request(task: dict, method: str, tag: str, seed: int = 0, retries: int = 0) -> dict:
-    """A suite task as a job submission: the task on the object as the Recognition step describes it."""
-    return {"task": task["task"], "method": method, "tag": tag, "seed": seed, **({"retries": retries} if retries else {}),
+    """A suite task as a job submission: the task on the object as the Recognition step describes it. An
+    evaluation measures the model's own choices, so none of its jobs is held for review, whatever the service's
+    IRMKG_JOB_REVIEW_BELOW."""
+    extra = {"review_below": 0, **({"retries": retries} if retries else {})} if method == "irmkg" else {}
+    return {"task": task["task"], "method": method, "tag": tag, "seed": seed, **extra,
             "object": {
         "class": task["object_class"], "name": task["object_instance"],
         "components": [{"category": c["category"], "material": c["material"], "component_class": c["class"]}

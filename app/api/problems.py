@@ -29,7 +29,7 @@ STATUS = {
     "unauthorized": 401, "forbidden": 403, "payload_too_large": 413, "training_diverged": 422,
     "invalid_parameters": 422, "job_not_found": 404, "stale_lease": 409,
     "webhook_not_found": 404, "invalid_webhook": 422, "idempotency_key_reused": 422, "idempotency_in_progress": 409,
-    "invalid_outcome": 422, "outcome_conflict": 409, "job_not_cancellable": 409,
+    "invalid_outcome": 422, "outcome_conflict": 409, "job_not_cancellable": 409, "job_not_held": 409,
 }
 RETRY_AFTER_S = {"no_active_model": 30}  # a 503 says when to try again (the first model trains for about 30 s)
 

@@ -159,9 +159,16 @@ def _job(job) -> dict:
         "setpoint": f"{setpoint['value']:g} {setpoint['unit']}" if setpoint.get("value") is not None else None,
         "component": p.get("component"), "last_error": job.last_error,
         "alternative": job.alternative, "retry_of": job.retry_of, "retried_as": job.retried_as,
+        "held_reason": job.held_reason, "released_by": job.released_by,
+        "overrode": _plan(job.model_parameters) if job.model_parameters else None,
         "outcome": None if o is None else {"success": o.success, "failure_reason": o.failure_reason,
                                            "message": o.message, "evidence": describe(o.evidence), "worker": o.worker},
     }
+
+
+def _plan(plan: dict) -> str:
+    """The model's plan a person's parameters replaced, in a line."""
+    return f"{plan.get('gripper')}, {plan.get('force')}, {plan.get('component')} (v{plan.get('model_version')})"
 
 
 CONTINUAL = (("rem", "REM"), ("heldout_accuracy", "held-out accuracy"),

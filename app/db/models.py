@@ -160,7 +160,7 @@ class Job(Base):
     __table_args__ = (Index("ix_jobs_state_id", "state", "id"),  # the claim: oldest queued first,
                       Index("ix_jobs_state_alternative", "state", "alternative"))  # queued retries before them
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    state: Mapped[str] = mapped_column(String(16))  # queued | leased | completed | dead | cancelled
+    state: Mapped[str] = mapped_column(String(16))  # held | queued | leased | completed | dead | cancelled
     method: Mapped[str] = mapped_column(String(16))  # irmkg | rule | explicit
     task_category: Mapped[str] = mapped_column(String(32), index=True)  # indexed: the dashboard's options and
     task_instance: Mapped[str] = mapped_column(String(200), index=True)  # filters (migration 0008)
@@ -188,6 +188,14 @@ class Job(Base):
     finished_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     # When a client asked a leased job to stop (the first time): its worker is told with the next heartbeat.
     cancel_requested_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # Review (migration 0010): a method-irmkg job whose probability that all three choices are right was under
+    # `review_below` is `held` for a person (`held_reason`); releasing it queues it, perhaps with that person's
+    # parameters — then its method is explicit and `model_parameters` keeps the model's plan and version.
+    review_below: Mapped[float | None] = mapped_column(Float, nullable=True)
+    held_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    released_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    released_by: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    model_parameters: Mapped[dict | None] = mapped_column(JSON, nullable=True)
     outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
 
 

@@ -16,6 +16,12 @@ is a manipulation failure, the same transaction that records it queues a follow-
 alternative the failure leaves (`app.jobs.retries`), which may retry once fewer. Each try is a job of its
 own with one outcome, so the history counts every execution; `alternative` numbers the tries.
 
+Review: a method-irmkg job whose probability that all three choices are right (the product of the three) is
+under its `review_below` — or the service's default — is stored `held`, with the reason, and announced by a
+`job.held` webhook; no worker takes it until a person releases it, as it is or with their own parameters
+(then its method is explicit, and the model's plan is kept beside). A retry is never held: the failure that
+queued it already chose among the model's alternatives.
+
 Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs. A leased one
 is being executed: it is asked to stop (`cancel_requested_at`), which its worker learns from the next
 heartbeat. Its outcome is still recorded, whether the worker stopped (`cancelled`: the job ends `cancelled`)
@@ -42,14 +48,15 @@ from app.kg import views
 from app.kg.describe import task_triples
 from app.kg.queries import description_from_db
 from app.kg.schema import GraphSchema
-from app.kg.semantics import Parameters, TaskSpec
+from app.kg.semantics import ComponentSpec, ObjectSpec, Parameters, TaskSpec
+from app.kge.predict import Ranked
 from app.models.serving import Loaded, NoActiveModel
 from app.predictions.service import (GraphFacts, PredictionService, UnknownTaskInstance, check_against_graph,
                                      check_description)
 from app.webhooks.outbox import emit
 
 METHODS = ("irmkg", "rule", "explicit")
-STATES = ("queued", "leased", "completed", "dead", "cancelled")
+STATES = ("held", "queued", "leased", "completed", "dead", "cancelled")
 GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag", "alternative")
 TAG_MAX = 200  # a job's tag is free text, a work order as the MES writes it: "WO-4711", "line 3/WO 12.7"
 
@@ -86,6 +93,12 @@ class NotCancellable(IrmkgError):
     code = "job_not_cancellable"
 
 
+class NotHeld(IrmkgError):
+    """Only a held job waits to be released."""
+
+    code = "job_not_held"
+
+
 class InvalidParameters(IrmkgError):
     """Explicit parameters that are not a gripper, a force level or a component of the object."""
 
@@ -107,6 +120,7 @@ class JobRequest:
     tag: str | None = None
     seed: int = 0
     retries: int = 0  # method irmkg only: how many of the model's alternatives to try after physical failures
+    review_below: float | None = None  # method irmkg only: hold the job if its joint probability is lower (None: the default)
 
 
 def _now(now: datetime | None) -> datetime:
@@ -145,7 +159,10 @@ def _category_of(spec: TaskSpec, component: str) -> str | None:
                 next((c.category for c in comps if c.category == component), None))
 
 
-def _check_explicit(schema: GraphSchema, spec: TaskSpec, chosen: Parameters | None) -> Parameters:
+def _check_explicit(schema: GraphSchema, spec: TaskSpec, chosen: Parameters | None,
+                    named: dict[str, str | None] | None = None) -> Parameters:
+    """`chosen` if it fits the schema and the object; `named` adds component classes (→ category) the model
+    gave the parts of a described object."""
     if chosen is None:
         raise InvalidParameters("method explicit needs parameters", details=["parameters: required with method explicit"])
     problems = []
@@ -153,8 +170,8 @@ def _check_explicit(schema: GraphSchema, spec: TaskSpec, chosen: Parameters | No
         msg = schema.check_member(schema.relation(relation).range, value)
         if msg:
             problems.append(f"parameters.{field}: {msg}")
-    if _category_of(spec, chosen.component) is None:
-        names = [c.component_class or c.category for c in spec.object.components]
+    if _category_of(spec, chosen.component) is None and chosen.component not in (named or {}):
+        names = [c.component_class or c.category for c in spec.object.components] + sorted(named or {})
         problems.append(f"parameters.component: {chosen.component!r} is neither a class nor a category of the object's "
                         f"components ({', '.join(names)})")
     if problems:
@@ -177,7 +194,7 @@ def alternatives_left(job: Job) -> list[dict]:
     (`app.jobs.retries.ranked`, before what a failure rules out): [{"gripper", "force", "component",
     "probability"}] while it is queued or leased; empty for every other job (an ended one has nothing left to
     try: a follow-up, if it failed, holds the rest)."""
-    if job.method != "irmkg" or job.retries <= 0 or job.state not in ("queued", "leased"):
+    if job.method != "irmkg" or job.retries <= 0 or job.state not in ("held", "queued", "leased"):
         return []
     return [{k: a[k] for k in ("gripper", "force", "component", "probability")}
             for a in (job.parameters or {}).get("alternatives") or []]
@@ -189,8 +206,19 @@ def warnings_of(job: Job) -> list[str]:
     return list((job.parameters or {}).get("warnings") or [])
 
 
-def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, max_attempts: int) -> Job:
-    """The job row (not yet stored) with the parameters its method gives."""
+def held_because(answers: dict[str, Ranked], joint: float, review_below: float) -> str:
+    """Why a job is held: its joint probability beside the threshold, and the choice the model was least sure
+    of with its runner-up."""
+    name, ranked = min(answers.items(), key=lambda kv: kv[1].probabilities[0])
+    runner_up = (f" (next: {ranked.names[1]} {ranked.probabilities[1]:.2f})" if len(ranked.names) > 1 else "")
+    return (f"the model's probability that all three choices are right is {joint:.2f}, under the review threshold "
+            f"{review_below:g}; least sure of the {name}: {ranked.names[0]} {ranked.probabilities[0]:.2f}{runner_up}")
+
+
+def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, max_attempts: int,
+             review_below: float = 0.0) -> Job:
+    """The job row (not yet stored) with the parameters its method gives; `review_below` is the service's
+    default threshold for method-irmkg jobs that give none."""
     if request.method not in METHODS:
         raise InvalidQuery(f"unknown method {request.method!r}", details=[f"method: one of {', '.join(METHODS)}"])
     if request.method != "explicit" and request.parameters is not None:
@@ -201,9 +229,14 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                            details=[f"retries: not allowed with method {request.method}"])
     if not 0 <= request.retries <= retries.MAX_RETRIES:
         raise InvalidQuery(f"retries must be 0 to {retries.MAX_RETRIES}", details=[f"retries: {request.retries}"])
+    if request.review_below is not None and request.method != "irmkg":
+        raise InvalidQuery("review_below needs method irmkg (the model's probabilities)",
+                           details=[f"review_below: not allowed with method {request.method}"])
+    if request.review_below is not None and not 0 <= request.review_below <= 1:
+        raise InvalidQuery("review_below is a probability, 0 to 1", details=[f"review_below: {request.review_below}"])
     spec = _task(db, schema, request)
     task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
-    model_version = None
+    model_version, threshold, held = None, None, None
     if request.method == "irmkg":
         if loaded is None:
             raise NoActiveModel()
@@ -224,39 +257,94 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
             parameters["alternatives"] = [{**a, "component_category": category_of(a["component"])}
                                           for a in retries.ranked(grip, force, comp)]
         model_version = p.model_version
+        threshold = review_below if request.review_below is None else request.review_below
+        joint = grip.probabilities[0] * force.probabilities[0] * comp.probabilities[0]
+        if joint < threshold:
+            held = held_because({"gripper": grip, "force": force, "component": comp}, joint, threshold)
+        threshold = threshold or None  # 0: no review asked
     else:
         chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
         parameters = _parameters(schema, chosen, _category_of(spec, chosen.component))
     components = [{"category": c.category, "material": c.material, "class": c.component_class} for c in spec.object.components]
-    return Job(state="queued", method=request.method, task_category=spec.task, task_instance=task_instance,
-               object_instance=spec.object.name, object_class=spec.object.object_class, description=components,
-               parameters=parameters, model_version=model_version, tag=request.tag, seed=request.seed, attempts=0,
-               max_attempts=max_attempts, alternative=0, retries=request.retries, created_at=utcnow(), outcome=None)
+    return Job(state="held" if held else "queued", method=request.method, task_category=spec.task,
+               task_instance=task_instance, object_instance=spec.object.name, object_class=spec.object.object_class,
+               description=components, parameters=parameters, model_version=model_version, tag=request.tag,
+               seed=request.seed, attempts=0, max_attempts=max_attempts, alternative=0, retries=request.retries,
+               review_below=threshold, held_reason=held, created_at=utcnow(), outcome=None)
 
 
-def submit(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, *, max_attempts: int = 3) -> Job:
-    """Resolve the parameters and queue the job. `loaded` (the active model) is needed by method irmkg only."""
-    job = _resolve(db, schema, loaded, request, max_attempts)
+def held_event(job: Job) -> dict:
+    """The `data` of a job.held webhook: what a person needs to decide on it."""
+    plan = job.parameters
+    return {"job_id": job.id, "task_instance": job.task_instance, "object_class": job.object_class, "tag": job.tag,
+            "review_below": job.review_below, "held_reason": job.held_reason, "model_version": job.model_version,
+            "parameters": {k: plan.get(k) for k in ("gripper", "force", "setpoint", "component", "probabilities")}}
+
+
+def _store(session, jobs: Sequence[Job]) -> None:
+    session.add_all(jobs)
+    session.flush()
+    for job in jobs:
+        if job.state == "held":
+            emit(session, "job.held", held_event(job))
+
+
+def submit(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, *, max_attempts: int = 3,
+           review_below: float = 0.0) -> Job:
+    """Resolve the parameters and queue the job (or hold it for review). `loaded` (the active model) is needed
+    by method irmkg only; `review_below` is the default threshold of method-irmkg jobs that give none."""
+    job = _resolve(db, schema, loaded, request, max_attempts, review_below)
     with db.write() as session:
-        session.add(job)
+        _store(session, [job])
     return job
 
 
 def submit_many(db: Database, schema: GraphSchema, loaded: Loaded | None, requests: Sequence[JobRequest], *,
-                max_attempts: int = 3) -> list[Job | IrmkgError]:
-    """Each request is accepted (a queued job) or fails on its own (its error); the accepted ones are
+                max_attempts: int = 3, review_below: float = 0.0) -> list[Job | IrmkgError]:
+    """Each request is accepted (a queued or held job) or fails on its own (its error); the accepted ones are
     stored in one transaction, all answered by the same model version."""
     results: list[Job | IrmkgError] = []
     for request in requests:
         try:
-            results.append(_resolve(db, schema, loaded, request, max_attempts))
+            results.append(_resolve(db, schema, loaded, request, max_attempts, review_below))
         except IrmkgError as exc:
             results.append(exc)
     accepted = [r for r in results if isinstance(r, Job)]
     if accepted:
         with db.write() as session:
-            session.add_all(accepted)
+            _store(session, accepted)
     return results
+
+
+def release(db: Database, schema: GraphSchema, job_id: int, *, by: str, parameters: Parameters | None = None,
+            now: datetime | None = None) -> Job:
+    """Queue a held job: as the model planned it, or with `parameters` a person chose (checked as for method
+    explicit; the job's method becomes explicit, its retries go, and `model_parameters` keeps the model's plan
+    and version). Raises JobNotFound, NotHeld (it is not held: released, cancelled, …) or InvalidParameters,
+    and then changes nothing."""
+    now = _now(now)
+    with db.write() as session:
+        job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()
+                              .execution_options(populate_existing=True)).first()
+        if job is None:
+            raise JobNotFound(f"job {job_id} does not exist")
+        if job.state != "held":
+            raise NotHeld(f"job {job_id} is {job.state}: only a held job can be released")
+        if parameters is not None:
+            spec = TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
+                ComponentSpec(c["category"], c["material"], c.get("class")) for c in job.description), job.object_instance))
+            plan = job.parameters
+            # The model's names for a described object's parts (its plan's component and its alternatives') are
+            # the names a person reads on the held job, so they are accepted beside the description's.
+            named = {a["component"]: a.get("component_category") for a in [plan, *(plan.get("alternatives") or [])]
+                     if _category_of(spec, a["component"]) is None}
+            chosen = _check_explicit(schema, spec, parameters, named)
+            job.model_parameters = {**plan, "model_version": job.model_version}
+            job.parameters = _parameters(schema, chosen, _category_of(spec, chosen.component) or named.get(chosen.component))
+            job.method, job.model_version, job.retries = "explicit", None, 0
+        job.state, job.released_at, job.released_by = "queued", now, by
+        session.flush()
+        return job
 
 
 # ------------------------------------------------------------------------------------------ leasing
@@ -467,9 +555,9 @@ def cancelled_event(job_id: int, task_instance: str, method: str, tag: str | Non
 
 
 def _cancel_queued(session, now: datetime, *where) -> list[int]:
-    """Cancel the queued jobs matching `where`, each with its `job.cancelled` event: their ids, oldest first.
-    A conditional UPDATE, so a worker's concurrent claim either got a job first or never gets it."""
-    hits = sorted(session.execute(update(Job).where(*where, Job.state == "queued")
+    """Cancel the queued (or held) jobs matching `where`, each with its `job.cancelled` event: their ids, oldest
+    first. A conditional UPDATE, so a worker's concurrent claim either got a job first or never gets it."""
+    hits = sorted(session.execute(update(Job).where(*where, Job.state.in_(("queued", "held")))
                                   .values(state="cancelled", finished_at=now, last_error="cancelled")
                                   .returning(Job.id, Job.task_instance, Job.method, Job.tag)
                                   .execution_options(synchronize_session=False)).all())

@@ -88,6 +88,15 @@ def test_the_example_mes_client_runs_a_work_order(mes):
         "  task 0 refused: invalid_request: body.items.0.tag: the tag begins or ends with white space",
         "  task 1 refused: invalid_request: body.items.1.tag: the tag begins or ends with white space"], run.stderr
     assert "2 task(s) of the work order were refused, and did not run" in run.stderr
+    # A task the model is less sure of than the MES asks (here: anything short of certain) waits for a person.
+    run = subprocess.run([sys.executable, str(EXAMPLE), "--server", service.url, "--admin-key", admin, "--client-key",
+                          client, "--work-order", "WO-E2E-R", "--task", "Grasp_Cross_Saw", "--review-below", "1"],
+                         capture_output=True, text=True, timeout=300, env=service.env)
+    assert run.returncode == 1, run.stdout + run.stderr
+    [line] = [x for x in run.stdout.splitlines() if "is held for review" in x]
+    assert "(Grasp_Cross_Saw) is held for review: the model's probability that all three choices are right is" in line
+    assert "POST /v1/jobs/" in line and "held for review" in run.stdout.splitlines()[-1]
+    assert "1 job(s) of the work order wait for a person's review" in run.stderr
 
 
 def test_the_example_prints_each_jobs_warnings_under_its_results():

@@ -67,6 +67,7 @@ def test_a_service_failure_line_names_the_task_instance_and_the_job(tmp_path):
     assert done.returncode == 0, done.stderr
     (batch,) = service.bodies["/v1/jobs:batch"]
     assert [i["seed"] for i in json.loads(batch)["items"]] == [7]
+    assert "review_below" not in json.loads(batch)["items"][0]  # method rule: no probabilities to review
     assert "FAIL rule Lift_Stepper_Motor_NEMA23_76 (job 41): slip — the object slipped in the grip" in done.stdout.splitlines()
 
 
@@ -95,7 +96,7 @@ def test_with_retries_table4_counts_the_first_choices_and_the_recovered_tasks_ar
         service.close()
     assert done.returncode == 0, done.stderr
     (batch,) = service.bodies["/v1/jobs:batch"]
-    assert [i["retries"] for i in json.loads(batch)["items"]] == [2]
+    assert [(i["retries"], i["review_below"]) for i in json.loads(batch)["items"]] == [(2, 0)]  # never held for review
     lines = done.stdout.splitlines()
     assert any(line.split()[:2] == ["Lift", "0/1"] for line in lines), done.stdout
     assert "irmkg within 2 retries: 1/1 tasks, 2 tries executed" in lines

@@ -24,7 +24,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 outcomes_router = APIRouter(prefix="/v1/outcomes", tags=["outcomes"])
 
 Method = Literal["irmkg", "rule", "explicit"]
-State = Literal["queued", "leased", "completed", "dead", "cancelled"]
+State = Literal["held", "queued", "leased", "completed", "dead", "cancelled"]
 TOKEN = "pV3m2xQ0c5kz7b1rTn8YwLhA4uJ9sE6d"
 
 
@@ -72,6 +72,11 @@ class JobIn(PredictionRequest):
         "next-best joint choice that the failure has not ruled out (a crush rules out the same grip at the same or a "
         "stronger level, a slip the same or a weaker one, a wrong tool that tool), up to this many times. Each try is "
         "a job of its own (`retry_of`, `retried_as`, `alternative`)."))
+    review_below: float | None = Field(default=None, ge=0, le=1, examples=[0.9], description=(
+        "Method irmkg: if the model's probability that all three choices are right (the product of the three) is "
+        "under this, the job is `held` for a person instead of queued (a `job.held` webhook; release it with "
+        "`POST /v1/jobs/{id}/release`, as planned or with other parameters). Default: IRMKG_JOB_REVIEW_BELOW "
+        "(0: none held); 0 here holds none."))
 
     @model_validator(mode="after")
     def _parameters_only_with_explicit(self):
@@ -79,6 +84,8 @@ class JobIn(PredictionRequest):
             raise ValueError("parameters are required with method explicit and allowed only with it")
         if self.retries and self.method != "irmkg":
             raise ValueError("retries need method irmkg (the model's ranked alternatives)")
+        if self.review_below is not None and self.method != "irmkg":
+            raise ValueError("review_below needs method irmkg (the model's probabilities)")
         return self
 
     def request(self) -> service.JobRequest:
@@ -86,7 +93,7 @@ class JobIn(PredictionRequest):
         return service.JobRequest(method=self.method, task_instance=self.task_instance,
                                   spec=None if self.task_instance else self.spec(),
                                   parameters=Parameters(p.gripper, p.force, p.component) if p else None,
-                                  tag=self.tag, seed=self.seed, retries=self.retries)
+                                  tag=self.tag, seed=self.seed, retries=self.retries, review_below=self.review_below)
 
 
 class ComponentOut(BaseModel):
@@ -106,6 +113,10 @@ class JobParameters(BaseModel):
     component_category: str | None = Field(description="That component's category.", examples=["Handle"])
     probabilities: dict[str, float] | None = Field(description="Method irmkg: the model's probability of each choice "
                                                                "(gripper, force, component); null otherwise.")
+
+
+class ModelPlan(JobParameters):
+    model_version: int = Field(description="The model version that planned it.")
 
 
 OUTCOME_EXAMPLE = {
@@ -147,7 +158,8 @@ JOB_EXAMPLE = {
     "warnings": [], "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
     "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
     "finished_at": None, "last_error": None, "alternative": 0, "retries": 0, "retry_of": None, "retried_as": None,
-    "cancel_requested_at": None, "outcome": None}
+    "cancel_requested_at": None, "review_below": None, "held_reason": None, "released_at": None, "released_by": None,
+    "model_parameters": None, "outcome": None}
 
 
 class JobOut(BaseModel):
@@ -155,7 +167,8 @@ class JobOut(BaseModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [JOB_EXAMPLE]})
     id: int
-    state: str = Field(description="queued, leased (a worker holds it), completed (it has its outcome), dead "
+    state: str = Field(description="held (for a person to release: `held_reason`), queued, leased (a worker holds it), "
+                                   "completed (it has its outcome), dead "
                                    "(its lease expired max_attempts times) or cancelled (while queued: it never ran; "
                                    "while leased: its worker stopped, with a `cancelled` outcome, or its lease "
                                    "expired).")
@@ -191,6 +204,18 @@ class JobOut(BaseModel):
         "When a client asked this job to stop while a worker executed it (the first request). Its worker learns it "
         "from its next heartbeat; the job then ends with its outcome (`cancelled` if the worker stopped) and no retry "
         "follows it."))
+    review_below: float | None = Field(description="Method irmkg: the review threshold it was submitted under "
+                                                   "(null: none).")
+    held_reason: str | None = Field(description=(
+        "Why it was held: the joint probability beside the threshold, and the choice the model was least sure of "
+        "with its runner-up. Stays after the release."), examples=[
+        "the model's probability that all three choices are right is 0.48, under the review threshold 0.9; least "
+        "sure of the force: Weak 0.48 (next: Medium 0.48)"])
+    released_at: datetime | None = Field(description="When a person released it from review.")
+    released_by: str | None = Field(description="The API key that released it: its name and id.")
+    model_parameters: ModelPlan | None = Field(description=(
+        "Released with a person's parameters: what the model had planned, and its version (the job's method is "
+        "then explicit). Null otherwise."))
     outcome: OutcomeOut | None
 
 
@@ -241,7 +266,9 @@ def job_out(row: Job) -> JobOut:
                   lease_expires_at=_utc(row.lease_expires_at), created_at=_utc(row.created_at),
                   claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,
                   alternative=row.alternative, retries=row.retries, retry_of=row.retry_of, retried_as=row.retried_as,
-                  cancel_requested_at=_utc(row.cancel_requested_at),
+                  cancel_requested_at=_utc(row.cancel_requested_at), review_below=row.review_below,
+                  held_reason=row.held_reason, released_at=_utc(row.released_at), released_by=row.released_by,
+                  model_parameters=ModelPlan.model_validate(row.model_parameters) if row.model_parameters else None,
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
 
 
@@ -260,8 +287,11 @@ def submit(body: JobIn, request: Request, response: Response, db: DbDep, schema:
     The parameters are fixed now and stored with the job: `irmkg` asks the active model (503 while none is
     active), `rule` applies the RULE baseline, `explicit` takes `parameters` (a gripper type, a force level
     and a component class or category of the object; anything else is refused naming the field). The
-    answer (201, `Location` header) is the queued job."""
-    job = service.submit(db, schema, loaded, body.request(), max_attempts=request.app.state.settings.job_max_attempts)
+    answer (201, `Location` header) is the queued job — or, method irmkg, the job `held` for review when the
+    model's probability that all three choices are right is under `review_below`."""
+    settings = request.app.state.settings
+    job = service.submit(db, schema, loaded, body.request(), max_attempts=settings.job_max_attempts,
+                         review_below=settings.job_review_below)
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return job_out(job)
 
@@ -308,7 +338,7 @@ def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDe
                        f"a batch holds at most {settings.batch_max_items} items, this one {len(body.items)}")
     parsed = [parse_item(JobIn, raw, i, request) for i, raw in enumerate(body.items)]
     submitted = iter(service.submit_many(db, schema, loaded, [p.request() for p in parsed if isinstance(p, JobIn)],
-                                         max_attempts=settings.job_max_attempts))
+                                         max_attempts=settings.job_max_attempts, review_below=settings.job_review_below))
     results = [p if isinstance(p, Problem) else next(submitted) for p in parsed]
     items = [JobBatchItem(index=i, ok=True, job=job_out(r)) if isinstance(r, Job) else
              JobBatchItem(index=i, ok=False, error=r if isinstance(r, Problem) else problem_of(r, request))
@@ -444,7 +474,7 @@ class CancelTagOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{"tag": "WO-4711", "cancelled": [12, 13], "count": 2,
                                                                "cancel_requested": [11]}]})
     tag: str
-    cancelled: list[int] = Field(description="The ids of the queued jobs cancelled now, oldest first.")
+    cancelled: list[int] = Field(description="The ids of the queued and held jobs cancelled now, oldest first.")
     count: int = Field(description="How many jobs were cancelled now (the length of `cancelled`).")
     cancel_requested: list[int] = Field(description="The ids of the jobs workers are executing that are asked to stop "
                                                     "(also those asked by an earlier call), oldest first.")
@@ -460,8 +490,8 @@ STOP_REQUESTED = {202: {"model": JobOut, "description": "The job is leased: its 
 @router.post(":cancel", response_model=CancelTagOut, summary="Cancel the jobs of a tag",
              dependencies=[Depends(idempotency_key)], responses=IDEMPOTENT)
 def cancel_tagged(body: CancelTagIn, db: DbDep, _: ClientKey):
-    """Cancel every queued job with `tag` (a work order called off, a batch sent by mistake), queued retries
-    included: they will never run, and each gets a `job.cancelled` webhook. Jobs a worker is executing are
+    """Cancel every queued or held job with `tag` (a work order called off, a batch sent by mistake), queued
+    retries included: they will never run, and each gets a `job.cancelled` webhook. Jobs a worker is executing are
     asked to stop (`cancel_requested`, as for one job): each ends with its outcome, `cancelled` when the
     worker stopped, and queues no retry, so one call ends the work order. Ended jobs stay as they are. An
     unknown tag cancels nothing (`count` 0, both lists empty)."""
@@ -473,7 +503,7 @@ def cancel_tagged(body: CancelTagIn, db: DbDep, _: ClientKey):
 @router.post("/{job_id}/cancel", response_model=JobOut, summary="Cancel a job",
              responses={**STOP_REQUESTED, **NOT_CANCELLABLE})
 def cancel(job_id: int, response: Response, db: DbDep, _: ClientKey):
-    """Cancel a queued job: it is `cancelled` and will never run (a `job.cancelled` webhook); 200. A job a
+    """Cancel a queued (or held) job: it is `cancelled` and will never run (a `job.cancelled` webhook); 200. A job a
     worker is executing is asked to stop: 202 with the job, still `leased`, and `cancel_requested_at`. The
     worker learns it from its next heartbeat (within a third of its lease); its outcome is still recorded
     (`cancelled` if it stopped: the job ends `cancelled` with a `job.cancelled` webhook; else the job ends
@@ -483,6 +513,35 @@ def cancel(job_id: int, response: Response, db: DbDep, _: ClientKey):
     job = service.cancel(db, job_id)
     if job.state == "leased":
         response.status_code = 202
+    return job_out(job)
+
+
+class ReleaseIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {}, {"parameters": {"gripper": "Electric_Screwdriver", "force": "Medium", "component": "Screw_Head"}}]})
+    parameters: ExplicitParameters | None = Field(default=None, description=(
+        "The parameters to execute instead of the model's, checked as for method explicit. Omitted: the model's plan "
+        "runs as it is."))
+
+
+NOT_HELD = {409: {"model": Problem, "description": "`job_not_held`: the job is not held (queued, released before, "
+                                                  "cancelled, …); nothing changes."},
+            422: {"model": Problem, "description": "`invalid_parameters`: the parameters do not fit the schema or the "
+                                                   "job's object (naming each field); nothing changes."}}
+
+
+@router.post("/{job_id}/release", response_model=JobOut, summary="Release a job held for review",
+             responses=NOT_HELD)
+def release(job_id: int, db: DbDep, schema: SchemaDep, key: ClientKey, body: ReleaseIn | None = None):
+    """A person has looked at a job held for review (`held_reason`, the alternatives in `GET /v1/jobs/{id}`)
+    and lets it run: without a body, or without `parameters`, as the model planned it; with `parameters`, as
+    they chose — the job's method becomes explicit, it loses its retries (the model's alternatives) and
+    `model_parameters` keeps the model's plan and version, so the outcome counts for the person's choice, not
+    the model's. The job is queued in its place by age; `released_at` and `released_by` (the key) record
+    who let it go."""
+    p = body.parameters if body is not None else None
+    job = service.release(db, schema, job_id, by=f"{key.name} (key {key.id})",
+                          parameters=Parameters(p.gripper, p.force, p.component) if p else None)
     return job_out(job)
 
 

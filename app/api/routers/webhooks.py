@@ -16,7 +16,7 @@ from app.webhooks import service
 
 router = APIRouter(prefix="/v1/webhooks", tags=["webhooks"])
 
-EventType = Literal["job.completed", "job.dead", "job.cancelled", "session.succeeded", "session.failed", "model.activated"]
+EventType = Literal["job.completed", "job.dead", "job.cancelled", "job.held", "session.succeeded", "session.failed", "model.activated"]
 SUBSCRIPTION_EXAMPLE = {"id": 3, "url": "https://mes.example.com/irmkg/events", "events": ["job.completed", "job.dead"],
                         "description": "line 4 cell controller", "created_at": "2026-12-13T08:00:00Z"}
 
@@ -115,7 +115,8 @@ def delivery_out(row: WebhookDelivery) -> DeliveryOut:
 def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: AdminKey):
     """Register a receiver URL for event types: `job.completed` (an outcome was recorded), `job.dead` (its
     attempts ran out), `job.cancelled` (a queued job was cancelled, or a job asked to stop while a worker executed
-    it ended: its worker stopped, with the `outcome`, or its lease expired), `session.succeeded` / `session.failed`
+    it ended: its worker stopped, with the `outcome`, or its lease expired), `job.held` (a job waits for a person:
+    the model was not sure enough of it; `held_reason`, the plan), `session.succeeded` / `session.failed`
     (a learning session finished), `model.activated`.
 
     Each event is POSTed as JSON `{"type", "timestamp", "data"}` and signed per Standard Webhooks:

@@ -575,8 +575,8 @@ def test_the_work_orders_panel_lists_each_tag_newest_first_with_its_jobs_states_
                                                      headers=api.key("client")).json()["groups"]}
         rate = {tag: f"{by_tag[tag]['success'] / by_tag[tag]['total']:.3f} ({by_tag[tag]['success']}/{by_tag[tag]['total']})"
                 for tag in (WO_A, WO_B)}
-        assert rows(html) == [[WO_A, "4", "1 · 0", "3", "0", "0", rate[WO_A]],  # its queued job is the newest
-                              [WO_B, "3", "0 · 0", "3", "0", "0", rate[WO_B]]]
+        assert rows(html) == [[WO_A, "4", "0 · 1 · 0", "3", "0", "0", rate[WO_A]],  # its queued job is the newest
+                              [WO_B, "3", "0 · 0 · 0", "3", "0", "0", rate[WO_B]]]
         assert rate == ({WO_A: "0.500 (1/2)", WO_B: "0.333 (1/3)"} if tries == "first" else
                         {WO_A: "0.667 (2/3)", WO_B: "0.333 (1/3)"})
     link = f'<td class="tag" data-label="Tag"><a href="/dashboard?{urlencode({"tries": "every", "tag": WO_B})}"'

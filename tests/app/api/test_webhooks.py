@@ -97,6 +97,22 @@ def test_a_completed_job_planned_from_a_prediction_carries_its_warnings(hooks):
         [("explicit", []), ("irmkg", warnings)]
 
 
+def test_a_job_held_for_review_is_announced_with_what_a_person_needs_to_decide(hooks):
+    task = {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "review_below": 1, "tag": "WO-3"}
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.held"])["secret"]
+        job = hooks.post("/v1/jobs", json=task, headers=hooks.key("client")).json()
+        hooks.post("/v1/jobs", json={**task, "review_below": 0}, headers=hooks.key("client"))  # queued: no event
+        [got] = receiver.wait_for(lambda r: len(r) == 1)
+    assert job["state"] == "held", job
+    event = got["event"]
+    assert event["type"] == "job.held"
+    assert event["data"] == {
+        "job_id": job["id"], "task_instance": "Grasp_Cross_Saw", "object_class": "Saw", "tag": "WO-3",
+        "review_below": 1.0, "held_reason": job["held_reason"], "model_version": 1,
+        "parameters": {k: job["parameters"][k] for k in ("gripper", "force", "setpoint", "component", "probabilities")}}
+
+
 def test_a_receiver_that_keeps_failing_is_given_up_after_the_last_attempt(hooks):
     with Receiver(statuses=[503, 503, 503, 503]) as receiver:
         hook = register(hooks, receiver.url, ["job.completed"])

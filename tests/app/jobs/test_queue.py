@@ -45,7 +45,7 @@ def test_claims_take_the_oldest_queued_job_first_and_none_when_empty(db, schema)
     assert job.parameters["gripper"] == "Parallel_Jaw_Gripper" and job.outcome is None
     assert len({t for _, t in got}) == 3
     assert service.claim(db, "w1", 60, now=T0) is None
-    assert service.counts(db) == {"queued": 0, "leased": 3, "completed": 0, "dead": 0, "cancelled": 0}
+    assert service.counts(db) == {"held": 0, "queued": 0, "leased": 3, "completed": 0, "dead": 0, "cancelled": 0}
 
 
 def test_an_expired_lease_requeues_the_job_until_it_is_dead_after_max_attempts(db, schema):
@@ -150,7 +150,7 @@ def test_concurrent_claimers_on_one_file_each_get_distinct_jobs_and_each_job_one
     claimed = [jid for mine in taken.values() for jid in mine]
     assert sorted(claimed) == ids  # every job claimed, none twice
     assert outcomes(db) == 200
-    assert service.counts(db) == {"queued": 0, "leased": 0, "completed": 200, "dead": 0, "cancelled": 0}
+    assert service.counts(db) == {"held": 0, "queued": 0, "leased": 0, "completed": 200, "dead": 0, "cancelled": 0}
     with db.read() as session:
         by_worker = dict(session.execute(select(Outcome.worker, func.count()).group_by(Outcome.worker)).all())
     assert by_worker == {name: len(mine) for name, mine in taken.items() if mine}

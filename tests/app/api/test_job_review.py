@@ -1,0 +1,151 @@
+"""Jobs held for review: a method-irmkg job whose probability that all three choices are right is under its
+threshold waits, `held`, for a person; no worker takes it until it is released, as planned or with the
+person's parameters (then it counts as theirs, with the model's plan kept beside). Held jobs can be cancelled,
+and the service's default threshold applies to jobs that give none."""
+
+from __future__ import annotations
+
+import math
+import re
+from html import unescape
+
+import pytest
+
+NEW_SCREW = {"task": "Screw", "object": {"class": "Machine_Screw", "components": [
+    {"category": "Head", "material": "Metal"}, {"category": "Body", "material": "Metal"}]}}
+
+
+def joint_probability(api, task: dict) -> float:
+    """What the model gives the task: the product of its gripper's, force's and component's probabilities."""
+    r = api.post("/v1/predictions", json=task, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    p = r.json()
+    return math.prod(p[k]["probability"] for k in ("gripper", "force", "component"))
+
+
+def submit(api, body: dict, status: int = 201) -> dict:
+    r = api.post("/v1/jobs", json=body, headers=api.key("client"))
+    assert r.status_code == status, r.text
+    return r.json()
+
+
+def claim(api):
+    return api.post("/v1/jobs/claim", json={"worker": "cell-1"}, headers=api.key("worker"))
+
+
+def release(api, job_id: int, body: dict | None = None):
+    return api.post(f"/v1/jobs/{job_id}/release", json=body, headers=api.key("client"))
+
+
+@pytest.fixture
+def unsure(api):
+    """A task the model is less than certain of, and a threshold just above its joint probability."""
+    p = joint_probability(api, NEW_SCREW)
+    assert p < 0.999, p
+    return {**NEW_SCREW, "method": "irmkg", "review_below": round(p + 0.0005, 4)}, p
+
+
+def test_a_job_the_model_is_less_sure_of_than_asked_is_held_and_no_worker_takes_it(api, unsure):
+    task, p = unsure
+    held = submit(api, {**task, "tag": "WO-1"})
+    assert held["state"] == "held" and held["review_below"] == task["review_below"]
+    assert held["held_reason"].startswith(f"the model's probability that all three choices are right is {p:.2f}, "
+                                          f"under the review threshold {task['review_below']:g}; least sure of the ")
+    assert held["released_at"] is None and held["model_parameters"] is None
+    queued = submit(api, {**task, "review_below": round(p - 0.0005, 4)})  # the same job, a threshold under it
+    assert (queued["state"], queued["held_reason"]) == ("queued", None)
+    assert claim(api).json()["job"]["id"] == queued["id"]
+    assert claim(api).status_code == 204  # the held one waits
+    listed = api.get("/v1/jobs", params={"state": "held"}, headers=api.key("client")).json()
+    assert [j["id"] for j in listed["items"]] == [held["id"]]
+    metrics = api.get("/metrics", headers=api.key("client")).text
+    assert 'irmkg_jobs{state="held"} 1.0' in metrics
+    html = api.get("/dashboard", headers=api.key("client")).text
+    assert re.search(r"<b>1</b><span>jobs held</span>", html)
+    row = re.search(rf'<tr data-job="{held["id"]}">.*?</tr>', html, re.DOTALL).group(0)
+    assert '<span class="held">held for review</span>' in row and held["held_reason"] in unescape(row)
+
+
+def test_a_released_job_runs_as_the_model_planned_it_and_is_released_once(api, unsure):
+    task, _ = unsure
+    held = submit(api, task)
+    r = release(api, held["id"])
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert (out["state"], out["method"], out["parameters"]) == ("queued", "irmkg", held["parameters"])
+    assert out["released_at"] is not None and out["released_by"].startswith("test client (key ")
+    assert out["held_reason"] == held["held_reason"]  # why it was held stays on the record
+    assert claim(api).json()["job"]["id"] == held["id"]
+    again = release(api, held["id"])
+    assert again.status_code == 409 and again.json()["code"] == "job_not_held", again.text
+    assert "is leased: only a held job can be released" in again.json()["detail"]
+    assert release(api, 9999).status_code == 404
+
+
+def test_a_job_released_with_a_persons_parameters_counts_as_theirs_and_keeps_the_models_plan(api, unsure):
+    task, _ = unsure
+    held = submit(api, {**task, "retries": 2})
+    bad = release(api, held["id"], {"parameters": {"gripper": "Electric_Screwdriver", "force": "Firm",
+                                                   "component": "Blade"}})
+    assert bad.status_code == 422 and bad.json()["code"] == "invalid_parameters", bad.text
+    assert sorted(e.split(":")[0] for e in bad.json()["errors"]) == ["parameters.component", "parameters.force"]
+    assert api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()["state"] == "held"  # nothing changed
+    # The part as the model named it on the held job (the description gave only categories), or by its category.
+    part = held["parameters"]["component"]
+    assert part not in ("Head", "Body") and held["parameters"]["component_category"] == "Head"
+    chosen = {"gripper": "Electric_Screwdriver", "force": "Medium", "component": part}
+    out = release(api, held["id"], {"parameters": chosen}).json()
+    assert (out["state"], out["method"], out["model_version"], out["retries"]) == ("queued", "explicit", None, 0)
+    assert {k: out["parameters"][k] for k in chosen} == chosen and out["parameters"]["component_category"] == "Head"
+    assert out["parameters"]["setpoint"] == {"value": 5.0, "unit": "Nm"} and out["parameters"]["probabilities"] is None
+    plan = out["model_parameters"]
+    assert plan["model_version"] == held["model_version"] == 1
+    assert {k: plan[k] for k in ("gripper", "force", "component")} == \
+        {k: held["parameters"][k] for k in ("gripper", "force", "component")}
+    detail = api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()
+    assert detail["alternatives_left"] == []  # the model's alternatives went with its plan
+    html = api.get("/dashboard", headers=api.key("client")).text
+    row = unescape(re.search(rf'<tr data-job="{held["id"]}">.*?</tr>', html, re.DOTALL).group(0))
+    assert (f"released by {out['released_by']}, replacing the model's {plan['gripper']}, {plan['force']}, "
+            f"{plan['component']} (v1)") in row
+
+
+def test_a_part_of_a_described_object_can_be_chosen_by_its_category(api, unsure):
+    task, _ = unsure
+    held = submit(api, task)
+    out = release(api, held["id"], {"parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Weak",
+                                                   "component": "Body"}}).json()
+    assert {k: out["parameters"][k] for k in ("gripper", "force", "component", "component_category")} == \
+        {"gripper": "Parallel_Jaw_Gripper", "force": "Weak", "component": "Body", "component_category": "Body"}
+    assert out["parameters"]["setpoint"] == {"value": 15.0, "unit": "N"}
+
+
+def test_held_jobs_can_be_cancelled_one_by_one_or_by_their_tag(api, unsure):
+    task, _ = unsure
+    one, two = (submit(api, {**task, "tag": "WO-9"}) for _ in range(2))
+    r = api.post(f"/v1/jobs/{one['id']}/cancel", headers=api.key("client"))
+    assert r.status_code == 200 and r.json()["state"] == "cancelled"
+    r = api.post("/v1/jobs:cancel", json={"tag": "WO-9"}, headers=api.key("client"))
+    assert r.json()["cancelled"] == [two["id"]]
+    assert release(api, two["id"]).json()["code"] == "job_not_held"
+
+
+def test_review_below_is_a_probability_for_method_irmkg_only(api):
+    for body, field in [({"task_instance": "Lift_Plier_1", "method": "rule", "review_below": 0.9}, "review_below"),
+                        ({"task_instance": "Lift_Plier_1", "review_below": 1.5}, "review_below")]:
+        r = api.post("/v1/jobs", json=body, headers=api.key("client"))
+        assert r.status_code == 422, r.text
+        assert any(field in e for e in r.json()["errors"]) or field in r.json()["detail"], r.json()
+    assert api.get("/v1/jobs", params={"limit": 1}, headers=api.key("client")).json()["total"] == 0
+
+
+def test_the_services_default_threshold_holds_jobs_that_give_none_and_a_batch_holds_each_on_its_own(service_with):
+    (probe,) = service_with({})
+    p = joint_probability(probe, NEW_SCREW)
+    (api,) = service_with({"IRMKG_JOB_REVIEW_BELOW": str(round(p + 0.0005, 4))})
+    items = [{**NEW_SCREW, "method": "irmkg"}, {**NEW_SCREW, "method": "irmkg", "review_below": 0},
+             {**NEW_SCREW, "method": "rule"}]
+    r = api.post("/v1/jobs:batch", json={"items": items}, headers=api.key("client"))
+    assert r.status_code == 200, r.text
+    states = [(i["job"]["state"], i["job"]["review_below"]) for i in r.json()["items"]]
+    assert states == [("held", round(p + 0.0005, 4)), ("queued", None), ("queued", None)]
