@@ -34,6 +34,7 @@ x-irmkg: &irmkg
     IRMKG_FORWARDED_ALLOW_IPS: ${IRMKG_FORWARDED_ALLOW_IPS:-127.0.0.1,::1}
     IRMKG_LOG_LEVEL: ${IRMKG_LOG_LEVEL:-info}                         # debug adds idle workers' empty polls
     IRMKG_WEBHOOK_RETENTION_DAYS: ${IRMKG_WEBHOOK_RETENTION_DAYS:-30} # the delivery log's; 0: for ever
+    IRMKG_JOB_REVIEW_BELOW: ${IRMKG_JOB_REVIEW_BELOW:-0}             # hold irmkg jobs under this probability
   volumes:
     - irmkg-data:/data
   restart: unless-stopped

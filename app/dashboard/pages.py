@@ -3,6 +3,7 @@ the dashboard's own queries. No HTTP here; the router renders these dictionaries
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 from app.dashboard import embeddings as fig3
@@ -61,6 +62,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     timeline, bucket = figures.over_time(queries.outcome_points(db, f))
     bands = _confidence(queries.confidence_points(db, f))
     recent, job_total = queries.recent_jobs(db, f)
+    held, held_total = queries.held_jobs(db, f)
     orders, order_total = queries.work_orders(db, f)
     return {
         "overall": jobs.summary(db, [], f.outcomes())["overall"],
@@ -80,6 +82,8 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "bucket": bucket,
         "failure_total": failures["overall"]["total"],
         "jobs": [_job(j) for j in recent],
+        "held": [_held(j) for j in held],
+        "held_total": held_total,
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
         "work_orders": orders,
@@ -164,6 +168,19 @@ def _job(job) -> dict:
         "outcome": None if o is None else {"success": o.success, "failure_reason": o.failure_reason,
                                            "message": o.message, "evidence": describe(o.evidence), "worker": o.worker},
     }
+
+
+def _held(job) -> dict:
+    """A held job as the review panel shows it: the model's plan with its probabilities, why it waits, the
+    joint choices its retries would try (if it asked for retries), and the release request to send as planned,
+    or with parameters to edit (the model's, to start from)."""
+    p = job.parameters or {}
+    chosen = {k: p.get(k) for k in ("gripper", "force", "component")}
+    return {**_job(job), "held_reason": job.held_reason, "probabilities": p.get("probabilities") or {},
+            "alternatives": [{k: a[k] for k in ("gripper", "force", "component", "probability")}
+                             for a in (p.get("alternatives") or [])[:3]],
+            "release": f"/v1/jobs/{job.id}/release",
+            "release_with": json.dumps({"parameters": chosen})}
 
 
 def _plan(plan: dict) -> str:

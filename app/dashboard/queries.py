@@ -90,6 +90,15 @@ def recent_jobs(db: Database, f: DashboardFilter, limit: int = 25) -> tuple[list
     return list(rows), total
 
 
+def held_jobs(db: Database, f: DashboardFilter, limit: int = 50) -> tuple[list[Job], int]:
+    """Jobs held for a person's review that pass the filters, the longest waiting first; and how many."""
+    where = [*_job_where(f), Job.state == "held"]
+    with db.read() as session:
+        total = session.scalar(select(func.count()).select_from(Job).where(*where)) or 0
+        rows = session.scalars(select(Job).where(*where).order_by(Job.id).limit(limit)).all()
+    return list(rows), total
+
+
 @dataclass(frozen=True)
 class Try:
     """A job as one try of its task: what it was asked to do, and where it stands in a chain of retries."""

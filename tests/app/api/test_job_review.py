@@ -5,6 +5,7 @@ and the service's default threshold applies to jobs that give none."""
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from html import unescape
@@ -64,6 +65,15 @@ def test_a_job_the_model_is_less_sure_of_than_asked_is_held_and_no_worker_takes_
     assert re.search(r"<b>1</b><span>jobs held</span>", html)
     row = re.search(rf'<tr data-job="{held["id"]}">.*?</tr>', html, re.DOTALL).group(0)
     assert '<span class="held">held for review</span>' in row and held["held_reason"] in unescape(row)
+    # The review panel: the held job alone, its reason, and the two release requests, ready to copy.
+    assert re.findall(r'<tr data-held="(\d+)">', html) == [str(held["id"])]
+    panel = unescape(re.search(r'<section class="panel wide" id="panel-review">.*?</section>', html, re.DOTALL).group(0))
+    assert "<h2>Held for review (1)</h2>" in panel and held["held_reason"] in panel
+    release = f"curl -s -X POST 'testserver/v1/jobs/{held['id']}/release' -H \"Authorization: Bearer $KEY\""
+    plan = {k: held["parameters"][k] for k in ("gripper", "force", "component")}
+    assert f'<code id="release-{held["id"]}">{release}</code>' in panel
+    assert (f'<code id="release-with-{held["id"]}">{release} -H \'Content-Type: application/json\' -d '
+            f'\'{json.dumps({"parameters": plan})}\'</code>') in panel
 
 
 def test_a_released_job_runs_as_the_model_planned_it_and_is_released_once(api, unsure):
