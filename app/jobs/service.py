@@ -253,6 +253,9 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
             return p.component_categories.get(component) or _category_of(spec, component)
 
         parameters = _parameters(schema, chosen, category_of(chosen.component), probabilities, p.warnings)
+        # The object's parts as the model names them (its component candidates → category): what a person may
+        # choose from when releasing the job from review.
+        parameters["component_choices"] = {name: category_of(name) for name in comp.names}
         if request.retries:
             parameters["alternatives"] = [{**a, "component_category": category_of(a["component"])}
                                           for a in retries.ranked(grip, force, comp)]
@@ -336,8 +339,9 @@ def release(db: Database, schema: GraphSchema, job_id: int, *, by: str, paramete
             plan = job.parameters
             # The model's names for a described object's parts (its plan's component and its alternatives') are
             # the names a person reads on the held job, so they are accepted beside the description's.
-            named = {a["component"]: a.get("component_category") for a in [plan, *(plan.get("alternatives") or [])]
-                     if _category_of(spec, a["component"]) is None}
+            named = {**(plan.get("component_choices") or {}),
+                     **{a["component"]: a.get("component_category") for a in [plan, *(plan.get("alternatives") or [])]}}
+            named = {name: category for name, category in named.items() if _category_of(spec, name) is None}
             chosen = _check_explicit(schema, spec, parameters, named)
             job.model_parameters = {**plan, "model_version": job.model_version}
             job.parameters = _parameters(schema, chosen, _category_of(spec, chosen.component) or named.get(chosen.component))

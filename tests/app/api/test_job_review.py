@@ -120,11 +120,16 @@ def test_a_job_released_with_a_persons_parameters_counts_as_theirs_and_keeps_the
             f"{plan['component']} (v1)") in row
 
 
-def test_a_part_of_a_described_object_can_be_chosen_by_its_category(api, unsure):
+def test_any_part_of_a_described_object_can_be_chosen_by_the_models_name_for_it_or_by_its_category(api, unsure):
     task, _ = unsure
-    held = submit(api, task)
-    out = release(api, held["id"], {"parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Weak",
-                                                   "component": "Body"}}).json()
+    first, second = submit(api, task), submit(api, task)
+    parts = api.post("/v1/predictions", json=NEW_SCREW, headers=api.key("client")).json()["component"]["alternatives"]
+    [shank] = [a["name"] for a in parts if a["name"] != first["parameters"]["component"]]  # the part not planned
+    out = release(api, first["id"], {"parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Weak",
+                                                    "component": shank}}).json()
+    assert (out["parameters"]["component"], out["parameters"]["component_category"]) == (shank, "Body"), out
+    out = release(api, second["id"], {"parameters": {"gripper": "Parallel_Jaw_Gripper", "force": "Weak",
+                                                     "component": "Body"}}).json()
     assert {k: out["parameters"][k] for k in ("gripper", "force", "component", "component_category")} == \
         {"gripper": "Parallel_Jaw_Gripper", "force": "Weak", "component": "Body", "component_category": "Body"}
     assert out["parameters"]["setpoint"] == {"value": 15.0, "unit": "N"}
