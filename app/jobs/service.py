@@ -30,6 +30,7 @@ the cancel. If its lease expires instead, the job is `cancelled`, not requeued."
 
 from __future__ import annotations
 
+import math
 import secrets
 import unicodedata
 from collections.abc import Sequence
@@ -211,7 +212,8 @@ def held_because(answers: dict[str, Ranked], joint: float, review_below: float) 
     of with its runner-up."""
     name, ranked = min(answers.items(), key=lambda kv: kv[1].probabilities[0])
     runner_up = (f" (next: {ranked.names[1]} {ranked.probabilities[1]:.2f})" if len(ranked.names) > 1 else "")
-    return (f"the model's probability that all three choices are right is {joint:.2f}, under the review threshold "
+    shown = math.floor(joint * 100) / 100  # rounded down: 0.897 under 0.9 reads 0.89, not 0.90
+    return (f"the model's probability that all three choices are right is {shown:.2f}, under the review threshold "
             f"{review_below:g}; least sure of the {name}: {ranked.names[0]} {ranked.probabilities[0]:.2f}{runner_up}")
 
 

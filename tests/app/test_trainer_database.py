@@ -38,7 +38,7 @@ def test_the_trainer_waits_out_a_locked_database_and_then_runs_the_queue(tmp_pat
         assert line.startswith("database unusable (database_unavailable: database is locked); trying again in 5 s")
         holder.execute("ROLLBACK")
         deadline = time.monotonic() + 60
-        while sessions.get_session(db, queued.id).status == "queued" and time.monotonic() < deadline:
+        while sessions.get_session(db, queued.id).status in ("queued", "running") and time.monotonic() < deadline:
             time.sleep(0.1)
         done = sessions.get_session(db, queued.id)
         assert (done.status, done.error) == ("failed", "no active model to continue from")

@@ -50,7 +50,8 @@ def test_a_job_the_model_is_less_sure_of_than_asked_is_held_and_no_worker_takes_
     task, p = unsure
     held = submit(api, {**task, "tag": "WO-1"})
     assert held["state"] == "held" and held["review_below"] == task["review_below"]
-    assert held["held_reason"].startswith(f"the model's probability that all three choices are right is {p:.2f}, "
+    shown = math.floor(p * 100) / 100  # rounded down, so it never reads as the threshold itself
+    assert held["held_reason"].startswith(f"the model's probability that all three choices are right is {shown:.2f}, "
                                           f"under the review threshold {task['review_below']:g}; least sure of the ")
     assert held["released_at"] is None and held["model_parameters"] is None
     queued = submit(api, {**task, "review_below": round(p - 0.0005, 4)})  # the same job, a threshold under it
