@@ -206,7 +206,8 @@ def run_session(db: Database, schema: GraphSchema, settings: Settings, session_i
             if unusable is None:
                 raise
             # The trained model waits in memory rather than be lost and retrained: the database may be full or
-            # locked for a while. The heartbeat keeps the claim, so no trainer requeues the session meanwhile.
+            # locked for a while. The heartbeat keeps the claim fresh whenever it can be written; should the claim
+            # go stale anyway and another trainer take the session, `still_held` above drops this model.
             if unusable[0] != failing:
                 failing = unusable[0]
                 log.error("session %s: trained, but the database cannot store its model (%s: %s); keeping it and "
