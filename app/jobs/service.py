@@ -278,6 +278,13 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                review_below=threshold, held_reason=held, created_at=utcnow(), outcome=None)
 
 
+def task_spec(job: Job, task_instance: str | None = None) -> TaskSpec:
+    """The task and object a job was submitted with, as the description it stores them."""
+    return TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
+        ComponentSpec(c["category"], c["material"], c["class"]) for c in job.description), job.object_instance),
+        task_instance)
+
+
 def held_event(job: Job) -> dict:
     """The `data` of a job.held webhook: what a person needs to decide on it."""
     plan = job.parameters
@@ -336,8 +343,7 @@ def release(db: Database, schema: GraphSchema, job_id: int, *, by: str, paramete
         if job.state != "held":
             raise NotHeld(f"job {job_id} is {job.state}: only a held job can be released")
         if parameters is not None:
-            spec = TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
-                ComponentSpec(c["category"], c["material"], c.get("class")) for c in job.description), job.object_instance))
+            spec = task_spec(job)
             plan = job.parameters
             # The model's names for a described object's parts (its plan's component and its alternatives') are
             # the names a person reads on the held job, so they are accepted beside the description's.

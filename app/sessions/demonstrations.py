@@ -31,11 +31,11 @@ from sqlalchemy.orm import raiseload
 from app.db.engine import Database
 from app.db.models import Job, Outcome
 from app.errors import SchemaViolation
-from app.jobs.service import OutcomeFilter
+from app.jobs.service import OutcomeFilter, task_spec
 from app.kg import repository as repo
 from app.kg.describe import Triple, task_triples
 from app.kg.schema import GraphSchema
-from app.kg.semantics import ComponentSpec, ObjectSpec, Parameters, TaskSpec
+from app.kg.semantics import Parameters
 from app.kg.service import validate_triples
 from app.kg.triples_io import SourcedTriple
 from app.kg.views import PARAMETER_RELATIONS
@@ -167,9 +167,7 @@ def _demonstration(graph: _Graph, task: str, params: Parameters, ids: tuple[int,
     if described:
         obj, description = described, []
     else:  # a task the graph does not hold: describe it as the job's prediction did
-        spec = TaskSpec(job.task_category, ObjectSpec(job.object_class, tuple(
-            ComponentSpec(c["category"], c["material"], c["class"]) for c in job.description), job.object_instance),
-            task)
+        spec = task_spec(job, task)
         _, obj, description = task_triples(spec, is_known=graph.known,
                                            component_class_for=graph.component_classes(spec.object.object_class))
     component = _component(graph, obj, description, job)
