@@ -92,6 +92,12 @@ class Settings(BaseSettings):
     job_review_below: float = Field(default=0.0, ge=0.0, le=1.0, description=(
         "Method-irmkg jobs whose probability that all three choices are right is under this are held for a person "
         "to release (POST /v1/jobs/{id}/release) instead of queued; 0 holds none. A job's review_below overrides it."))
+    job_review_within_s: float = Field(default=8 * 3600.0, ge=0.0, le=30 * 24 * 3600.0, description=(
+        "A held job not released within this is cancelled (a job.cancelled webhook, reason review_expired), so a "
+        "work order nobody reviews still ends; 0 keeps held jobs until released or cancelled. A job's "
+        "review_within_s overrides it (s)."))
+    job_review_poll_s: float = Field(default=5.0, gt=0.0, description="How often an API process looks for held "
+                                     "jobs past their review_by (s).")
 
     # MES integration: idempotent submissions and webhooks
     idempotency_ttl_s: float = Field(default=24 * 3600.0, description="How long an Idempotency-Key is remembered (s).")

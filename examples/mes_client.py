@@ -236,8 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         jobs, refused = submit(client, items, args.idempotency_key or f"{args.work_order}-{uuid.uuid4().hex[:12]}")
         held = still_held(client, jobs)
         for job in held:
+            deadline = f" by {job['review_by']}, or it is cancelled" if job.get("review_by") else ""
             print(f"  job {job['id']} ({job['task_instance']}) is held for review: {job['held_reason']}; a person "
-                  f"releases it with POST /v1/jobs/{job['id']}/release (as planned, or with their own parameters)")
+                  f"releases it with POST /v1/jobs/{job['id']}/release (as planned, or with their own "
+                  f"parameters){deadline}")
         held_ids = {job["id"] for job in held}
         ended = wait_for_events(receiver, client, [j for j in jobs if j["id"] not in held_ids], args.timeout)
         print(f"\nwork order {args.work_order}: {sum(1 for e in ended.values() if (e.get('outcome') or {}).get('success'))}"

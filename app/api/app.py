@@ -24,6 +24,7 @@ from app.auth.keys import VerifiedKeys, load_secret
 from app.config import Settings, get_settings
 from app.db import migrate
 from app.db.engine import Database
+from app.jobs.reviews import ReviewClock
 from app.kg import service as kg_service
 from app.kg.schema import load_schema
 from app.models.serving import ActiveModel
@@ -100,7 +101,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         dispatcher = Dispatcher(db, settings) if settings.webhook_dispatcher else None
         if dispatcher:
             dispatcher.start()
+        review_clock = ReviewClock(db, settings.job_review_poll_s)
+        review_clock.start()
         yield
+        review_clock.stop()
         if dispatcher:  # after uvicorn drained the requests in flight: let the attempt in flight finish
             dispatcher.stop()
         db.dispose()

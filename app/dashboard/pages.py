@@ -177,6 +177,7 @@ def _held(job) -> dict:
     p = job.parameters or {}
     chosen = {k: p.get(k) for k in ("gripper", "force", "component")}
     return {**_job(job), "held_reason": job.held_reason, "probabilities": p.get("probabilities") or {},
+            "review_by": as_utc(job.review_by) if job.review_by is not None else None,
             "alternatives": [{k: a[k] for k in ("gripper", "force", "component", "probability")}
                              for a in (p.get("alternatives") or [])[:3]],
             "release": f"/v1/jobs/{job.id}/release",

@@ -196,6 +196,8 @@ class Job(Base):
     released_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     released_by: Mapped[str | None] = mapped_column(String(200), nullable=True)
     model_parameters: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    # A held job not released by `review_by` is cancelled (migration 0011; null: it waits until released).
+    review_by: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
 
 

@@ -20,7 +20,9 @@ Review: a method-irmkg job whose probability that all three choices are right (t
 under its `review_below` — or the service's default — is stored `held`, with the reason, and announced by a
 `job.held` webhook; no worker takes it until a person releases it, as it is or with their own parameters
 (then its method is explicit, and the model's plan is kept beside). A retry is never held: the failure that
-queued it already chose among the model's alternatives.
+queued it already chose among the model's alternatives. A held job not released by its `review_by` (its
+`review_within_s`, or the service's default, after it was held) is cancelled, saying so, so a work order
+nobody reviews still ends: by the next claim, release, cancel or sweep (`expire_reviews`).
 
 Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs. A leased one
 is being executed: it is asked to stop (`cancel_requested_at`), which its worker learns from the next
@@ -30,6 +32,7 @@ the cancel. If its lease expires instead, the job is `cancelled`, not requeued."
 
 from __future__ import annotations
 
+import logging
 import math
 import secrets
 import unicodedata
@@ -56,6 +59,7 @@ from app.predictions.service import (GraphFacts, PredictionService, UnknownTaskI
                                      check_description)
 from app.webhooks.outbox import emit
 
+log = logging.getLogger("irmkg.jobs")
 METHODS = ("irmkg", "rule", "explicit")
 STATES = ("held", "queued", "leased", "completed", "dead", "cancelled")
 GROUP_BY = ("task_category", "method", "model_version", "object_class", "failure_reason", "tag", "alternative")
@@ -122,6 +126,19 @@ class JobRequest:
     seed: int = 0
     retries: int = 0  # method irmkg only: how many of the model's alternatives to try after physical failures
     review_below: float | None = None  # method irmkg only: hold the job if its joint probability is lower (None: the default)
+    review_within_s: float | None = None  # method irmkg only: a held job not released this long is cancelled (0: never)
+
+
+REVIEW_WITHIN_MAX_S = 30 * 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class Review:
+    """The service's defaults for method-irmkg jobs that give none: hold a job whose joint probability is under
+    `below` (0: none), and cancel a held job not released within `within_s` seconds (0: never)."""
+
+    below: float = 0.0
+    within_s: float = 0.0
 
 
 def _now(now: datetime | None) -> datetime:
@@ -218,9 +235,9 @@ def held_because(answers: dict[str, Ranked], joint: float, review_below: float) 
 
 
 def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, max_attempts: int,
-             review_below: float = 0.0) -> Job:
-    """The job row (not yet stored) with the parameters its method gives; `review_below` is the service's
-    default threshold for method-irmkg jobs that give none."""
+             review: Review, now: datetime) -> Job:
+    """The job row (not yet stored) with the parameters its method gives; `review` holds the service's
+    defaults for method-irmkg jobs that give none."""
     if request.method not in METHODS:
         raise InvalidQuery(f"unknown method {request.method!r}", details=[f"method: one of {', '.join(METHODS)}"])
     if request.method != "explicit" and request.parameters is not None:
@@ -236,9 +253,15 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                            details=[f"review_below: not allowed with method {request.method}"])
     if request.review_below is not None and not 0 <= request.review_below <= 1:
         raise InvalidQuery("review_below is a probability, 0 to 1", details=[f"review_below: {request.review_below}"])
+    if request.review_within_s is not None and request.method != "irmkg":
+        raise InvalidQuery("review_within_s needs method irmkg (only its jobs are held for review)",
+                           details=[f"review_within_s: not allowed with method {request.method}"])
+    if request.review_within_s is not None and not 0 <= request.review_within_s <= REVIEW_WITHIN_MAX_S:
+        raise InvalidQuery(f"review_within_s is 0 (never) to {REVIEW_WITHIN_MAX_S:g} s (30 days)",
+                           details=[f"review_within_s: {request.review_within_s}"])
     spec = _task(db, schema, request)
     task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
-    model_version, threshold, held = None, None, None
+    model_version, threshold, held, review_by = None, None, None, None
     if request.method == "irmkg":
         if loaded is None:
             raise NoActiveModel()
@@ -262,10 +285,12 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
             parameters["alternatives"] = [{**a, "component_category": category_of(a["component"])}
                                           for a in retries.ranked(grip, force, comp)]
         model_version = p.model_version
-        threshold = review_below if request.review_below is None else request.review_below
+        threshold = review.below if request.review_below is None else request.review_below
         joint = grip.probabilities[0] * force.probabilities[0] * comp.probabilities[0]
         if joint < threshold:
             held = held_because({"gripper": grip, "force": force, "component": comp}, joint, threshold)
+            within = review.within_s if request.review_within_s is None else request.review_within_s
+            review_by = now + timedelta(seconds=within) if within else None
         threshold = threshold or None  # 0: no review asked
     else:
         chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
@@ -275,7 +300,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                task_instance=task_instance, object_instance=spec.object.name, object_class=spec.object.object_class,
                description=components, parameters=parameters, model_version=model_version, tag=request.tag,
                seed=request.seed, attempts=0, max_attempts=max_attempts, alternative=0, retries=request.retries,
-               review_below=threshold, held_reason=held, created_at=utcnow(), outcome=None)
+               review_below=threshold, held_reason=held, review_by=review_by, created_at=now, outcome=None)
 
 
 def task_spec(job: Job, task_instance: str | None = None) -> TaskSpec:
@@ -289,7 +314,8 @@ def held_event(job: Job) -> dict:
     """The `data` of a job.held webhook: what a person needs to decide on it."""
     plan = job.parameters
     return {"job_id": job.id, "task_instance": job.task_instance, "object_class": job.object_class, "tag": job.tag,
-            "review_below": job.review_below, "held_reason": job.held_reason, "model_version": job.model_version,
+            "review_below": job.review_below, "held_reason": job.held_reason, "review_by": _stamp(job.review_by),
+            "model_version": job.model_version,
             "parameters": {k: plan.get(k) for k in ("gripper", "force", "setpoint", "component", "probabilities")}}
 
 
@@ -302,23 +328,24 @@ def _store(session, jobs: Sequence[Job]) -> None:
 
 
 def submit(db: Database, schema: GraphSchema, loaded: Loaded | None, request: JobRequest, *, max_attempts: int = 3,
-           review_below: float = 0.0) -> Job:
+           review: Review = Review(), now: datetime | None = None) -> Job:
     """Resolve the parameters and queue the job (or hold it for review). `loaded` (the active model) is needed
-    by method irmkg only; `review_below` is the default threshold of method-irmkg jobs that give none."""
-    job = _resolve(db, schema, loaded, request, max_attempts, review_below)
+    by method irmkg only; `review` holds the defaults of method-irmkg jobs that give none."""
+    job = _resolve(db, schema, loaded, request, max_attempts, review, _now(now))
     with db.write() as session:
         _store(session, [job])
     return job
 
 
 def submit_many(db: Database, schema: GraphSchema, loaded: Loaded | None, requests: Sequence[JobRequest], *,
-                max_attempts: int = 3, review_below: float = 0.0) -> list[Job | IrmkgError]:
+                max_attempts: int = 3, review: Review = Review(), now: datetime | None = None) -> list[Job | IrmkgError]:
     """Each request is accepted (a queued or held job) or fails on its own (its error); the accepted ones are
     stored in one transaction, all answered by the same model version."""
     results: list[Job | IrmkgError] = []
+    now = _now(now)
     for request in requests:
         try:
-            results.append(_resolve(db, schema, loaded, request, max_attempts, review_below))
+            results.append(_resolve(db, schema, loaded, request, max_attempts, review, now))
         except IrmkgError as exc:
             results.append(exc)
     accepted = [r for r in results if isinstance(r, Job)]
@@ -335,13 +362,17 @@ def release(db: Database, schema: GraphSchema, job_id: int, *, by: str, paramete
     and version). Raises JobNotFound, NotHeld (it is not held: released, cancelled, …) or InvalidParameters,
     and then changes nothing."""
     now = _now(now)
+    with db.write() as session:  # committed on its own: a refused release still leaves an expired review cancelled
+        _expire_reviews(session, now, Job.id == job_id)
     with db.write() as session:
         job = session.scalars(select(Job).where(Job.id == job_id).with_for_update()
                               .execution_options(populate_existing=True)).first()
         if job is None:
             raise JobNotFound(f"job {job_id} does not exist")
         if job.state != "held":
-            raise NotHeld(f"job {job_id} is {job.state}: only a held job can be released")
+            why = (f", not released from review by its review_by {_stamp(job.review_by)}"
+                   if job.last_error == REVIEW_EXPIRED else "")
+            raise NotHeld(f"job {job_id} is {job.state}{why}: only a held job can be released")
         if parameters is not None:
             spec = task_spec(job)
             plan = job.parameters
@@ -375,7 +406,8 @@ def _expire_leases(session, now: datetime) -> None:
         **cleared).returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.cancel_requested_at)
         .execution_options(**plain)).all()
     for job_id, task_instance, method, tag, requested in stopped:
-        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag, requested), now=now)
+        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag, "lease_expired", requested),
+             now=now)
     dead = session.execute(update(Job).where(*expired, Job.attempts >= Job.max_attempts).values(
         state="dead", finished_at=now, last_error=literal("lease expired ") + cast(Job.attempts, String) + literal(" times"),
         **cleared).returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.attempts, Job.last_error)
@@ -392,7 +424,8 @@ def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = N
     """Lease the oldest queued retry, else the oldest queued job, to `worker` for `lease_s` seconds: (the
     job, its lease token), or None when nothing is queued. A retry goes first because its task is already
     under way: a client waits for it, and it would otherwise queue behind everything submitted since.
-    Expired leases are requeued (or made dead) first, in the same transaction."""
+    Expired leases are requeued (or made dead) first, and held jobs past their review cancelled, in the same
+    transaction."""
     now = _now(now)
     token = secrets.token_urlsafe(24)
     values = {"state": "leased", "lease_token": token, "lease_expires_at": now + timedelta(seconds=lease_s),
@@ -402,6 +435,7 @@ def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = N
     oldest = select(Job.id).where(Job.state == "queued").order_by(Job.id).limit(1)
     with db.write() as session:
         _expire_leases(session, now)
+        _expire_reviews(session, now)
         if db.engine.dialect.name == "sqlite":  # one UPDATE … RETURNING under the immediate transaction's lock
             first = func.coalesce(retry.scalar_subquery(), oldest.scalar_subquery())
             job_id = session.execute(update(Job).where(Job.id == first, Job.state == "queued")
@@ -496,7 +530,7 @@ def record_outcome(db: Database, job_id: int, token: str, *, success: bool, fail
             job.retried_as = follow_up.id
         session.flush()
         if stopped:
-            emit(session, "job.cancelled", {**cancelled_event(job.id, job.task_instance, job.method, job.tag,
+            emit(session, "job.cancelled", {**cancelled_event(job.id, job.task_instance, job.method, job.tag, "stopped",
                                                               job.cancel_requested_at),
                                             "outcome": completed_event(job, outcome)["outcome"]}, now=now)
         else:
@@ -559,10 +593,18 @@ def _stamp(moment: datetime | None) -> str | None:
     return as_utc(moment).isoformat().replace("+00:00", "Z") if moment is not None else None
 
 
-def cancelled_event(job_id: int, task_instance: str, method: str, tag: str | None,
+CANCEL_REASONS = ("requested", "stopped", "lease_expired", "review_expired")
+REVIEW_EXPIRED = "not released from review by its review_by; cancelled"  # the job's last_error
+
+
+def cancelled_event(job_id: int, task_instance: str, method: str, tag: str | None, reason: str,
                     cancel_requested_at: datetime | None = None) -> dict:
-    """The `data` of a job.cancelled webhook; `cancel_requested_at` is null for a job cancelled while queued."""
-    return {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag,
+    """The `data` of a job.cancelled webhook. `reason`: `requested` (cancelled while queued or held), `stopped`
+    (its worker stopped the episode: the event has the outcome), `lease_expired` (after a cancel request) or
+    `review_expired` (held, and not released by its `review_by`). `cancel_requested_at` is null unless a client
+    asked a leased job to stop."""
+    assert reason in CANCEL_REASONS, reason
+    return {"job_id": job_id, "task_instance": task_instance, "method": method, "tag": tag, "reason": reason,
             "cancel_requested_at": _stamp(cancel_requested_at)}
 
 
@@ -574,8 +616,35 @@ def _cancel_queued(session, now: datetime, *where) -> list[int]:
                                   .returning(Job.id, Job.task_instance, Job.method, Job.tag)
                                   .execution_options(synchronize_session=False)).all())
     for job_id, task_instance, method, tag in hits:
-        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag), now=now)
+        emit(session, "job.cancelled", cancelled_event(job_id, task_instance, method, tag, "requested"), now=now)
     return [h[0] for h in hits]
+
+
+def _expire_reviews(session, now: datetime, *where) -> list[int]:
+    """Cancel the held jobs (matching `where`) whose `review_by` has passed, each with a `job.cancelled` event
+    (reason `review_expired`): their ids. A conditional UPDATE, so a release that got there first keeps its job."""
+    hits = sorted(session.execute(update(Job).where(*where, Job.state == "held", Job.review_by <= now)
+                                  .values(state="cancelled", finished_at=now, last_error=REVIEW_EXPIRED)
+                                  .returning(Job.id, Job.task_instance, Job.method, Job.tag, Job.review_by)
+                                  .execution_options(synchronize_session=False)).all())
+    for job_id, task_instance, method, tag, review_by in hits:
+        emit(session, "job.cancelled", {**cancelled_event(job_id, task_instance, method, tag, "review_expired"),
+                                        "review_by": _stamp(review_by)}, now=now)
+        log.info("job %d (%s%s) was not released from review by %s: cancelled", job_id, task_instance,
+                 f", tag {tag}" if tag else "", _stamp(review_by))
+    return [h[0] for h in hits]
+
+
+def expire_reviews(db: Database, *, now: datetime | None = None) -> list[int]:
+    """Cancel every held job past its `review_by` (the sweep the API processes run; claims, releases and
+    cancels do the same first): their ids. Reads before it writes, so an idle sweep takes no write lock."""
+    now = _now(now)
+    with db.read() as session:
+        due = session.scalar(select(Job.id).where(Job.state == "held", Job.review_by <= now).limit(1))
+    if due is None:
+        return []
+    with db.write() as session:
+        return _expire_reviews(session, now)
 
 
 def _request_stop(session, now: datetime, *where) -> list[int]:
@@ -594,6 +663,7 @@ def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
     unchanged. A completed or dead job raises NotCancellable."""
     now = _now(now)
     with db.write() as session:
+        _expire_reviews(session, now, Job.id == job_id)
         _cancel_queued(session, now, Job.id == job_id)
         _request_stop(session, now, Job.id == job_id)
         job = session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).first()
@@ -617,6 +687,7 @@ def cancel_tagged(db: Database, tag: str, *, now: datetime | None = None) -> Tag
     Ended jobs are left as they are."""
     now = _now(now)
     with db.write() as session:
+        _expire_reviews(session, now, Job.tag == tag)
         return TagCancel(_cancel_queued(session, now, Job.tag == tag), _request_stop(session, now, Job.tag == tag))
 
 

@@ -5,6 +5,7 @@ gets a signed job.completed; the example MES client runs a work order the same w
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -96,6 +97,7 @@ def test_the_example_mes_client_runs_a_work_order(mes):
     [line] = [x for x in run.stdout.splitlines() if "is held for review" in x]
     assert "(Grasp_Cross_Saw) is held for review: the model's probability that all three choices are right is" in line
     assert "POST /v1/jobs/" in line and "held for review" in run.stdout.splitlines()[-1]
+    assert re.search(r"parameters\) by \d{4}-\d\d-\d\dT\d\d:\d\d:\d\d(\.\d+)?Z, or it is cancelled$", line), line
     assert "1 job(s) of the work order wait for a person's review" in run.stderr
 
 

@@ -77,6 +77,10 @@ class JobIn(PredictionRequest):
         "under this, the job is `held` for a person instead of queued (a `job.held` webhook; release it with "
         "`POST /v1/jobs/{id}/release`, as planned or with other parameters). Default: IRMKG_JOB_REVIEW_BELOW "
         "(0: none held); 0 here holds none."))
+    review_within_s: float | None = Field(default=None, ge=0, le=service.REVIEW_WITHIN_MAX_S, examples=[3600], description=(
+        "Method irmkg: if the job is held, how long it waits for its release (s) before it is cancelled (a "
+        "`job.cancelled` webhook, reason `review_expired`); its `review_by` says when. Default: "
+        "IRMKG_JOB_REVIEW_WITHIN_S (8 h); 0 here: it waits until released or cancelled."))
 
     @model_validator(mode="after")
     def _parameters_only_with_explicit(self):
@@ -86,6 +90,8 @@ class JobIn(PredictionRequest):
             raise ValueError("retries need method irmkg (the model's ranked alternatives)")
         if self.review_below is not None and self.method != "irmkg":
             raise ValueError("review_below needs method irmkg (the model's probabilities)")
+        if self.review_within_s is not None and self.method != "irmkg":
+            raise ValueError("review_within_s needs method irmkg (only its jobs are held for review)")
         return self
 
     def request(self) -> service.JobRequest:
@@ -93,7 +99,8 @@ class JobIn(PredictionRequest):
         return service.JobRequest(method=self.method, task_instance=self.task_instance,
                                   spec=None if self.task_instance else self.spec(),
                                   parameters=Parameters(p.gripper, p.force, p.component) if p else None,
-                                  tag=self.tag, seed=self.seed, retries=self.retries, review_below=self.review_below)
+                                  tag=self.tag, seed=self.seed, retries=self.retries, review_below=self.review_below,
+                                  review_within_s=self.review_within_s)
 
 
 class ComponentOut(BaseModel):
@@ -158,8 +165,8 @@ JOB_EXAMPLE = {
     "warnings": [], "model_version": 1, "tag": "eval-1", "seed": 0, "attempts": 1, "max_attempts": 3, "worker": "host-123",
     "lease_expires_at": "2026-12-13T08:01:00Z", "created_at": "2026-12-13T07:59:58Z", "claimed_at": "2026-12-13T08:00:00Z",
     "finished_at": None, "last_error": None, "alternative": 0, "retries": 0, "retry_of": None, "retried_as": None,
-    "cancel_requested_at": None, "review_below": None, "held_reason": None, "released_at": None, "released_by": None,
-    "model_parameters": None, "outcome": None}
+    "cancel_requested_at": None, "review_below": None, "held_reason": None, "review_by": None, "released_at": None,
+    "released_by": None, "model_parameters": None, "outcome": None}
 
 
 class JobOut(BaseModel):
@@ -169,9 +176,9 @@ class JobOut(BaseModel):
     id: int
     state: str = Field(description="held (for a person to release: `held_reason`), queued, leased (a worker holds it), "
                                    "completed (it has its outcome), dead "
-                                   "(its lease expired max_attempts times) or cancelled (while queued: it never ran; "
-                                   "while leased: its worker stopped, with a `cancelled` outcome, or its lease "
-                                   "expired).")
+                                   "(its lease expired max_attempts times) or cancelled (while queued or held: it "
+                                   "never ran — held past its `review_by` too; while leased: its worker stopped, with "
+                                   "a `cancelled` outcome, or its lease expired).")
     method: str
     task_category: str
     task_instance: str
@@ -211,6 +218,9 @@ class JobOut(BaseModel):
         "with its runner-up. Stays after the release."), examples=[
         "the model's probability that all three choices are right is 0.48, under the review threshold 0.9; least "
         "sure of the force: Weak 0.48 (next: Medium 0.48)"])
+    review_by: datetime | None = Field(description=(
+        "Held: when it is cancelled unless released (`review_within_s` after it was held); stays after the release. "
+        "Null when it was not held, or waits until released."))
     released_at: datetime | None = Field(description="When a person released it from review.")
     released_by: str | None = Field(description="The API key that released it: its name and id.")
     model_parameters: ModelPlan | None = Field(description=(
@@ -244,6 +254,10 @@ class JobPage(BaseModel):
     total: int
 
 
+def review_defaults(settings) -> service.Review:
+    return service.Review(settings.job_review_below, settings.job_review_within_s)
+
+
 def _utc(moment: datetime | None) -> datetime | None:
     return as_utc(moment) if moment is not None else None
 
@@ -267,7 +281,8 @@ def job_out(row: Job) -> JobOut:
                   claimed_at=_utc(row.claimed_at), finished_at=_utc(row.finished_at), last_error=row.last_error,
                   alternative=row.alternative, retries=row.retries, retry_of=row.retry_of, retried_as=row.retried_as,
                   cancel_requested_at=_utc(row.cancel_requested_at), review_below=row.review_below,
-                  held_reason=row.held_reason, released_at=_utc(row.released_at), released_by=row.released_by,
+                  held_reason=row.held_reason, review_by=_utc(row.review_by), released_at=_utc(row.released_at),
+                  released_by=row.released_by,
                   model_parameters=ModelPlan.model_validate(row.model_parameters) if row.model_parameters else None,
                   outcome=outcome_out(row.outcome) if row.outcome is not None else None)
 
@@ -291,7 +306,7 @@ def submit(body: JobIn, request: Request, response: Response, db: DbDep, schema:
     model's probability that all three choices are right is under `review_below`."""
     settings = request.app.state.settings
     job = service.submit(db, schema, loaded, body.request(), max_attempts=settings.job_max_attempts,
-                         review_below=settings.job_review_below)
+                         review=review_defaults(settings))
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return job_out(job)
 
@@ -338,7 +353,7 @@ def submit_batch(body: JobBatchIn, request: Request, db: DbDep, schema: SchemaDe
                        f"a batch holds at most {settings.batch_max_items} items, this one {len(body.items)}")
     parsed = [parse_item(JobIn, raw, i, request) for i, raw in enumerate(body.items)]
     submitted = iter(service.submit_many(db, schema, loaded, [p.request() for p in parsed if isinstance(p, JobIn)],
-                                         max_attempts=settings.job_max_attempts, review_below=settings.job_review_below))
+                                         max_attempts=settings.job_max_attempts, review=review_defaults(settings)))
     results = [p if isinstance(p, Problem) else next(submitted) for p in parsed]
     items = [JobBatchItem(index=i, ok=True, job=job_out(r)) if isinstance(r, Job) else
              JobBatchItem(index=i, ok=False, error=r if isinstance(r, Problem) else problem_of(r, request))
@@ -525,7 +540,7 @@ class ReleaseIn(BaseModel):
 
 
 NOT_HELD = {409: {"model": Problem, "description": "`job_not_held`: the job is not held (queued, released before, "
-                                                  "cancelled, …); nothing changes."},
+                                                  "cancelled, past its `review_by`, …); nothing changes."},
             422: {"model": Problem, "description": "`invalid_parameters`: the parameters do not fit the schema or the "
                                                    "job's object (naming each field); nothing changes."}}
 
@@ -538,7 +553,7 @@ def release(job_id: int, db: DbDep, schema: SchemaDep, key: ClientKey, body: Rel
     they chose — the job's method becomes explicit, it loses its retries (the model's alternatives) and
     `model_parameters` keeps the model's plan and version, so the outcome counts for the person's choice, not
     the model's. The job is queued in its place by age; `released_at` and `released_by` (the key) record
-    who let it go."""
+    who let it go. Past its `review_by` it has been cancelled instead, and this is 409."""
     p = body.parameters if body is not None else None
     job = service.release(db, schema, job_id, by=f"{key.name} (key {key.id})",
                           parameters=Parameters(p.gripper, p.force, p.component) if p else None)

@@ -114,9 +114,11 @@ def delivery_out(row: WebhookDelivery) -> DeliveryOut:
 @router.post("", status_code=201, response_model=WebhookCreated, summary="Register a webhook")
 def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: AdminKey):
     """Register a receiver URL for event types: `job.completed` (an outcome was recorded), `job.dead` (its
-    attempts ran out), `job.cancelled` (a queued job was cancelled, or a job asked to stop while a worker executed
-    it ended: its worker stopped, with the `outcome`, or its lease expired), `job.held` (a job waits for a person:
-    the model was not sure enough of it; `held_reason`, the plan), `session.succeeded` / `session.failed`
+    attempts ran out), `job.cancelled` (its `reason`: `requested` — a queued or held job was cancelled;
+    `stopped` — a job asked to stop while a worker executed it was stopped, with the `outcome`; `lease_expired` —
+    its lease expired after that request; `review_expired` — a held job nobody released by its `review_by`),
+    `job.held` (a job waits for a person: the model was not sure enough of it; `held_reason`, `review_by`, the
+    plan), `session.succeeded` / `session.failed`
     (a learning session finished), `model.activated`.
 
     Each event is POSTed as JSON `{"type", "timestamp", "data"}` and signed per Standard Webhooks:

@@ -8,9 +8,13 @@ from __future__ import annotations
 import json
 import math
 import re
+import time
+from datetime import datetime, timedelta
 from html import unescape
 
 import pytest
+
+from app.jobs import service
 
 NEW_SCREW = {"task": "Screw", "object": {"class": "Machine_Screw", "components": [
     {"category": "Head", "material": "Metal"}, {"category": "Body", "material": "Metal"}]}}
@@ -70,6 +74,8 @@ def test_a_job_the_model_is_less_sure_of_than_asked_is_held_and_no_worker_takes_
     assert re.findall(r'<tr data-held="(\d+)">', html) == [str(held["id"])]
     panel = unescape(re.search(r'<section class="panel wide" id="panel-review">.*?</section>', html, re.DOTALL).group(0))
     assert "<h2>Held for review (1)</h2>" in panel and held["held_reason"] in panel
+    review_by = datetime.fromisoformat(held["review_by"])  # the service's default: 8 h after it was held
+    assert f'cancelled at <time datetime="{review_by.isoformat()}">{review_by:%Y-%m-%d %H:%M}</time> UTC unless released' in panel
     release = f"curl -s -X POST 'testserver/v1/jobs/{held['id']}/release' -H \"Authorization: Bearer $KEY\""
     plan = {k: held["parameters"][k] for k in ("gripper", "force", "component")}
     assert f'<code id="release-{held["id"]}">{release}</code>' in panel
@@ -165,3 +171,66 @@ def test_the_services_default_threshold_holds_jobs_that_give_none_and_a_batch_ho
     assert r.status_code == 200, r.text
     states = [(i["job"]["state"], i["job"]["review_below"]) for i in r.json()["items"]]
     assert states == [("held", round(p + 0.0005, 4)), ("queued", None), ("queued", None)]
+
+
+def test_a_held_job_nobody_releases_by_its_review_by_is_cancelled_saying_so(api, unsure):
+    task, _ = unsure
+    db = api.app.state.db
+    held = submit(api, {**task, "review_within_s": 600, "tag": "WO-5"})
+    waits = submit(api, {**task, "review_within_s": 0})  # waits until released
+    review_by = service.as_utc(service.get_job(db, held["id"]).review_by)
+    created = service.as_utc(service.get_job(db, held["id"]).created_at)
+    assert review_by - created == timedelta(seconds=600) and waits["review_by"] is None
+    assert held["review_by"].startswith(review_by.strftime("%Y-%m-%dT%H:%M:%S"))
+    # Not yet: a sweep and a claim a second before the deadline leave it held.
+    assert service.expire_reviews(db, now=review_by - timedelta(seconds=1)) == []
+    assert service.claim(db, "cell-1", 60, now=review_by - timedelta(seconds=1)) is None
+    assert service.get_job(db, held["id"]).state == "held"
+    # Past it, whichever comes first ends the job: here a worker's claim.
+    later = review_by + timedelta(seconds=1)
+    assert service.claim(db, "cell-1", 60, now=later) is None
+    ended = api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()
+    assert (ended["state"], ended["outcome"], ended["attempts"]) == ("cancelled", None, 0)
+    assert ended["last_error"] == "not released from review by its review_by; cancelled"
+    assert ended["finished_at"].startswith(later.strftime("%Y-%m-%dT%H:%M:%S"))
+    r = release(api, held["id"])
+    assert r.status_code == 409 and r.json()["code"] == "job_not_held"
+    assert r.json()["detail"].startswith(f"job {held['id']} is cancelled, not released from review by its review_by ")
+    assert service.expire_reviews(db, now=later + timedelta(days=29)) == []  # the one waiting for ever still waits
+    assert service.get_job(db, waits["id"]).state == "held"
+
+
+def test_a_release_before_the_review_by_keeps_the_job_and_a_release_after_it_is_refused(api, unsure):
+    task, _ = unsure
+    db = api.app.state.db
+    early, late = (submit(api, {**task, "review_within_s": 60}) for _ in range(2))
+    review_by = service.as_utc(service.get_job(db, early["id"]).review_by)
+    service.release(db, api.app.state.schema, early["id"], by="shift lead", now=review_by - timedelta(seconds=1))
+    with pytest.raises(service.NotHeld):
+        service.release(db, api.app.state.schema, late["id"], by="shift lead", now=review_by + timedelta(seconds=1))
+    assert service.expire_reviews(db, now=review_by + timedelta(hours=1)) == []
+    assert [service.get_job(db, j["id"]).state for j in (early, late)] == ["queued", "cancelled"]
+
+
+def test_the_review_clock_cancels_a_held_job_past_the_services_default_while_nothing_else_happens(service_with):
+    (probe,) = service_with({})
+    p = joint_probability(probe, NEW_SCREW)
+    (api,) = service_with({"IRMKG_JOB_REVIEW_BELOW": str(round(p + 0.0005, 4)), "IRMKG_JOB_REVIEW_WITHIN_S": "0.5",
+                           "IRMKG_JOB_REVIEW_POLL_S": "0.1"})
+    held = submit(api, {**NEW_SCREW, "method": "irmkg"})
+    assert held["state"] == "held" and held["review_by"] is not None
+    deadline = time.monotonic() + 30
+    while (state := api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()["state"]) == "held":
+        assert time.monotonic() < deadline, "the review clock did not cancel the job"
+        time.sleep(0.1)
+    assert state == "cancelled"
+
+
+def test_review_within_s_is_for_method_irmkg_and_at_most_30_days(api):
+    for body in [{"task_instance": "Lift_Plier_1", "method": "rule", "review_within_s": 60},
+                 {"task_instance": "Lift_Plier_1", "review_within_s": -1},
+                 {"task_instance": "Lift_Plier_1", "review_within_s": 30 * 24 * 3600 + 1}]:
+        r = api.post("/v1/jobs", json=body, headers=api.key("client"))
+        assert r.status_code == 422, r.text
+        assert "review_within_s" in json.dumps(r.json()), r.json()
+    assert api.get("/v1/jobs", params={"limit": 1}, headers=api.key("client")).json()["total"] == 0

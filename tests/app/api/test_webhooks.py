@@ -4,10 +4,13 @@ rules and roles."""
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from sqlalchemy import update
 
 from app.db.models import WebhookSubscription
+from app.jobs import service as jobs
 from app.webhooks import service, signing
 from tests.webhook_receiver import Receiver
 
@@ -97,20 +100,27 @@ def test_a_completed_job_planned_from_a_prediction_carries_its_warnings(hooks):
         [("explicit", []), ("irmkg", warnings)]
 
 
-def test_a_job_held_for_review_is_announced_with_what_a_person_needs_to_decide(hooks):
-    task = {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "review_below": 1, "tag": "WO-3"}
+def test_a_job_held_for_review_is_announced_and_so_is_its_cancel_when_nobody_released_it_in_time(hooks):
+    task = {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "review_below": 1, "review_within_s": 0.5,
+            "tag": "WO-3"}
     with Receiver() as receiver:
-        receiver.secret = register(hooks, receiver.url, ["job.held"])["secret"]
+        receiver.secret = register(hooks, receiver.url, ["job.held", "job.cancelled"])["secret"]
         job = hooks.post("/v1/jobs", json=task, headers=hooks.key("client")).json()
         hooks.post("/v1/jobs", json={**task, "review_below": 0}, headers=hooks.key("client"))  # queued: no event
-        [got] = receiver.wait_for(lambda r: len(r) == 1)
+        [held] = receiver.wait_for(lambda r: len(r) == 1)
+        time.sleep(0.6)
+        jobs.expire_reviews(hooks.app.state.db)  # unless the review clock was there first
+        [_, cancelled] = receiver.wait_for(lambda r: len(r) == 2)
     assert job["state"] == "held", job
-    event = got["event"]
-    assert event["type"] == "job.held"
-    assert event["data"] == {
+    assert held["invalid"] is None and held["event"]["type"] == "job.held"
+    assert held["event"]["data"] == {
         "job_id": job["id"], "task_instance": "Grasp_Cross_Saw", "object_class": "Saw", "tag": "WO-3",
-        "review_below": 1.0, "held_reason": job["held_reason"], "model_version": 1,
+        "review_below": 1.0, "held_reason": job["held_reason"], "review_by": job["review_by"], "model_version": 1,
         "parameters": {k: job["parameters"][k] for k in ("gripper", "force", "setpoint", "component", "probabilities")}}
+    assert cancelled["invalid"] is None and cancelled["event"]["type"] == "job.cancelled"
+    assert cancelled["event"]["data"] == {"job_id": job["id"], "task_instance": "Grasp_Cross_Saw", "method": "irmkg",
+                                          "tag": "WO-3", "reason": "review_expired", "cancel_requested_at": None,
+                                          "review_by": job["review_by"]}
 
 
 def test_a_receiver_that_keeps_failing_is_given_up_after_the_last_attempt(hooks):
@@ -277,7 +287,7 @@ def test_a_cancelled_job_is_announced(hooks):
         got = receiver.wait_for(lambda r: len(r) >= 1)
     assert got[0]["invalid"] is None and got[0]["event"]["type"] == "job.cancelled"
     assert got[0]["event"]["data"] == {"job_id": job_id, "task_instance": "Grasp_Cross_Saw", "method": "explicit",
-                                       "tag": "WO-9", "cancel_requested_at": None}
+                                       "tag": "WO-9", "reason": "requested", "cancel_requested_at": None}
 
 
 def test_a_job_stopped_by_its_worker_after_a_cancel_is_announced_cancelled_with_its_outcome(hooks):
@@ -293,5 +303,6 @@ def test_a_job_stopped_by_its_worker_after_a_cancel_is_announced_cancelled_with_
         [got] = receiver.wait_for(lambda r: len(r) >= 1)
     data = got["event"]["data"]
     assert got["invalid"] is None and got["event"]["type"] == "job.cancelled"
-    assert (data["job_id"], data["tag"], data["outcome"]["failure_reason"]) == (job_id, "WO-9", "cancelled")
+    assert (data["job_id"], data["tag"], data["reason"], data["outcome"]["failure_reason"]) == (
+        job_id, "WO-9", "stopped", "cancelled")
     assert data["cancel_requested_at"].startswith(asked.json()["cancel_requested_at"][:19])
