@@ -4,7 +4,11 @@ The browser then holds a session cookie, never the key: `<key id>.<opened, ms>.<
 secret>`, HttpOnly, SameSite=Strict, Path=/dashboard (Secure over https). Every page checks the signature,
 that the session is under `SESSION_S` old, that the key is still live and may read (client or admin) — so
 revoking the key ends its dashboard sessions too — and that it was opened after the key last signed out:
-signing out ends every session of the key, also a copy of the cookie somewhere else. Scripts may send `Authorization: Bearer <key>` instead, as for the API."""
+signing out ends every session of the key, also a copy of the cookie somewhere else. Scripts may send `Authorization: Bearer <key>` instead, as for the API.
+
+The pages' forms that change something (releasing or cancelling a held job) carry `form_token`, an HMAC of
+the session cookie, besides the cookie itself: a request another site makes the browser send lacks it (and
+SameSite=Strict keeps the cookie from such requests anyway, and the Origin header is checked)."""
 
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ COOKIE = "irmkg_dashboard"
 SESSION_S = 8 * 3600  # one working shift
 ROLE = "client"  # what a key must grant to read the dashboard (admin grants client)
 _PURPOSE = b"irmkg dashboard session\x00"  # the server secret also hashes API keys: keep the two apart
+_FORM = b"irmkg dashboard form\x00"
 
 
 @dataclass(frozen=True)
@@ -53,6 +58,15 @@ def may(viewer: Viewer, role: str) -> bool:
 
 def _sign(secret: bytes, payload: str) -> str:
     return hmac.new(secret, _PURPOSE + payload.encode(), hashlib.sha256).hexdigest()
+
+
+def form_token(secret: bytes, cookie: str) -> str:
+    """What the forms of the pages shown under session `cookie` carry, to prove they came from those pages."""
+    return hmac.new(secret, _FORM + cookie.encode("utf-8", "surrogatepass"), hashlib.sha256).hexdigest()
+
+
+def form_token_ok(secret: bytes, cookie: str, token: str) -> bool:
+    return hmac.compare_digest(token.encode("utf-8", "surrogatepass"), form_token(secret, cookie).encode())
 
 
 def session_cookie(secret: bytes, key_id: int, *, now: float | None = None) -> str:

@@ -82,7 +82,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "bucket": bucket,
         "failure_total": failures["overall"]["total"],
         "jobs": [_job(j) for j in recent],
-        "held": [_held(j) for j in held],
+        "held": [_held(j, schema) for j in held],
         "held_total": held_total,
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
@@ -170,18 +170,39 @@ def _job(job) -> dict:
     }
 
 
-def _held(job) -> dict:
+def _members(schema: GraphSchema, relation: str) -> list[str]:
+    return list(schema.entity_types[schema.relation(relation).range].members or [])
+
+
+def _held(job, schema: GraphSchema) -> dict:
     """A held job as the review panel shows it: the model's plan with its probabilities, why it waits, the
-    joint choices its retries would try (if it asked for retries), and the release request to send as planned,
-    or with parameters to edit (the model's, to start from)."""
+    joint choices its retries would try (if it asked for retries), what a person may choose instead (every
+    gripper type and force level; the object's parts as the model named them, else as the job describes
+    them), and the release request to send as planned, or with parameters to edit (the model's, to start from)."""
     p = job.parameters or {}
     chosen = {k: p.get(k) for k in ("gripper", "force", "component")}
+    parts = list(p.get("component_choices") or {}) or [c["class"] or c["category"] for c in job.description]
+    choices = {"gripper": _members(schema, "Which_Gripper"), "force": _members(schema, "Which_Force"),
+               "component": list(dict.fromkeys([chosen["component"], *parts]))}
     return {**_job(job), "held_reason": job.held_reason, "probabilities": p.get("probabilities") or {},
             "review_by": as_utc(job.review_by) if job.review_by is not None else None,
             "alternatives": [{k: a[k] for k in ("gripper", "force", "component", "probability")}
                              for a in (p.get("alternatives") or [])[:3]],
-            "release": f"/v1/jobs/{job.id}/release",
+            "release": f"/v1/jobs/{job.id}/release", "choices": choices,
             "release_with": json.dumps({"parameters": chosen})}
+
+
+def reviewed(db: Database, job_id: int) -> dict | None:
+    """What became of a job a person just released or cancelled on the review panel (the notice the page
+    shows after the action), read from the database; None for any other job."""
+    try:
+        job = jobs.get_job(db, job_id)
+    except jobs.JobNotFound:
+        return None
+    if job.released_at is None and job.state != "cancelled":
+        return None
+    return {**_job(job), "released_at": as_utc(job.released_at) if job.released_at else None,
+            "finished_at": as_utc(job.finished_at) if job.finished_at else None}
 
 
 def _plan(plan: dict) -> str:

@@ -68,7 +68,7 @@ class Dashboard:
         return r.json()
 
 
-def _wait_completed(http: httpx.Client, headers: dict, ids: list[int], timeout: float = 180) -> None:
+def wait_completed(http: httpx.Client, headers: dict, ids: list[int], timeout: float = 180) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         states = [http.get(f"/v1/jobs/{i}", headers=headers).json()["state"] for i in ids]
@@ -131,7 +131,7 @@ def dashboard(tmp_path_factory, playwright_api) -> Dashboard:
             env = {**service.env, "IRMKG_SIM_API_KEY": keys["worker"]}
             service.procs.append(subprocess.Popen([sys.executable, "-m", "sim_worker", "work", "--server", service.url],
                                                   env=env, stdout=service.log, stderr=subprocess.STDOUT))
-            _wait_completed(http, client, [i["job"]["id"] for i in r.json()["items"]])
+            wait_completed(http, client, [i["job"]["id"] for i in r.json()["items"]])
         yield Dashboard(service, keys, chain)
     finally:
         service.stop()

@@ -11,7 +11,7 @@ from urllib.parse import parse_qs, urlencode, urlsplit
 import httpx
 import pytest
 
-from tests.browser.conftest import VIEWPORTS, WORK_ORDERS, XSS, Watch, draw, login, screenshot
+from tests.browser.conftest import VIEWPORTS, WORK_ORDERS, XSS, Watch, draw, login, screenshot, wait_completed
 
 PAGES = {"outcomes": "/dashboard", "learning": "/dashboard/learning", "graph": "/dashboard/graph"}
 
@@ -329,3 +329,37 @@ def test_the_demonstrations_view_is_the_apis_upload_with_the_try_each_job_was_fo
     page.goto(dashboard.url + "/dashboard/demonstrations?since=2999-01-01")
     assert page.locator("#panel-demonstrations .empty").count() == 1 and page.locator("#panel-held .empty").count() == 1
     assert watch.problems == []
+
+
+M8_SCREW = {"task": "Screw", "object": {"class": "Machine_Screw", "name": "M8_Screw", "components": [
+    {"category": "Head", "material": "Metal", "component_class": "Screw_Head"},
+    {"category": "Body", "material": "Metal", "component_class": "Threaded_Shank"}]}}
+
+
+def test_a_held_job_released_on_the_review_panel_with_another_force_runs_in_the_simulated_cell(context, dashboard):
+    """The README's M8 screw: the model gives it Weak (3 Nm) at a coin flip against Medium; a person picks
+    Strong on the panel, and MuJoCo seats the screw. A second held job is cancelled on the panel."""
+    client = {"Authorization": f"Bearer {dashboard.keys['client']}"}
+    held = [httpx.post(dashboard.url + "/v1/jobs", headers=client, timeout=60, json={
+        **M8_SCREW, "method": "irmkg", "review_below": 1, "tag": "WO-REVIEW"}).json() for _ in range(2)]
+    assert [j["state"] for j in held] == ["held", "held"], held
+    page = context.new_page()
+    watch = Watch(page, dashboard.url)
+    login(page, dashboard, path="/dashboard?tag=WO-REVIEW")
+    release = page.locator(f'form[aria-label="release job {held[0]["id"]}"]')
+    assert release.locator("select[name=force]").input_value() == held[0]["parameters"]["force"]  # the model's
+    release.locator("select[name=force]").select_option("Strong")
+    release.locator("button[type=submit]").click()
+    page.wait_for_url(f"**/dashboard?tag=WO-REVIEW&reviewed={held[0]['id']}")
+    notice = page.inner_text("#review-notice")
+    assert notice.startswith(f"Job {held[0]['id']} (Screw_M8_Screw) was released by ") and "Strong (8 Nm)" in notice
+    assert f"replacing the model's Electric_Screwdriver, {held[0]['parameters']['force']}" in notice
+    page.locator(f'form[aria-label="cancel job {held[1]["id"]}"] button').click()
+    page.wait_for_url(f"**/dashboard?tag=WO-REVIEW&reviewed={held[1]['id']}")
+    assert "is cancelled: it will not run" in page.inner_text("#review-notice")
+    assert page.locator("#panel-review").count() == 0  # nothing of the work order waits any more
+    assert watch.problems == []
+    wait_completed(httpx.Client(base_url=dashboard.url, timeout=60), client, [held[0]["id"]])
+    job = dashboard.api(f"/v1/jobs/{held[0]['id']}")
+    assert (job["method"], job["parameters"]["force"], job["outcome"]["success"]) == ("explicit", "Strong", True), job
+    assert dashboard.api(f"/v1/jobs/{held[1]['id']}")["state"] == "cancelled"

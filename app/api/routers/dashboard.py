@@ -1,6 +1,8 @@
-"""The dashboard: read-only HTML pages over the outcome history, learning sessions and the graph, for
-engineers and managers, and the demonstrations the outcomes would teach the graph, for knowledge engineers.
-Filters live in the URL query; admin actions stay in the API.
+"""The dashboard: HTML pages over the outcome history, learning sessions and the graph, for engineers and
+managers, and the demonstrations the outcomes would teach the graph, for knowledge engineers. Filters live in
+the URL query. The pages read; the one thing a person does on them is decide on the jobs held for review
+(release, as planned or with other parameters, or cancel), as POST /v1/jobs/{id}/release and /cancel do with
+a client key. Admin actions stay in the API.
 
 Pages need a client or admin key: given once on /dashboard/login, then held as a signed session cookie
 (see app.dashboard.auth). Without one a page redirects to the login form; a worker key is refused (403), and so
@@ -12,7 +14,7 @@ from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated
-from urllib.parse import parse_qs, quote, urlsplit
+from urllib.parse import parse_qs, parse_qsl, quote, urlencode, urlsplit
 
 import plotly
 from fastapi import APIRouter, Depends, Request, Response
@@ -21,10 +23,14 @@ from fastapi.routing import APIRoute
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import DbDep, MaybeModelDep, SchemaDep
+from app.api.problems import STATUS
 from app.dashboard import auth, pages
 from app.dashboard.filters import PRESETS, DashboardFilter
 from app.dashboard.queries import filter_options
 from app.dashboard.render import STATIC, render
+from app.errors import IrmkgError
+from app.jobs import service as jobs_service
+from app.kg.semantics import Parameters
 
 PREFIX = "/dashboard"
 # plotly.js ships inside the plotly package: served from here, nothing is fetched from elsewhere.
@@ -49,7 +55,8 @@ class DashboardRoute(APIRoute):
             try:
                 response = await handler(request)
             except auth.LoginRequired:
-                response = RedirectResponse(f"{PREFIX}/login?next={quote(_here(request), safe='')}", status_code=303)
+                back = _here(request) if request.method == "GET" else PREFIX  # a form's action is no page to return to
+                response = RedirectResponse(f"{PREFIX}/login?next={quote(back, safe='')}", status_code=303)
                 if auth.COOKIE in request.cookies:
                     response.delete_cookie(auth.COOKIE, path=PREFIX)
             except auth.NotAllowed as exc:
@@ -111,14 +118,17 @@ def _api(request: Request) -> str:
 
 
 def _page(template: str, request: Request, db, f: DashboardFilter, viewer: auth.Viewer, body: dict, *,
-          keep: dict | None = None) -> HTMLResponse:
+          keep: dict | None = None, status: int = 200) -> HTMLResponse:
     """Render a page with the filter form; `keep`: the page's own query values, kept when filters change."""
     now = datetime.now(UTC)
     keep = keep or {}
     presets = {label: f.last(span, now).query(**keep) for label, span in PRESETS.items()}
     nav = [(href, label) for href, label, role in NAV if auth.may(viewer, role)]
+    cookie = request.cookies.get(auth.COOKIE)
+    csrf = auth.form_token(request.app.state.secret, cookie) if cookie else ""
     return HTMLResponse(render(template, f=f, options=filter_options(db, f), presets=presets, viewer=viewer, nav=nav,
-                               path=request.url.path, keep=keep, api=_api(request), **body))
+                               path=request.url.path, keep=keep, api=_api(request), csrf=csrf, here=_here(request),
+                               **body), status_code=status)
 
 
 @router.get("", response_class=HTMLResponse)
@@ -126,7 +136,9 @@ def outcomes(request: Request, db: DbDep, schema: SchemaDep, me: ViewerDep):
     """Success by task category × method (Table 4, live), over time, by model version; failure reasons;
     recent jobs with their evidence."""
     f = DashboardFilter.parse(request.query_params)
-    return _page("outcomes.html", request, db, f, me, pages.outcomes(db, schema, f))
+    done = request.query_params.get("reviewed", "")
+    return _page("outcomes.html", request, db, f, me, {**pages.outcomes(db, schema, f), "alert": None,
+                 "reviewed": pages.reviewed(db, int(done)) if done.isdigit() and len(done) < 19 else None})
 
 
 @router.get("/learning", response_class=HTMLResponse)
@@ -152,6 +164,85 @@ def demonstrations(request: Request, db: DbDep, schema: SchemaDep, me: EngineerD
     used, and why; the command that fetches the upload (admin keys only, as for the route)."""
     f = DashboardFilter.parse(request.query_params)
     return _page("demonstrations.html", request, db, f, me, pages.demonstrations(db, schema, f))
+
+
+async def _form(request: Request) -> dict[str, str] | None:
+    """A posted form's fields (the first value of each); None when it has more fields than a form here has."""
+    try:
+        form = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=10)
+    except ValueError:
+        return None
+    return {name: values[0] for name, values in form.items()}
+
+
+def _form_problem(request: Request, form: dict[str, str] | None) -> str | None:
+    """Why a posted form is not one of this dashboard's pages' (None: it is). A Bearer-keyed script needs no
+    form token: no other site can make a browser send its header."""
+    if form is None:
+        return "the form has more fields than it should; nothing changed"
+    if not _same_origin(request):
+        return "the form was sent from another site; nothing changed"
+    if request.headers.get("authorization", "").lower().startswith("bearer "):
+        return None
+    cookie = request.cookies.get(auth.COOKIE, "")
+    if not auth.form_token_ok(request.app.state.secret, cookie, form.get("csrf", "")):
+        return "the form did not come from this dashboard session (reload the page and try again); nothing changed"
+    return None
+
+
+def _decided(request: Request, me: auth.Viewer, form: dict[str, str] | None, act: Callable[[], None],
+             job_id: int) -> Response:
+    """Run a review decision from the outcomes page: back to the page it came from (`next`) with a notice of
+    what became of the job, or the page again with what stopped it and the answer's status."""
+    state = request.app.state
+    target = _safe_next((form or {}).get("next"))
+    if urlsplit(target).path != PREFIX:  # the review panel is on the outcomes page
+        target = PREFIX
+    query = urlencode([(k, v) for k, v in parse_qsl(urlsplit(target).query) if k != "reviewed"])  # the last notice goes
+    target = PREFIX + (f"?{query}" if query else "")
+    problem, status = _form_problem(request, form), 403
+    if problem is None:
+        try:
+            act()
+        except IrmkgError as exc:  # not held any more, parameters that do not fit, no such job
+            problem, status = exc.message + "".join(f"; {d}" for d in exc.details), STATUS.get(exc.code, 400)
+        else:
+            return RedirectResponse(f"{target}{'&' if query else '?'}reviewed={job_id}", status_code=303)
+    f = DashboardFilter.parse(dict(parse_qsl(query)))
+    body = {**pages.outcomes(state.db, state.schema, f), "alert": problem, "reviewed": None}
+    return _page("outcomes.html", request, state.db, f, me, body, status=status)
+
+
+@router.post("/jobs/{job_id}/release", response_class=HTMLResponse)
+async def release_job(job_id: int, request: Request, me: ViewerDep):
+    """Release a held job from the review panel: as the model planned it when the gripper, force and component
+    chosen are the plan's, else with them (the job then counts as the person's choice, as with the API)."""
+    form = await _form(request)
+    state = request.app.state
+
+    def act() -> None:
+        plan = jobs_service.get_job(state.db, job_id).parameters or {}
+        chosen = Parameters(*((form or {}).get(k) or plan.get(k) or "" for k in ("gripper", "force", "component")))
+        same = chosen == Parameters(plan.get("gripper"), plan.get("force"), plan.get("component"))
+        jobs_service.release(state.db, state.schema, job_id, by=f"{me.name} (key {me.key_id})",
+                             parameters=None if same else chosen)
+
+    return await run_in_threadpool(_decided, request, me, form, act, job_id)
+
+
+@router.post("/jobs/{job_id}/cancel", response_class=HTMLResponse)
+async def cancel_job(job_id: int, request: Request, me: ViewerDep):
+    """Cancel a held job from the review panel (it never runs). A job no longer held is left as it is."""
+    form = await _form(request)
+    state = request.app.state
+
+    def act() -> None:
+        job = jobs_service.get_job(state.db, job_id)
+        if job.state != "held":
+            raise jobs_service.NotHeld(f"job {job_id} is {job.state} now, no longer held: nothing changed")
+        jobs_service.cancel(state.db, job_id)
+
+    return await run_in_threadpool(_decided, request, me, form, act, job_id)
 
 
 @router.get("/login", response_class=HTMLResponse)

@@ -234,3 +234,81 @@ def test_review_within_s_is_for_method_irmkg_and_at_most_30_days(api):
         assert r.status_code == 422, r.text
         assert "review_within_s" in json.dumps(r.json()), r.json()
     assert api.get("/v1/jobs", params={"limit": 1}, headers=api.key("client")).json()["total"] == 0
+
+
+def signed_in(api) -> str:
+    """Log the test client in on the dashboard form with the client key: the form token its pages carry."""
+    r = api.post("/dashboard/login", data={"api_key": api.tokens["client"]}, follow_redirects=False)
+    assert r.status_code == 303, r.text
+    page = api.get("/dashboard").text
+    return re.search(r'name="csrf" value="([0-9a-f]{64})"', page).group(1)
+
+
+def decide(api, job_id: int, action: str, token: str, **fields):
+    return api.post(f"/dashboard/jobs/{job_id}/{action}", data={"csrf": token, "next": "/dashboard?tag=WO-D", **fields},
+                    follow_redirects=False)
+
+
+def test_a_person_releases_or_cancels_a_held_job_on_the_review_panel(api, unsure):
+    task, _ = unsure
+    planned, chosen, rejected = (submit(api, {**task, "tag": "WO-D"}) for _ in range(3))
+    token = signed_in(api)
+    html = api.get("/dashboard?tag=WO-D").text
+    form = unescape(re.search(rf'<form class="decide" method="post" action="/dashboard/jobs/{planned["id"]}/release".*?</form>',
+                              html, re.DOTALL).group(0))
+    plan = {k: planned["parameters"][k] for k in ("gripper", "force", "component")}
+    for field, value in plan.items():  # the model's choice comes selected, among every gripper and force level
+        assert re.search(rf'<select name="{field}">.*?<option value="{value}" selected>{value} \(the model\'s\)</option>',
+                         form, re.DOTALL), field
+    assert form.count("<option") >= 5 + 3 + 2 and 'value="/dashboard?tag=WO-D"' in form
+    # As planned: the job stays the model's (method irmkg), released by the signed-in key.
+    r = decide(api, planned["id"], "release", token, **plan)
+    assert r.status_code == 303 and r.headers["location"] == f"/dashboard?tag=WO-D&reviewed={planned['id']}"
+    job = api.get(f"/v1/jobs/{planned['id']}", headers=api.key("client")).json()
+    assert (job["state"], job["method"], job["model_parameters"]) == ("queued", "irmkg", None)
+    assert re.fullmatch(r".+ \(key \d+\)", job["released_by"])
+    notice = unescape(re.search(r'<p class="notice" role="status" id="review-notice">(.*?)</p>',
+                                api.get(r.headers["location"]).text, re.DOTALL).group(1))
+    assert notice.startswith(f"Job {planned['id']} ({planned['task_instance']}) was released by {job['released_by']} at ")
+    assert notice.endswith("UTC and is queued: " + f"{plan['gripper']}, {plan['force']} "
+                           f"({planned['parameters']['setpoint']['value']:g} {planned['parameters']['setpoint']['unit']}), "
+                           f"{plan['component']}, as the model planned it.")
+    # Another force: the person's choice, with the model's plan kept beside it.
+    other = next(level for level in ("Weak", "Medium", "Strong") if level != plan["force"])
+    r = decide(api, chosen["id"], "release", token, **{**plan, "force": other})
+    assert r.status_code == 303
+    job = api.get(f"/v1/jobs/{chosen['id']}", headers=api.key("client")).json()
+    assert (job["method"], job["parameters"]["force"], job["model_parameters"]["force"]) == ("explicit", other, plan["force"])
+    assert "replacing the model's" in api.get(r.headers["location"]).text
+    # Cancel: it never runs.
+    r = decide(api, rejected["id"], "cancel", token)
+    assert r.status_code == 303
+    assert api.get(f"/v1/jobs/{rejected['id']}", headers=api.key("client")).json()["state"] == "cancelled"
+    assert "is cancelled: it will not run (cancelled)." in api.get(r.headers["location"]).text
+    # A decision on a job that is no longer held changes nothing and says why, on the page, with the API's status.
+    r = decide(api, planned["id"], "release", token, **plan)
+    assert r.status_code == 409 and "only a held job can be released" in unescape(r.text)
+    assert 'role="alert"' in r.text and "Held for review" not in r.text  # nothing is left held under the filter
+    r = decide(api, planned["id"], "cancel", token)
+    assert r.status_code == 409 and "no longer held: nothing changed" in unescape(r.text)
+    assert api.get(f"/v1/jobs/{planned['id']}", headers=api.key("client")).json()["state"] == "queued"
+
+
+def test_review_decisions_need_this_dashboards_form_and_parameters_that_fit(api, unsure):
+    task, _ = unsure
+    held = submit(api, task)
+    plan = {k: held["parameters"][k] for k in ("gripper", "force", "component")}
+    r = api.post(f"/dashboard/jobs/{held['id']}/release", data=plan, follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"] == "/dashboard/login?next=%2Fdashboard"  # not signed in
+    token = signed_in(api)
+    for problem, answer in [("did not come from this dashboard session", decide(api, held["id"], "release", "0" * 64, **plan)),
+                            ("did not come from this dashboard session", decide(api, held["id"], "cancel", "")),
+                            ("sent from another site", api.post(f"/dashboard/jobs/{held['id']}/cancel",
+                                                                data={"csrf": token}, follow_redirects=False,
+                                                                headers={"Origin": "https://evil.example"}))]:
+        assert answer.status_code == 403 and problem in unescape(answer.text), answer.text[:300]
+    r = decide(api, held["id"], "release", token, **{**plan, "component": "Saw_Handle"})  # not a part of this object
+    assert r.status_code == 422 and "parameters.component: 'Saw_Handle' is neither a class nor a category" in unescape(r.text)
+    r = decide(api, held["id"], "release", token, **{**plan, "gripper": "Laser"})
+    assert r.status_code == 422 and "parameters.gripper: 'Laser' is not" in unescape(r.text)
+    assert api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()["state"] == "held"  # nothing changed
