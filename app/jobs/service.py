@@ -674,6 +674,21 @@ def cancel(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
     return job
 
 
+def cancel_held(db: Database, job_id: int, *, now: datetime | None = None) -> Job:
+    """Cancel a job only while it is held (a person's decision on the review panel): one released (or ended)
+    meanwhile raises NotHeld and is left as it is; JobNotFound for no such job."""
+    now = _now(now)
+    with db.write() as session:  # committed on its own, as for a release
+        _expire_reviews(session, now, Job.id == job_id)
+    with db.write() as session:
+        if not _cancel_queued(session, now, Job.id == job_id, Job.state == "held"):
+            job = session.get(Job, job_id)
+            if job is None:
+                raise JobNotFound(f"job {job_id} does not exist")
+            raise NotHeld(f"job {job_id} is {job.state} now, no longer held: nothing changed")
+        return session.scalars(select(Job).where(Job.id == job_id).execution_options(populate_existing=True)).one()
+
+
 @dataclass(frozen=True)
 class TagCancel:
     """What cancelling a tag did: the queued jobs cancelled, and the leased ones asked to stop (oldest first)."""

@@ -236,13 +236,7 @@ async def cancel_job(job_id: int, request: Request, me: ViewerDep):
     form = await _form(request)
     state = request.app.state
 
-    def act() -> None:
-        job = jobs_service.get_job(state.db, job_id)
-        if job.state != "held":
-            raise jobs_service.NotHeld(f"job {job_id} is {job.state} now, no longer held: nothing changed")
-        jobs_service.cancel(state.db, job_id)
-
-    return await run_in_threadpool(_decided, request, me, form, act, job_id)
+    return await run_in_threadpool(_decided, request, me, form, lambda: jobs_service.cancel_held(state.db, job_id), job_id)
 
 
 @router.get("/login", response_class=HTMLResponse)

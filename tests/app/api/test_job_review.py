@@ -203,13 +203,16 @@ def test_a_held_job_nobody_releases_by_its_review_by_is_cancelled_saying_so(api,
 def test_a_release_before_the_review_by_keeps_the_job_and_a_release_after_it_is_refused(api, unsure):
     task, _ = unsure
     db = api.app.state.db
-    early, late = (submit(api, {**task, "review_within_s": 60}) for _ in range(2))
+    early, late, rejected = (submit(api, {**task, "review_within_s": 60}) for _ in range(3))
     review_by = service.as_utc(service.get_job(db, early["id"]).review_by)
     service.release(db, api.app.state.schema, early["id"], by="shift lead", now=review_by - timedelta(seconds=1))
     with pytest.raises(service.NotHeld):
         service.release(db, api.app.state.schema, late["id"], by="shift lead", now=review_by + timedelta(seconds=1))
-    assert service.expire_reviews(db, now=review_by + timedelta(hours=1)) == []
-    assert [service.get_job(db, j["id"]).state for j in (early, late)] == ["queued", "cancelled"]
+    with pytest.raises(service.NotHeld):  # the review panel's cancel, a moment too late: the deadline got there first
+        service.cancel_held(db, rejected["id"], now=review_by + timedelta(seconds=1))
+    assert service.expire_reviews(db, now=review_by + timedelta(hours=1)) == []  # the refusals kept what they found
+    assert [service.get_job(db, j["id"]).state for j in (early, late, rejected)] == ["queued", "cancelled", "cancelled"]
+    assert service.get_job(db, rejected["id"]).last_error == service.REVIEW_EXPIRED
 
 
 def test_the_review_clock_cancels_a_held_job_past_the_services_default_while_nothing_else_happens(service_with):
