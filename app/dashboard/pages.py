@@ -84,6 +84,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "jobs": [_job(j) for j in recent],
         "held": [_held(j, schema) for j in held],
         "held_total": held_total,
+        "decisions": queries.review_decisions(db, f),
         "job_total": job_total,
         "job_states": queries.job_states(db, f),
         "work_orders": orders,

@@ -8,11 +8,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import func, select
+from sqlalchemy import case, func, select
 
 from app.dashboard.filters import DashboardFilter
 from app.db.engine import Database
 from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, Triple
+from app.jobs import outcomes
 from app.jobs import service as jobs
 from app.jobs.service import METHODS
 
@@ -121,6 +122,28 @@ def tries_of(db: Database, ids: Iterable[int]) -> dict[int, Try]:
             for row in session.execute(select(*cols).where(Job.id.in_(ids[start:start + IN_CHUNK]))).all():
                 found[row.id] = Try(*row)
     return found
+
+
+# What became of the jobs held for review, in the order the review panel's summary lists them.
+DECISIONS = ("released as planned", "released with a person's parameters", "cancelled", "not reviewed in time",
+             "waiting")
+
+
+def review_decisions(db: Database, f: DashboardFilter) -> dict[str, dict]:
+    """The jobs that were held for review and pass the filters, by what became of them (DECISIONS), each with
+    how many and, of those a worker ran, how many succeeded (`tried`: outcomes of tasks that were tried, as the
+    success rates count them). A job released with a person's parameters is method explicit."""
+    decision = case((Job.state == "held", "waiting"), (Job.last_error == jobs.REVIEW_EXPIRED, "not reviewed in time"),
+                    (Job.released_at.is_(None), "cancelled"), (Job.method == "irmkg", "released as planned"),
+                    else_="released with a person's parameters")
+    tried = Outcome.failure_reason.is_(None) | Outcome.failure_reason.not_in(outcomes.NOT_JUDGED)
+    query = (select(decision, func.count(Job.id), func.count(Outcome.id).filter(tried),
+                    func.count(Outcome.id).filter(tried, Outcome.success.is_(True)))
+             .outerjoin(Outcome, Outcome.job_id == Job.id)
+             .where(*_job_where(f), Job.held_reason.is_not(None)).group_by(decision))
+    with db.read() as session:
+        found = {d: {"jobs": n, "tried": t, "success": ok} for d, n, t, ok in session.execute(query).all()}
+    return {d: found[d] for d in DECISIONS if d in found}
 
 
 def job_states(db: Database, f: DashboardFilter) -> dict[str, int]:

@@ -198,6 +198,8 @@ def test_a_held_job_nobody_releases_by_its_review_by_is_cancelled_saying_so(api,
     assert r.json()["detail"].startswith(f"job {held['id']} is cancelled, not released from review by its review_by ")
     assert service.expire_reviews(db, now=later + timedelta(days=29)) == []  # the one waiting for ever still waits
     assert service.get_job(db, waits["id"]).state == "held"
+    html = unescape(api.get("/dashboard?tag=WO-5", headers=api.key("client")).text)
+    assert re.findall(r'<tr data-decision="([^"]+)">', html) == ["not reviewed in time"]
 
 
 def test_a_release_before_the_review_by_keeps_the_job_and_a_release_after_it_is_refused(api, unsure):
@@ -295,6 +297,15 @@ def test_a_person_releases_or_cancels_a_held_job_on_the_review_panel(api, unsure
     r = decide(api, planned["id"], "cancel", token)
     assert r.status_code == 409 and "no longer held: nothing changed" in unescape(r.text)
     assert api.get(f"/v1/jobs/{planned['id']}", headers=api.key("client")).json()["state"] == "queued"
+    # What became of them, with the outcomes of those that ran: the planned one runs and succeeds.
+    lease = claim(api).json()
+    assert lease["job"]["id"] == planned["id"]
+    assert api.post(f"/v1/jobs/{planned['id']}/outcome", headers=api.key("worker"), json={
+        "lease_token": lease["lease_token"], "success": True, "message": "seated"}).status_code == 201
+    rows = re.findall(r'<tr data-decision="([^"]+)"><td>[^<]+</td><td class="num">(\d+)</td><td class="num">([^<]+)</td></tr>',
+                      unescape(api.get("/dashboard?tag=WO-D").text))
+    assert rows == [("released as planned", "1", "1.000 (1/1)"), ("released with a person's parameters", "1", "—"),
+                    ("cancelled", "1", "—")]
 
 
 def test_review_decisions_need_this_dashboards_form_and_parameters_that_fit(api, unsure):
