@@ -202,8 +202,7 @@ def reviewed(db: Database, job_id: int) -> dict | None:
         return None
     if job.released_at is None and job.state != "cancelled":
         return None
-    return {**_job(job), "released_at": as_utc(job.released_at) if job.released_at else None,
-            "finished_at": as_utc(job.finished_at) if job.finished_at else None}
+    return {**_job(job), "released_at": as_utc(job.released_at) if job.released_at else None}
 
 
 def _plan(plan: dict) -> str:
