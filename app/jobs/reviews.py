@@ -1,6 +1,7 @@
 """The review clock: a thread in each API process that cancels the held jobs nobody released by their
-`review_by` (`service.expire_reviews`), so their `job.cancelled` webhooks go out even while no worker claims,
-nobody releases and nobody cancels — the other moments at which a passed review is noticed. Several API
+`review_by` (`service.expire_reviews`), so their `job.cancelled` webhooks go out within a poll of the deadline.
+A release or a cancel of such a job checks the deadline itself first; a worker's claim does not (it never
+takes a held job, and it is the hottest write there is). Several API
 processes may sweep at once: the cancel is a conditional UPDATE, so each job is cancelled once."""
 
 from __future__ import annotations

@@ -22,7 +22,8 @@ under its `review_below` — or the service's default — is stored `held`, with
 (then its method is explicit, and the model's plan is kept beside). A retry is never held: the failure that
 queued it already chose among the model's alternatives. A held job not released by its `review_by` (its
 `review_within_s`, or the service's default, after it was held) is cancelled, saying so, so a work order
-nobody reviews still ends: by the next claim, release, cancel or sweep (`expire_reviews`).
+nobody reviews still ends: by the review clock's next sweep (`expire_reviews`), or first by a release or
+cancel of it, which check the deadline before they act.
 
 Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs. A leased one
 is being executed: it is asked to stop (`cancel_requested_at`), which its worker learns from the next
@@ -424,8 +425,8 @@ def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = N
     """Lease the oldest queued retry, else the oldest queued job, to `worker` for `lease_s` seconds: (the
     job, its lease token), or None when nothing is queued. A retry goes first because its task is already
     under way: a client waits for it, and it would otherwise queue behind everything submitted since.
-    Expired leases are requeued (or made dead) first, and held jobs past their review cancelled, in the same
-    transaction."""
+    Expired leases are requeued (or made dead) first, in the same transaction. Held jobs are never claimed, so
+    their review deadlines are left to the review clock (`expire_reviews`), off this hot path."""
     now = _now(now)
     token = secrets.token_urlsafe(24)
     values = {"state": "leased", "lease_token": token, "lease_expires_at": now + timedelta(seconds=lease_s),
@@ -435,7 +436,6 @@ def claim(db: Database, worker: str, lease_s: float, *, now: datetime | None = N
     oldest = select(Job.id).where(Job.state == "queued").order_by(Job.id).limit(1)
     with db.write() as session:
         _expire_leases(session, now)
-        _expire_reviews(session, now)
         if db.engine.dialect.name == "sqlite":  # one UPDATE … RETURNING under the immediate transaction's lock
             first = func.coalesce(retry.scalar_subquery(), oldest.scalar_subquery())
             job_id = session.execute(update(Job).where(Job.id == first, Job.state == "queued")
@@ -636,7 +636,7 @@ def _expire_reviews(session, now: datetime, *where) -> list[int]:
 
 
 def expire_reviews(db: Database, *, now: datetime | None = None) -> list[int]:
-    """Cancel every held job past its `review_by` (the sweep the API processes run; claims, releases and
+    """Cancel every held job past its `review_by` (the sweep the API processes run; releases and
     cancels do the same first): their ids. Reads before it writes, so an idle sweep takes no write lock."""
     now = _now(now)
     with db.read() as session:

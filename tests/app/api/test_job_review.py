@@ -182,13 +182,13 @@ def test_a_held_job_nobody_releases_by_its_review_by_is_cancelled_saying_so(api,
     created = service.as_utc(service.get_job(db, held["id"]).created_at)
     assert review_by - created == timedelta(seconds=600) and waits["review_by"] is None
     assert held["review_by"].startswith(review_by.strftime("%Y-%m-%dT%H:%M:%S"))
-    # Not yet: a sweep and a claim a second before the deadline leave it held.
+    # Not yet: a sweep a second before the deadline leaves it held, and no worker takes it.
     assert service.expire_reviews(db, now=review_by - timedelta(seconds=1)) == []
     assert service.claim(db, "cell-1", 60, now=review_by - timedelta(seconds=1)) is None
     assert service.get_job(db, held["id"]).state == "held"
-    # Past it, whichever comes first ends the job: here a worker's claim.
+    # Past it, the review clock's sweep ends the job.
     later = review_by + timedelta(seconds=1)
-    assert service.claim(db, "cell-1", 60, now=later) is None
+    assert service.expire_reviews(db, now=later) == [held["id"]]
     ended = api.get(f"/v1/jobs/{held['id']}", headers=api.key("client")).json()
     assert (ended["state"], ended["outcome"], ended["attempts"]) == ("cancelled", None, 0)
     assert ended["last_error"] == "not released from review by its review_by; cancelled"
