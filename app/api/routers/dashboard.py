@@ -252,17 +252,16 @@ def _same_origin(request: Request) -> bool:
 @router.post("/login", response_class=HTMLResponse)
 async def login(request: Request):
     """Check the key from the form; a client or admin key gets a session cookie and goes on to `next`."""
-    try:
-        form = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=10)
-    except ValueError:  # more fields than the form has
+    form = await _form(request)
+    if form is None:
         return HTMLResponse(render("login.html", error="the form has more fields than it should", next=PREFIX,
                                    viewer=None), 400)
-    target = _safe_next((form.get("next") or [PREFIX])[0])
+    target = _safe_next(form.get("next") or PREFIX)
     if not _same_origin(request):
         return HTMLResponse(render("login.html", error="the form was sent from another site", next=target, viewer=None), 403)
     state = request.app.state
     try:
-        who = auth.by_key(state.db, state.secret, (form.get("api_key") or [""])[0])
+        who = auth.by_key(state.db, state.secret, form.get("api_key", ""))
     except auth.LoginRequired as exc:
         return HTMLResponse(render("login.html", error=str(exc), next=target, viewer=None), 401)
     except auth.NotAllowed as exc:
