@@ -3,6 +3,8 @@ and busy (a learning session training, two sim workers), http closed loop and pa
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import pytest
 
 from app.bench.http import run_http
@@ -20,8 +22,16 @@ def env(tmp_path):
         pg.drop_database(url)
 
 
+def on_a_thread_of_its_own(run, **kwargs) -> dict:
+    """The bench as its command runs it: `asyncio.run` on a thread with no event loop. A browser test that ran
+    before in the same pytest worker leaves Playwright's loop running on the main thread, and `asyncio.run`
+    refuses to start under it."""
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(run, **kwargs).result()
+
+
 def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(env):
-    result = run_load(clients=12, seconds=4.0, env=env, progress=lambda m: None)
+    result = on_a_thread_of_its_own(run_load, clients=12, seconds=4.0, env=env, progress=lambda m: None)
     for phase in ("idle", "busy"):
         p = result[phase]
         assert p["errors"] == 0, p["error_samples"]
@@ -31,7 +41,7 @@ def test_mixed_load_idle_and_while_training_and_simulating_has_no_errors(env):
 
 
 def test_http_bench_measures_saturation_and_paced_latency_without_errors(env):
-    result = run_http(concurrency=4, seconds=1.5, rate=20, foldin_rate=2, env=env)
+    result = on_a_thread_of_its_own(run_http, concurrency=4, seconds=1.5, rate=20, foldin_rate=2, env=env)
     assert result["errors"] == 0
     assert result["predict_rps"] > 0 and result["baseline_rps"] > 0
     assert result["ratio"] == result["predict_rps"] / result["baseline_rps"]
