@@ -36,6 +36,7 @@ x-irmkg: &irmkg
     IRMKG_WEBHOOK_RETENTION_DAYS: ${IRMKG_WEBHOOK_RETENTION_DAYS:-30} # the delivery log's; 0: for ever
     IRMKG_JOB_REVIEW_BELOW: ${IRMKG_JOB_REVIEW_BELOW:-0}             # hold irmkg jobs under this probability
     IRMKG_JOB_REVIEW_WITHIN_S: ${IRMKG_JOB_REVIEW_WITHIN_S:-28800}   # cancel a held job not released by then; 0: never
+    IRMKG_JOB_REVIEW_REMIND_S: ${IRMKG_JOB_REVIEW_REMIND_S:-3600}    # a job.review_due webhook this long before; 0: none
   volumes:
     - irmkg-data:/data
   restart: unless-stopped

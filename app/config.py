@@ -96,6 +96,9 @@ class Settings(BaseSettings):
         "A held job not released within this is cancelled (a job.cancelled webhook, reason review_expired), so a "
         "work order nobody reviews still ends; 0 keeps held jobs until released or cancelled. A job's "
         "review_within_s overrides it (s)."))
+    job_review_remind_s: float = Field(default=3600.0, ge=0.0, description=(
+        "A held job's job.review_due webhook goes out this long before its review_by, once — for waits longer "
+        "than this; 0 sends none (s)."))
     job_review_poll_s: float = Field(default=5.0, gt=0.0, description="How often an API process looks for held "
                                      "jobs past their review_by (s).")
 

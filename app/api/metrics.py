@@ -66,6 +66,7 @@ class DatabaseCollector:
                                        .where(LearningSession.kind == "upload", LearningSession.started_at.is_not(None),
                                               LearningSession.finished_at.is_not(None))).all()
             active = session.scalar(select(ServiceState.active_version).where(ServiceState.id == 1))
+            deadline = session.scalar(select(func.min(Job.review_by)).where(Job.state == "held"))
         by_state = GaugeMetricFamily("irmkg_jobs", "Simulation jobs by state.", labels=["state"])
         for state in STATES:
             by_state.add_metric([state], jobs.get(state, 0))
@@ -73,6 +74,11 @@ class DatabaseCollector:
         depth = GaugeMetricFamily("irmkg_job_queue_depth", "Jobs waiting for a worker (state queued).")
         depth.add_metric([], jobs.get("queued", 0))
         yield depth
+        if deadline is not None:  # alert on it: `irmkg_job_review_deadline_earliest_timestamp_seconds - time() < 3600`
+            review = GaugeMetricFamily("irmkg_job_review_deadline_earliest_timestamp_seconds", "The earliest review_by "
+                                       "of a job held for review (unix s; absent while no held job has one).")
+            review.add_metric([], as_utc(deadline).timestamp())
+            yield review
         done = CounterMetricFamily("irmkg_outcomes", "Recorded job outcomes by method and success.", labels=["method", "success"])
         for method, success, n in outcomes:
             done.add_metric([method, "true" if success else "false"], n)

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from datetime import timedelta
 
 from app.dashboard import embeddings as fig3
 from app.dashboard import figures, queries
 from app.dashboard.evidence import describe
 from app.dashboard.filters import API_FILTERS, DashboardFilter
 from app.db.engine import Database
+from app.db.models import utcnow
 from app.jobs import service as jobs
 from app.jobs.service import METHODS, as_utc
 from app.kg import service as kg
@@ -175,6 +177,14 @@ def _members(schema: GraphSchema, relation: str) -> list[str]:
     return list(schema.entity_types[schema.relation(relation).range].members or [])
 
 
+def _left(span: timedelta) -> str:
+    """How long until a deadline, as a person reads it: "7 h 12 min", "12 min", "under a minute"."""
+    minutes = int(span.total_seconds() // 60)
+    if minutes < 1:
+        return "under a minute"
+    return f"{minutes // 60} h {minutes % 60} min" if minutes >= 60 else f"{minutes} min"
+
+
 def _held(job, schema: GraphSchema) -> dict:
     """A held job as the review panel shows it: the model's plan with its probabilities, why it waits, the
     joint choices its retries would try (if it asked for retries), what a person may choose instead (every
@@ -187,6 +197,7 @@ def _held(job, schema: GraphSchema) -> dict:
                "component": list(dict.fromkeys([chosen["component"], *parts]))}
     return {**_job(job), "held_reason": job.held_reason, "probabilities": p.get("probabilities") or {},
             "review_by": as_utc(job.review_by) if job.review_by is not None else None,
+            "review_left": _left(as_utc(job.review_by) - utcnow()) if job.review_by is not None else None,
             "alternatives": [{k: a[k] for k in ("gripper", "force", "component", "probability")}
                              for a in (p.get("alternatives") or [])[:3]],
             "release": f"/v1/jobs/{job.id}/release", "choices": choices,

@@ -198,6 +198,8 @@ class Job(Base):
     model_parameters: Mapped[dict | None] = mapped_column(JSON, nullable=True)
     # A held job not released by `review_by` is cancelled (migration 0011; null: it waits until released).
     review_by: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # When its job.review_due reminder goes out (migration 0012); cleared once it has, null when none is due.
+    review_remind_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
 
 

@@ -1,5 +1,6 @@
 """The review clock: a thread in each API process that cancels the held jobs nobody released by their
-`review_by` (`service.expire_reviews`), so their `job.cancelled` webhooks go out within a poll of the deadline.
+`review_by` (`service.expire_reviews`), so their `job.cancelled` webhooks go out within a poll of the deadline,
+and sends the `job.review_due` reminders of those whose deadline is near (`service.remind_reviews`).
 A release or a cancel of such a job checks the deadline itself first; a worker's claim does not (it never
 takes a held job, and it is the hottest write there is). Several API
 processes may sweep at once: the cancel is a conditional UPDATE, so each job is cancelled once."""
@@ -34,13 +35,14 @@ class ReviewClock:
         failing = False  # one warning per streak of failed sweeps, not one every poll
         while not self._stop.wait(self.poll_s):
             try:
-                service.expire_reviews(self.db)  # each cancel is logged
+                service.expire_reviews(self.db)  # each cancel and each reminder is logged
+                service.remind_reviews(self.db)
             except Exception as exc:  # noqa: BLE001 - e.g. a locked or unreachable database: try again next time
                 if not failing:
-                    log.warning("held jobs past their review_by could not be cancelled (%s); trying again every %g s",
+                    log.warning("held jobs' review deadlines could not be kept (%s); trying again every %g s",
                                 exc, self.poll_s)
                 failing = True
             else:
                 if failing:
-                    log.info("held jobs past their review_by can be cancelled again")
+                    log.info("held jobs' review deadlines are kept again")
                 failing = False

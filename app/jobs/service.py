@@ -23,7 +23,8 @@ under its `review_below` — or the service's default — is stored `held`, with
 queued it already chose among the model's alternatives. A held job not released by its `review_by` (its
 `review_within_s`, or the service's default, after it was held) is cancelled, saying so, so a work order
 nobody reviews still ends: by the review clock's next sweep (`expire_reviews`), or first by a release or
-cancel of it, which check the deadline before they act.
+cancel of it, which check the deadline before they act. A deadline further off than the service's reminder time
+is preceded, that long before, by one `job.review_due` webhook (`remind_reviews`, the same clock's sweep).
 
 Cancelling: a queued job (or every queued job of a tag) becomes `cancelled` and never runs. A leased one
 is being executed: it is asked to stop (`cancel_requested_at`), which its worker learns from the next
@@ -136,10 +137,12 @@ REVIEW_WITHIN_MAX_S = 30 * 24 * 3600.0
 @dataclass(frozen=True)
 class Review:
     """The service's defaults for method-irmkg jobs that give none: hold a job whose joint probability is under
-    `below` (0: none), and cancel a held job not released within `within_s` seconds (0: never)."""
+    `below` (0: none), cancel a held job not released within `within_s` seconds (0: never), and remind of it
+    `remind_s` seconds before then (0: no reminder; none either when the whole wait is not longer)."""
 
     below: float = 0.0
     within_s: float = 0.0
+    remind_s: float = 0.0
 
 
 def _now(now: datetime | None) -> datetime:
@@ -262,7 +265,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                            details=[f"review_within_s: {request.review_within_s}"])
     spec = _task(db, schema, request)
     task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
-    model_version, threshold, held, review_by = None, None, None, None
+    model_version, threshold, held, review_by, remind_at = None, None, None, None, None
     if request.method == "irmkg":
         if loaded is None:
             raise NoActiveModel()
@@ -292,6 +295,8 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
             held = held_because({"gripper": grip, "force": force, "component": comp}, joint, threshold)
             within = review.within_s if request.review_within_s is None else request.review_within_s
             review_by = now + timedelta(seconds=within) if within else None
+            if review_by is not None and 0 < review.remind_s < within:
+                remind_at = review_by - timedelta(seconds=review.remind_s)
         threshold = threshold or None  # 0: no review asked
     else:
         chosen = rule_parameters(spec) if request.method == "rule" else _check_explicit(schema, spec, request.parameters)
@@ -301,7 +306,8 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                task_instance=task_instance, object_instance=spec.object.name, object_class=spec.object.object_class,
                description=components, parameters=parameters, model_version=model_version, tag=request.tag,
                seed=request.seed, attempts=0, max_attempts=max_attempts, alternative=0, retries=request.retries,
-               review_below=threshold, held_reason=held, review_by=review_by, created_at=now, outcome=None)
+               review_below=threshold, held_reason=held, review_by=review_by, review_remind_at=remind_at,
+               created_at=now, outcome=None)
 
 
 def task_spec(job: Job, task_instance: str | None = None) -> TaskSpec:
@@ -645,6 +651,25 @@ def expire_reviews(db: Database, *, now: datetime | None = None) -> list[int]:
         return []
     with db.write() as session:
         return _expire_reviews(session, now)
+
+
+def remind_reviews(db: Database, *, now: datetime | None = None) -> list[int]:
+    """Announce every held job whose reminder is due (`review_remind_at` has passed, its `review_by` has not) by a
+    `job.review_due` webhook, once: their ids. The clock's second sweep, after `expire_reviews`; reads before it
+    writes, and the reminder is claimed by a conditional UPDATE, so several API processes send each one once."""
+    now = _now(now)
+    due_now = (Job.state == "held", Job.review_remind_at <= now, Job.review_by > now)
+    with db.read() as session:
+        if session.scalar(select(Job.id).where(*due_now).limit(1)) is None:
+            return []
+    with db.write() as session:
+        due = sorted(session.scalars(update(Job).where(*due_now).values(review_remind_at=None).returning(Job)
+                                     .execution_options(synchronize_session=False)).all(), key=lambda j: j.id)
+        for job in due:
+            emit(session, "job.review_due", held_event(job), now=now)
+            log.info("job %d (%s%s) is still held for review: cancelled at %s unless released", job.id,
+                     job.task_instance, f", tag {job.tag}" if job.tag else "", _stamp(job.review_by))
+    return [job.id for job in due]
 
 
 def _request_stop(session, now: datetime, *where) -> list[int]:

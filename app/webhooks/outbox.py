@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from app.db.models import WebhookDelivery, WebhookEvent, WebhookSubscription, utcnow
 
-EVENTS = ("job.completed", "job.dead", "job.cancelled", "job.held", "session.succeeded", "session.failed", "model.activated")
+EVENTS = ("job.completed", "job.dead", "job.cancelled", "job.held", "job.review_due", "session.succeeded", "session.failed", "model.activated")
 
 
 def emit(session: Session, event_type: str, data: dict, *, now: datetime | None = None) -> WebhookEvent | None:

@@ -255,7 +255,7 @@ class JobPage(BaseModel):
 
 
 def review_defaults(settings) -> service.Review:
-    return service.Review(settings.job_review_below, settings.job_review_within_s)
+    return service.Review(settings.job_review_below, settings.job_review_within_s, settings.job_review_remind_s)
 
 
 def _utc(moment: datetime | None) -> datetime | None:

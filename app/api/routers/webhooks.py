@@ -13,10 +13,11 @@ from app.api.deps import AdminKey, DbDep
 from app.db.models import WebhookDelivery, WebhookSubscription
 from app.jobs.service import as_utc
 from app.webhooks import service
+from app.webhooks.outbox import EVENTS
 
 router = APIRouter(prefix="/v1/webhooks", tags=["webhooks"])
 
-EventType = Literal["job.completed", "job.dead", "job.cancelled", "job.held", "session.succeeded", "session.failed", "model.activated"]
+EventType = Literal[EVENTS]  # the outbox's list, so a new event type is declared in one place
 SUBSCRIPTION_EXAMPLE = {"id": 3, "url": "https://mes.example.com/irmkg/events", "events": ["job.completed", "job.dead"],
                         "description": "line 4 cell controller", "created_at": "2026-12-13T08:00:00Z"}
 
@@ -118,7 +119,8 @@ def create(body: WebhookIn, request: Request, response: Response, db: DbDep, _: 
     `stopped` — a job asked to stop while a worker executed it was stopped, with the `outcome`; `lease_expired` —
     its lease expired after that request; `review_expired` — a held job nobody released by its `review_by`),
     `job.held` (a job waits for a person: the model was not sure enough of it; `held_reason`, `review_by`, the
-    plan), `session.succeeded` / `session.failed`
+    plan), `job.review_due` (a held job is still not released, its `review_by` is IRMKG_JOB_REVIEW_REMIND_S
+    away: the same data as `job.held`; once per job, none for a shorter wait), `session.succeeded` / `session.failed`
     (a learning session finished), `model.activated`.
 
     Each event is POSTed as JSON `{"type", "timestamp", "data"}` and signed per Standard Webhooks:

@@ -75,7 +75,11 @@ def test_a_job_the_model_is_less_sure_of_than_asked_is_held_and_no_worker_takes_
     panel = unescape(re.search(r'<section class="panel wide" id="panel-review">.*?</section>', html, re.DOTALL).group(0))
     assert "<h2>Held for review (1)</h2>" in panel and held["held_reason"] in panel
     review_by = datetime.fromisoformat(held["review_by"])  # the service's default: 8 h after it was held
-    assert f'cancelled at <time datetime="{review_by.isoformat()}">{review_by:%Y-%m-%d %H:%M}</time> UTC unless released' in panel
+    assert re.search(re.escape(f'cancelled at <time datetime="{review_by.isoformat()}">{review_by:%Y-%m-%d %H:%M}</time> '
+                               'UTC unless released (in ') + r"7 h 5\d min\)", panel)
+    # The earliest review deadline, for an alert before held work orders start being cancelled.
+    earliest = re.search(r"^irmkg_job_review_deadline_earliest_timestamp_seconds (\S+)$", metrics, re.MULTILINE)
+    assert earliest and float(earliest.group(1)) == pytest.approx(review_by.timestamp(), abs=1e-3), metrics[-2000:]
     release = f"curl -s -X POST 'testserver/v1/jobs/{held['id']}/release' -H \"Authorization: Bearer $KEY\""
     plan = {k: held["parameters"][k] for k in ("gripper", "force", "component")}
     assert f'<code id="release-{held["id"]}">{release}</code>' in panel
@@ -202,6 +206,22 @@ def test_a_held_job_nobody_releases_by_its_review_by_is_cancelled_saying_so(api,
     assert re.findall(r'<tr data-decision="([^"]+)">', html) == ["not reviewed in time"]
 
 
+def test_a_held_job_still_waiting_is_reminded_of_once_an_hour_before_its_review_by(api, unsure):
+    task, _ = unsure
+    db = api.app.state.db
+    reminded, released, short, waits = (submit(api, {**task, "review_within_s": s}) for s in (7200, 7200, 3600, 0))
+    review_by = service.as_utc(service.get_job(db, reminded["id"]).review_by)
+    hour = timedelta(hours=1)  # the service's default IRMKG_JOB_REVIEW_REMIND_S
+    service.release(db, api.app.state.schema, released["id"], by="shift lead", now=review_by - hour - timedelta(seconds=1))
+    assert service.remind_reviews(db, now=review_by - hour - timedelta(seconds=1)) == []
+    assert service.remind_reviews(db, now=review_by - hour) == [reminded["id"]]
+    assert service.remind_reviews(db, now=review_by - timedelta(seconds=1)) == []  # once
+    # A wait no longer than the reminder time, one without a deadline, and a released job get none.
+    assert service.remind_reviews(db, now=review_by + timedelta(days=29)) == []
+    assert service.get_job(db, reminded["id"]).state == "held"
+    assert [service.get_job(db, j["id"]).state for j in (released, short, waits)] == ["queued", "held", "held"]
+
+
 def test_a_release_before_the_review_by_keeps_the_job_and_a_release_after_it_is_refused(api, unsure):
     task, _ = unsure
     db = api.app.state.db
@@ -229,6 +249,19 @@ def test_the_review_clock_cancels_a_held_job_past_the_services_default_while_not
         assert time.monotonic() < deadline, "the review clock did not cancel the job"
         time.sleep(0.1)
     assert state == "cancelled"
+
+
+def test_the_review_clock_sends_the_reminder_of_a_held_job_while_nothing_else_happens(service_with):
+    (api,) = service_with({"IRMKG_JOB_REVIEW_WITHIN_S": "60", "IRMKG_JOB_REVIEW_REMIND_S": "59.5",
+                           "IRMKG_JOB_REVIEW_POLL_S": "0.1"})
+    held = submit(api, {**NEW_SCREW, "method": "irmkg", "review_below": 1})
+    db = api.app.state.db
+    assert service.get_job(db, held["id"]).review_remind_at is not None
+    deadline = time.monotonic() + 30
+    while service.get_job(db, held["id"]).review_remind_at is not None:  # cleared as the reminder goes out
+        assert time.monotonic() < deadline, "the review clock sent no reminder"
+        time.sleep(0.1)
+    assert service.get_job(db, held["id"]).state == "held"
 
 
 def test_review_within_s_is_for_method_irmkg_and_at_most_30_days(api):

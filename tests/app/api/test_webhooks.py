@@ -5,11 +5,12 @@ rules and roles."""
 from __future__ import annotations
 
 import time
+from datetime import timedelta
 
 import pytest
 from sqlalchemy import update
 
-from app.db.models import WebhookSubscription
+from app.db.models import Job, WebhookSubscription
 from app.jobs import service as jobs
 from app.webhooks import service, signing
 from tests.webhook_receiver import Receiver
@@ -121,6 +122,28 @@ def test_a_job_held_for_review_is_announced_and_so_is_its_cancel_when_nobody_rel
     assert cancelled["event"]["data"] == {"job_id": job["id"], "task_instance": "Grasp_Cross_Saw", "method": "irmkg",
                                           "tag": "WO-3", "reason": "review_expired", "cancel_requested_at": None,
                                           "review_by": job["review_by"]}
+
+
+def test_a_held_job_nobody_has_released_an_hour_before_its_review_by_is_announced_again(hooks):
+    task = {"task_instance": "Grasp_Cross_Saw", "method": "irmkg", "review_below": 1, "tag": "WO-4"}
+    with Receiver() as receiver:
+        receiver.secret = register(hooks, receiver.url, ["job.review_due"])["secret"]
+        job = hooks.post("/v1/jobs", json={**task, "review_within_s": 7200}, headers=hooks.key("client")).json()
+        hooks.post("/v1/jobs", json={**task, "review_within_s": 600}, headers=hooks.key("client"))  # too short a wait
+        db = hooks.app.state.db
+        review_by = jobs.as_utc(jobs.get_job(db, job["id"]).review_by) - timedelta(hours=1)
+        with db.write() as session:  # an hour has passed: the reminder is due (and the events are stamped now)
+            session.execute(update(Job).where(Job.id == job["id"])
+                            .values(review_by=review_by, review_remind_at=review_by - timedelta(hours=1)))
+        for _ in range(2):  # unless the review clock was there first; the second sweep finds it sent
+            jobs.remind_reviews(db)
+        [due] = receiver.wait_for(lambda r: len(r) == 1)
+        time.sleep(0.3)  # a second delivery, if there were one, would be here by now (poll 0.05 s)
+    assert len(receiver.received) == 1 and due["invalid"] is None and due["event"]["type"] == "job.review_due"
+    assert due["event"]["data"] == {
+        "job_id": job["id"], "task_instance": "Grasp_Cross_Saw", "object_class": "Saw", "tag": "WO-4",
+        "review_below": 1.0, "held_reason": job["held_reason"], "review_by": review_by.isoformat().replace("+00:00", "Z"), "model_version": 1,
+        "parameters": {k: job["parameters"][k] for k in ("gripper", "force", "setpoint", "component", "probabilities")}}
 
 
 def test_a_receiver_that_keeps_failing_is_given_up_after_the_last_attempt(hooks):
