@@ -25,6 +25,7 @@ from app.api.app import create_app, prepare
 from app.auth import keys
 from app.config import Settings
 from app.db.models import Job, Outcome
+from app.jobs.service import joint_probability
 from app.kg.repository import all_triples
 
 METHODS = (("irmkg", 0.6), ("rule", 0.3), ("explicit", 0.1))
@@ -85,10 +86,11 @@ def seed_history(db, jobs: int, tags: int, seed: int, progress: Callable[[int], 
             state = "queued" if roll < 0.01 else "cancelled" if roll < 0.015 else "dead" if roll < 0.02 else "completed"
             success = rnd.random() < 0.9
             failed_and_retried = state == "completed" and not success and method == "irmkg" and alternative < 3
+            parameters = _parameters(rnd, method, component)
             job_rows.append({
                 "id": job_id, "state": state, "method": method, "task_category": category, "task_instance": task,
                 "object_instance": None, "object_class": object_class, "description": [],
-                "parameters": _parameters(rnd, method, component), "model_version": None, "tag": tag, "seed": 0,
+                "parameters": parameters, "joint_probability": joint_probability(parameters), "model_version": None, "tag": tag, "seed": 0,
                 "attempts": 0 if state == "queued" else 1, "max_attempts": 3, "alternative": alternative,
                 "retries": 3 - alternative if method == "irmkg" else 0, "retry_of": retry_of, "created_at": when,
                 "finished_at": when if state != "queued" else None})

@@ -6,16 +6,15 @@ Every function returns a figure dict (`{"data": [...], "layout": {...}}`). Bars 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 
 import plotly.graph_objects as go
 
 from app.dashboard.embeddings import PAIRS_MAX, Hierarchy
-from app.dashboard.queries import OutcomePoint
+from app.dashboard.queries import EPOCH, HourTally
 
 METHOD_COLOURS = {"irmkg": "#1f6fb4", "rule": "#e8710a", "explicit": "#7b7b7b"}
 PALETTE = ("#1f6fb4", "#e8710a", "#2a9d3a", "#c62828", "#7b3fa0", "#8d5a2b", "#d6409f", "#5f6b7a")
-EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 RATE_HOVER = "%{x} · %{fullData.name}<br>success %{y:.1f}% (%{customdata[0]}/%{customdata[1]})<extra></extra>"
 
 
@@ -54,17 +53,18 @@ def bucket_of(span: timedelta) -> tuple[timedelta, str]:
     return (timedelta(hours=1), "hour") if span <= timedelta(days=2) else (timedelta(days=1), "day")
 
 
-def over_time(points: Sequence[OutcomePoint]) -> tuple[dict, str]:
-    """Success rate (%) per time bucket and method; returns the figure and the bucket's name."""
-    if not points:
+def over_time(hours: Sequence[HourTally]) -> tuple[dict, str]:
+    """Success rate (%) per time bucket and method, from hourly tallies oldest first (`bucket_of` their span
+    picks hours or days); returns the figure and the bucket's name."""
+    if not hours:
         return _figure([], xaxis={"title": "time (UTC)"}, yaxis={"title": "success (%)", "range": [0, 105]}), "hour"
-    size, name = bucket_of(points[-1].at - points[0].at)
+    size, name = bucket_of(hours[-1].start - hours[0].start)
     tallies: dict[str, dict[datetime, list[int]]] = {}
-    for p in points:
-        start = EPOCH + (p.at - EPOCH) // size * size
-        t = tallies.setdefault(p.method, {}).setdefault(start, [0, 0])
-        t[0] += p.success
-        t[1] += 1
+    for h in hours:
+        start = EPOCH + (h.start - EPOCH) // size * size
+        t = tallies.setdefault(h.method, {}).setdefault(start, [0, 0])
+        t[0] += h.success
+        t[1] += h.total
     traces, starts = [], sorted({start for buckets in tallies.values() for start in buckets})
     for method, buckets in sorted(tallies.items()):
         xs = sorted(buckets)

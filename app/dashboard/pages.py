@@ -61,8 +61,8 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     failures = jobs.summary(db, ["failure_reason", "method"], f.outcomes(success=False))
     by_reason = {m: {r: t["total"] for r, t in cells.items() if t["total"]} for m, cells in  # never tried: no failure
                  _by(failures["groups"], "method", "failure_reason").items()}
-    timeline, bucket = figures.over_time(queries.outcome_points(db, f))
-    bands = _confidence(queries.confidence_points(db, f))
+    timeline, bucket = figures.over_time(queries.hourly_outcomes(db, f))
+    bands = queries.confidence_bands(db, f)
     recent, job_total = queries.recent_jobs(db, f)
     held, held_total = queries.held_jobs(db, f)
     orders, order_total = queries.work_orders(db, f)
@@ -93,17 +93,6 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
         "work_order_total": order_total,
         "export": "/v1/outcomes/export" + f.api_query(API_FILTERS["/v1/outcomes/export"]),
     }
-
-
-def _confidence(points: list[tuple[float, bool]]) -> list[dict]:
-    """Per confidence band with outcomes: its label, successes, total, rate and the mean probability."""
-    tallies: dict[str, list[float]] = {}
-    for p, success in points:
-        t = tallies.setdefault(queries.band_of(p), [0, 0, 0.0])
-        t[0], t[1], t[2] = t[0] + success, t[1] + 1, t[2] + p
-    labels = [queries.band_of(lo) for lo, _ in queries.CONFIDENCE_BANDS]
-    return [{"band": b, "success": int(t[0]), "total": int(t[1]), "rate": round(t[0] / t[1], 4),
-             "mean_probability": t[2] / t[1]} for b in labels if (t := tallies.get(b))]
 
 
 def _retries(db: Database, f: DashboardFilter, categories: list[str]) -> list[dict]:

@@ -1,23 +1,24 @@
-"""The dashboard's reads that the domain services do not offer: outcome points over time, the model's
-confidence beside each outcome, recent jobs with their outcomes, which try of its task a job was, learning
+"""The dashboard's reads that the domain services do not offer: outcomes per hour, outcomes by the model's
+confidence, recent jobs with their outcomes, which try of its task a job was, learning
 sessions and graph growth in a time window, the values filters can take."""
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from datetime import datetime
+from datetime import UTC, datetime, timedelta
 
 from sqlalchemy import case, func, select
 
 from app.dashboard.filters import DashboardFilter
 from app.db.engine import Database
+from app.db.functions import epoch_seconds
 from app.db.models import Entity, Job, LearningSession, ModelVersion, Outcome, Triple
 from app.jobs import outcomes
 from app.jobs import service as jobs
 from app.jobs.service import METHODS
 
-TIMELINE_MAX = 50_000  # outcome points the timeline reads at most (the newest)
+EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
 IN_CHUNK = 500  # ids per IN (…): far under any database's limit on bound parameters
 # The filter form offers the newest work orders, and the task instances of the graph with the newest of the jobs
 # (objects described on a job, which the graph may never learn): years of them would weigh on every page.
@@ -26,19 +27,24 @@ TASK_INSTANCE_OPTIONS = 200
 
 
 @dataclass(frozen=True)
-class OutcomePoint:
-    at: datetime  # UTC
-    success: bool
+class HourTally:
+    """The filtered outcomes of one method in one hour (UTC), counted as the success rates count them."""
+
+    start: datetime  # UTC, on the hour
     method: str
+    success: int
+    total: int
 
 
-def outcome_points(db: Database, f: DashboardFilter) -> list[OutcomePoint]:
-    """The filtered outcomes' times, results and methods, oldest first (at most TIMELINE_MAX, the newest) —
-    of tasks that were tried, as the success rates count them."""
+def hourly_outcomes(db: Database, f: DashboardFilter) -> list[HourTally]:
+    """The filtered outcomes of tasks that were tried, per hour and method, oldest first: counted by the
+    database, so the timeline reads a row an hour and method however long the history."""
+    hour = epoch_seconds(Outcome.created_at) // 3600
+    query = (select(hour, Outcome.method, func.count().filter(Outcome.success.is_(True)), func.count())
+             .where(*f.outcomes(tried_only=True).where()).group_by(hour, Outcome.method).order_by(hour, Outcome.method))
     with db.read() as session:
-        rows = session.execute(select(Outcome.created_at, Outcome.success, Outcome.method).where(*f.outcomes(tried_only=True).where())
-                               .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
-    return [OutcomePoint(at, bool(ok), method) for at, ok, method in reversed(rows)]  # UtcDateTime: UTC already
+        rows = session.execute(query).all()
+    return [HourTally(EPOCH + timedelta(hours=h), method, ok, n) for h, method, ok, n in rows]
 
 
 # Bands of the model's probability that all three of a job's choices are right, for the confidence panel.
@@ -51,22 +57,22 @@ def band_of(p: float) -> str:
     return f"{lo:g}–{hi:g}"
 
 
-def confidence_points(db: Database, f: DashboardFilter) -> list[tuple[float, bool]]:
-    """The filtered outcomes of jobs the model answered (method irmkg, with probabilities): the product of the
-    gripper's, force's and component's probabilities — the model's chance that all three are the expert's,
-    taking them as independent — and whether the task succeeded, for tasks that were tried. At most
-    TIMELINE_MAX, the newest."""
+def confidence_bands(db: Database, f: DashboardFilter) -> list[dict]:
+    """The filtered outcomes of jobs the model answered (method irmkg, with probabilities), by the band of their
+    `joint_probability` — the model's chance that all three choices are the expert's, taking them as
+    independent — for tasks that were tried: per band with outcomes, its label, successes, total, rate and the
+    mean probability, in the bands' order. Counted by the database."""
     if f.method not in (None, "irmkg"):
         return []
-    # Only the three probabilities leave the database, as numbers: a job with retries holds up to 24
-    # alternatives besides, and decoding whole parameters took 3.8 s of a 4.8 s page over 50,000 such outcomes
-    # (these JSON paths: 0.16–0.44 s; `irmkg bench dashboard`).
-    probabilities = [Job.parameters[("probabilities", k)].as_float() for k in ("gripper", "force", "component")]
+    p = Job.joint_probability
+    band = case(*((p < hi, i) for i, (_, hi) in enumerate(CONFIDENCE_BANDS[:-1])), else_=len(CONFIDENCE_BANDS) - 1)
+    query = (select(band, func.count().filter(Outcome.success.is_(True)), func.count(), func.avg(p))
+             .join(Job, Job.id == Outcome.job_id)
+             .where(*f.outcomes(tried_only=True).where(), Outcome.method == "irmkg", p.is_not(None)).group_by(band))
     with db.read() as session:
-        rows = session.execute(select(*probabilities, Outcome.success).join(Job, Job.id == Outcome.job_id)
-                               .where(*f.outcomes(tried_only=True).where(), Outcome.method == "irmkg")
-                               .order_by(Outcome.id.desc()).limit(TIMELINE_MAX)).all()
-    return [(g * force * c, bool(success)) for g, force, c, success in rows if None not in (g, force, c)]
+        found = {i: (ok, n, mean) for i, ok, n, mean in session.execute(query).all()}
+    return [{"band": band_of(CONFIDENCE_BANDS[i][0]), "success": ok, "total": n, "rate": round(ok / n, 4),
+             "mean_probability": mean} for i, (ok, n, mean) in sorted(found.items())]
 
 
 def _job_where(f: DashboardFilter) -> list:

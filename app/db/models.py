@@ -200,6 +200,10 @@ class Job(Base):
     review_by: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     # When its job.review_due reminder goes out (migration 0012); cleared once it has, null when none is due.
     review_remind_at: Mapped[datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # The model's probability that its plan's three choices are right, the product of the plan's own (migration
+    # 0013; a retry's: its alternative's); null for a plan without probabilities (rule, explicit). Kept when a
+    # person releases the job with their parameters: it is the model's.
+    joint_probability: Mapped[float | None] = mapped_column(Float, nullable=True)
     outcome: Mapped[Outcome | None] = relationship(lazy="selectin", uselist=False)
 
 

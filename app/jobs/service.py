@@ -211,6 +211,13 @@ def _parameters(schema: GraphSchema, chosen: Parameters, category: str | None, p
             "warnings": list(warnings)}
 
 
+def joint_probability(parameters: dict | None) -> float | None:
+    """The product of a stored plan's gripper, force and component probabilities (`Job.joint_probability`), or
+    None for a plan without all three."""
+    p = [((parameters or {}).get("probabilities") or {}).get(k) for k in ("gripper", "force", "component")]
+    return None if None in p else p[0] * p[1] * p[2]
+
+
 def alternatives_left(job: Job) -> list[dict]:
     """The model's joint choices a method-irmkg job with retries left may still try, best first, as stored
     (`app.jobs.retries.ranked`, before what a failure rules out): [{"gripper", "force", "component",
@@ -304,7 +311,8 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
     components = [{"category": c.category, "material": c.material, "class": c.component_class} for c in spec.object.components]
     return Job(state="held" if held else "queued", method=request.method, task_category=spec.task,
                task_instance=task_instance, object_instance=spec.object.name, object_class=spec.object.object_class,
-               description=components, parameters=parameters, model_version=model_version, tag=request.tag,
+               description=components, parameters=parameters, joint_probability=joint_probability(parameters),
+               model_version=model_version, tag=request.tag,
                seed=request.seed, attempts=0, max_attempts=max_attempts, alternative=0, retries=request.retries,
                review_below=threshold, held_reason=held, review_by=review_by, review_remind_at=remind_at,
                created_at=now, outcome=None)
@@ -563,7 +571,8 @@ def _follow_up(job: Job, schema: GraphSchema | None, reason: str | None, evidenc
     parameters["alternatives"] = rest
     return Job(state="queued", method=job.method, task_category=job.task_category, task_instance=job.task_instance,
                object_instance=job.object_instance, object_class=job.object_class, description=job.description,
-               parameters=parameters, model_version=job.model_version, tag=job.tag, seed=job.seed, attempts=0,
+               parameters=parameters, joint_probability=joint_probability(parameters), model_version=job.model_version,
+               tag=job.tag, seed=job.seed, attempts=0,
                max_attempts=job.max_attempts, alternative=job.alternative + 1, retries=job.retries - 1,
                retry_of=job.id, created_at=now, outcome=None)
 

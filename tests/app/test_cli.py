@@ -71,7 +71,7 @@ def test_schema_problems_in_a_seed_file_name_the_file_and_line(run, tmp_path):
 
 
 def test_db_upgrade_and_downgrade(run):
-    assert "revision 0012" in run("db", "upgrade").stdout
+    assert "revision 0013" in run("db", "upgrade").stdout
     assert "revision None" in run("db", "downgrade", "base").stdout
 
 

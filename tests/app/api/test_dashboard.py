@@ -17,8 +17,8 @@ from sqlalchemy import update
 
 from app.auth import keys
 from app.dashboard import auth, queries
-from app.dashboard.filters import API_FILTERS
-from app.db.models import LearningSession, Outcome
+from app.dashboard.filters import API_FILTERS, DashboardFilter
+from app.db.models import Job, LearningSession, Outcome
 from app.kg.service import graph_stats
 from tests.app.dashboard.test_pages import notes
 
@@ -290,6 +290,39 @@ def test_the_confidence_panel_bands_the_models_jobs_by_the_product_of_their_prob
         band: (len(ps), pytest.approx(sum(ps) / len(ps), abs=5e-4)) for band, ps in members.items()}
     assert "No outcomes of model-answered jobs" in page(history, "/dashboard", method="rule")
     assert [queries.band_of(p) for p in (0.0, 0.5, 0.89, 0.9, 0.995, 1.0)] == ["0–0.5", "0.5–0.7", "0.7–0.9", "0.9–0.99", "0.99–1", "0.99–1"]
+
+
+def test_the_timeline_counts_each_outcome_in_the_utc_hour_it_was_recorded(api):
+    at = [datetime(2026, 3, 1, 8, 59, 59, 900000, tzinfo=UTC), datetime(2026, 3, 1, 9, tzinfo=UTC),
+          datetime(2026, 3, 1, 9, 30, tzinfo=UTC), datetime(2026, 3, 2, 23, 59, 59, tzinfo=UTC)]
+    ids = [run(api, SAW_RULE, ok, None if ok else "slip") for ok in (True, False, True, True)]
+    with api.app.state.db.write() as session:
+        for job_id, moment in zip(ids, at, strict=True):
+            session.execute(update(Outcome).where(Outcome.job_id == job_id).values(created_at=moment))
+    hours = queries.hourly_outcomes(api.app.state.db, DashboardFilter())
+    assert [(h.start, h.method, h.success, h.total) for h in hours] == [
+        (datetime(2026, 3, 1, 8, tzinfo=UTC), "rule", 1, 1), (datetime(2026, 3, 1, 9, tzinfo=UTC), "rule", 1, 2),
+        (datetime(2026, 3, 2, 23, tzinfo=UTC), "rule", 1, 1)]
+    [trace] = figures(page(api, "/dashboard", since="2026-03-01T09:00"))["timeline"]["data"]  # the filter applies
+    assert trace["x"] == ["2026-03-01T09:00:00+00:00", "2026-03-02T23:00:00+00:00"] and trace["customdata"] == [[1, 2], [1, 1]]
+
+
+def test_the_database_bands_the_joint_probability_as_band_of_does_at_every_edge(api):
+    edges = (0.0, 0.4999, 0.5, 0.7, 0.89, 0.9, 0.99, 0.995, 1.0)
+    ids = [run(api, {"task_instance": "Grasp_Cross_Saw", "method": "irmkg"}, i % 2 == 0, None if i % 2 == 0 else "slip")
+           for i in range(len(edges))]
+    with api.app.state.db.write() as session:
+        for job_id, p in zip(ids, edges, strict=True):
+            session.execute(update(Job).where(Job.id == job_id).values(joint_probability=p))
+    want: dict[str, list] = {}
+    for i, p in enumerate(edges):
+        t = want.setdefault(queries.band_of(p), [0, 0, []])
+        t[0], t[1] = t[0] + (i % 2 == 0), t[1] + 1
+        t[2].append(p)
+    got = queries.confidence_bands(api.app.state.db, DashboardFilter())
+    assert [b["band"] for b in got] == list(want)  # in the bands' order
+    assert {b["band"]: (b["success"], b["total"], pytest.approx(b["mean_probability"])) for b in got} == \
+        {band: (ok, n, sum(ps) / n) for band, (ok, n, ps) in want.items()}
 
 
 def test_values_that_do_not_parse_are_ignored_with_a_note(history):

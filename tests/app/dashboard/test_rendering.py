@@ -7,7 +7,7 @@ from datetime import UTC, datetime, timedelta
 
 from app.dashboard import figures
 from app.dashboard.evidence import describe
-from app.dashboard.queries import OutcomePoint
+from app.dashboard.queries import HourTally
 from app.dashboard.render import env, script_json
 
 XSS = "</script><script>alert(1)</script>"
@@ -34,13 +34,15 @@ def test_evidence_reads_with_the_units_its_keys_name():
         ("setpoint", "25 N"), ("none setpoint", "—"), ("real time factor", "—"), ("ok", "yes")]
 
 
-def test_success_over_time_counts_each_hour_per_method():
-    t0 = datetime(2026, 3, 1, 8, 10, tzinfo=UTC)
-    points = [OutcomePoint(t0, True, "irmkg"), OutcomePoint(t0 + timedelta(minutes=20), False, "irmkg"),
-              OutcomePoint(t0 + timedelta(hours=1), True, "irmkg"), OutcomePoint(t0, False, "rule")]
-    fig, bucket = figures.over_time(points)
+def test_success_over_time_counts_each_hour_per_method_and_each_day_beyond_two_days():
+    t0 = datetime(2026, 3, 1, 8, tzinfo=UTC)
+    hours = [HourTally(t0, "irmkg", 1, 2), HourTally(t0, "rule", 0, 1), HourTally(t0 + timedelta(hours=1), "irmkg", 1, 1)]
+    fig, bucket = figures.over_time(hours)
     assert bucket == "hour"
     irmkg, rule = fig["data"]
     assert irmkg["x"] == ["2026-03-01T08:00:00+00:00", "2026-03-01T09:00:00+00:00"] and irmkg["y"] == [50.0, 100.0]
     assert irmkg["customdata"] == [[1, 2], [1, 1]] and rule["y"] == [0.0]
-    assert figures.over_time([OutcomePoint(t0, True, "rule"), OutcomePoint(t0 + timedelta(days=3), True, "rule")])[1] == "day"
+    fig, bucket = figures.over_time([*hours, HourTally(t0 + timedelta(days=3), "rule", 3, 4)])
+    irmkg, rule = fig["data"]
+    assert bucket == "day" and irmkg["x"] == ["2026-03-01T00:00:00+00:00"] and irmkg["customdata"] == [[2, 3]]
+    assert rule["x"] == ["2026-03-01T00:00:00+00:00", "2026-03-04T00:00:00+00:00"] and rule["customdata"] == [[0, 1], [3, 4]]

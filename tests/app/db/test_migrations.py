@@ -48,6 +48,27 @@ def test_a_seeded_database_goes_down_to_base_and_up_again(settings, schema):
             assert conn.execute(text("PRAGMA foreign_keys")).scalar() == 1
 
 
+def test_the_joint_probability_column_is_filled_in_from_the_stored_plans(settings):
+    """Migration 0013 computes each job's joint probability from its parameters, and leaves plans without
+    probabilities (rule, explicit) null."""
+    import json
+
+    db = Database.from_settings(settings)
+    migrate.upgrade(db, "0012")
+    plans = {1: {"gripper": "Soft_Gripper", "probabilities": {"gripper": 0.5, "force": 0.8, "component": 0.25}},
+             2: {"gripper": "Parallel_Jaw_Gripper", "probabilities": None}, 3: {"gripper": "Parallel_Jaw_Gripper"}}
+    with db.engine.begin() as conn:
+        for job_id, plan in plans.items():
+            conn.execute(text("INSERT INTO jobs (id, state, method, task_category, task_instance, object_class, "
+                              "description, parameters, tag, seed, attempts, max_attempts, alternative, retries, "
+                              "created_at) VALUES (:id, 'completed', 'irmkg', 'Grasp', 'Grasp_X', 'Saw', '[]', :p, "
+                              "NULL, 0, 1, 3, 0, 0, '2026-12-01 08:00:00')"), {"id": job_id, "p": json.dumps(plan)})
+    migrate.upgrade(db)
+    with db.engine.connect() as conn:
+        found = dict(conn.execute(text("SELECT id, joint_probability FROM jobs ORDER BY id")).all())
+    assert found == {1: 0.1, 2: None, 3: None}
+
+
 def test_migrations_create_exactly_the_orm_tables(db):
     with db.engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
