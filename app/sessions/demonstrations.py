@@ -127,6 +127,10 @@ def collect(db: Database, schema: GraphSchema, filters: OutcomeFilter = OutcomeF
         held = {r: graph.neighbours(r, chosen) for r in PARAMETER_RELATIONS}
         described = graph.neighbours("Include", chosen)
         newest = _jobs(session, [ids[-1] for _, ids in chosen.values()])  # each task's newest success speaks for it
+        # The known objects' components and their categories, asked for all tasks at once (`_component` asks per
+        # task; one query each took 0.75 s of a 1.9 s page over 50,000 jobs).
+        parts = graph.neighbours("Is_Component_Of", {min(objs) for objs in described.values()}, inverse=True)
+        graph.neighbours("Specify_Component", {c for cs in parts.values() for c in cs}, inverse=True)
         candidates = [d for task, (params, ids) in chosen.items()
                       if (d := _demonstration(graph, task, params, tuple(ids), newest[ids[-1]],
                                               {r: held[r].get(task, set()) for r in held},
