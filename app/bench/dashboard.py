@@ -90,7 +90,8 @@ def seed_history(db, jobs: int, tags: int, seed: int, progress: Callable[[int], 
             job_rows.append({
                 "id": job_id, "state": state, "method": method, "task_category": category, "task_instance": task,
                 "object_instance": None, "object_class": object_class, "description": [],
-                "parameters": parameters, "joint_probability": joint_probability(parameters), "model_version": None, "tag": tag, "seed": 0,
+                "parameters": parameters, "joint_probability": joint_probability(parameters), "model_version": None,
+                "tag": tag, "seed": 0,
                 "attempts": 0 if state == "queued" else 1, "max_attempts": 3, "alternative": alternative,
                 "retries": 3 - alternative if method == "irmkg" else 0, "retry_of": retry_of, "created_at": when,
                 "finished_at": when if state != "queued" else None})

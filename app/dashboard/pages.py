@@ -67,7 +67,7 @@ def outcomes(db: Database, schema: GraphSchema, f: DashboardFilter) -> dict:
     held, held_total = queries.held_jobs(db, f)
     orders, order_total = queries.work_orders(db, f)
     return {
-        "overall": jobs.summary(db, [], f.outcomes())["overall"],
+        "overall": per_method["overall"],
         "retries": _retries(db, f, [*categories, "Total"]),
         "methods": list(by_method),
         "table4": [{"category": c, "cells": {m: by_method[m].get(c) for m in by_method}} for c in [*categories, "Total"]]

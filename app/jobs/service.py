@@ -839,8 +839,12 @@ def summary(db: Database, group_by: Sequence[str], filters: OutcomeFilter = Outc
     tallies = (successes, func.count(), not_run)
     where = [*filters.where(), *extra]
     with db.read() as session:
-        overall = session.execute(select(*tallies).select_from(Outcome).where(*where)).one()
+        if not cols:
+            return {"group_by": [], "groups": [], "overall": _tally(*session.execute(select(*tallies).select_from(Outcome)
+                                                                                     .where(*where)).one())}
         rows = session.execute(select(*cols, *tallies).select_from(Outcome).where(*where)
-                               .group_by(*cols).order_by(*(c.nulls_first() for c in cols))).all() if cols else []
+                               .group_by(*cols).order_by(*(c.nulls_first() for c in cols))).all()
     groups = [{"key": dict(zip(fields, row[:-3], strict=True)), **_tally(*row[-3:])} for row in rows]
+    # The tallies add up, so the groups' sum is the overall one: one scan of the outcomes, not two.
+    overall = [sum(row[i] or 0 for row in rows) for i in (-3, -2, -1)]
     return {"group_by": fields, "groups": groups, "overall": _tally(*overall)}
