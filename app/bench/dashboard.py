@@ -23,14 +23,13 @@ from sqlalchemy.orm import aliased
 
 from app.api.app import create_app, prepare
 from app.auth import keys
+from app.baselines.statistical import FORCES, GRIPPERS  # the graph's five end effectors and three levels
 from app.config import Settings
 from app.db.models import Job, Outcome
 from app.jobs.service import joint_probability
 from app.kg.repository import all_triples
 
 METHODS = (("irmkg", 0.6), ("rule", 0.3), ("explicit", 0.1))
-GRIPPERS = ("Parallel_Jaw_Gripper", "Soft_Gripper", "Vacuum_Gripper", "Electric_Screwdriver", "Three_Finger_Gripper")
-FORCES = ("Weak", "Medium", "Strong")
 CHUNK = 5_000  # rows per INSERT
 
 
@@ -45,7 +44,7 @@ def _tasks(db) -> list[tuple[str, str, str]]:
 def _parameters(rnd: random.Random, method: str, component: str) -> dict:
     gripper, force = rnd.choice(GRIPPERS), rnd.choice(FORCES)
     p = {"gripper": gripper, "force": force, "setpoint": {"value": 25.0, "unit": "N"}, "component": component,
-         "component_category": component.rsplit("_", 1)[-1], "warnings": []}
+         "component_category": component.rsplit("_", 1)[-1], "probabilities": None, "warnings": []}
     if method == "irmkg":
         p["probabilities"] = {k: round(rnd.uniform(0.4, 1.0), 6) for k in ("gripper", "force", "component")}
         p["alternatives"] = [{"gripper": rnd.choice(GRIPPERS), "force": rnd.choice(FORCES), "component": component,
