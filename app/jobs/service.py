@@ -272,7 +272,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
                            details=[f"review_within_s: {request.review_within_s}"])
     spec = _task(db, schema, request)
     task_instance = request.task_instance or task_triples(spec, is_known=lambda _: True, component_class_for=lambda *_: None)[0]
-    model_version, threshold, held, review_by, remind_at = None, None, None, None, None
+    model_version, threshold, joint, held, review_by, remind_at = None, None, None, None, None, None
     if request.method == "irmkg":
         if loaded is None:
             raise NoActiveModel()
@@ -311,7 +311,7 @@ def _resolve(db: Database, schema: GraphSchema, loaded: Loaded | None, request: 
     components = [{"category": c.category, "material": c.material, "class": c.component_class} for c in spec.object.components]
     return Job(state="held" if held else "queued", method=request.method, task_category=spec.task,
                task_instance=task_instance, object_instance=spec.object.name, object_class=spec.object.object_class,
-               description=components, parameters=parameters, joint_probability=joint_probability(parameters),
+               description=components, parameters=parameters, joint_probability=joint,  # what the hold compared
                model_version=model_version, tag=request.tag,
                seed=request.seed, attempts=0, max_attempts=max_attempts, alternative=0, retries=request.retries,
                review_below=threshold, held_reason=held, review_by=review_by, review_remind_at=remind_at,
