@@ -143,11 +143,14 @@ class Entity(Base):
 
 class Triple(Base):
     __tablename__ = "triples"
-    __table_args__ = (UniqueConstraint("head_id", "relation_name", "tail_id"),)
+    # An entity's triples are found by head through the unique constraint's index and by tail through
+    # (tail, relation) (migration 0014): a task's description asks for given relations into given tails.
+    __table_args__ = (UniqueConstraint("head_id", "relation_name", "tail_id"),
+                      Index("ix_triples_tail_id_relation_name", "tail_id", "relation_name"))
     id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     head_id: Mapped[int] = mapped_column(ForeignKey("entities.id"))
     relation_name: Mapped[str] = mapped_column(ForeignKey("relations.name"), index=True)
-    tail_id: Mapped[int] = mapped_column(ForeignKey("entities.id"), index=True)
+    tail_id: Mapped[int] = mapped_column(ForeignKey("entities.id"))
     session_id: Mapped[int] = mapped_column(ForeignKey("learning_sessions.id"), index=True)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime(), default=utcnow)
 

@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+from app.db import migrate
 from app.kg.paper import PAPER_ENTITIES, PAPER_TRIPLES
 
 
@@ -71,7 +72,7 @@ def test_schema_problems_in_a_seed_file_name_the_file_and_line(run, tmp_path):
 
 
 def test_db_upgrade_and_downgrade(run):
-    assert "revision 0013" in run("db", "upgrade").stdout
+    assert f"revision {migrate.head_revision()}" in run("db", "upgrade").stdout  # the newest migration
     assert "revision None" in run("db", "downgrade", "base").stdout
 
 
