@@ -69,6 +69,7 @@ bench: $(VENV)/.installed-bench
 	$(BIN)/irmkg bench http --json bench/http.json
 	$(BIN)/irmkg bench load --json bench/load.json
 	$(BIN)/irmkg bench dashboard --json bench/dashboard.json
+	$(BIN)/irmkg bench graph --json bench/graph.json
 
 install: $(VENV)/.installed
 install-test: $(VENV)/.installed-test

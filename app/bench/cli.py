@@ -302,3 +302,34 @@ def dashboard(json_path: JsonOpt = None,
         table.add_row(name, p["path"], f"{p['median_ms']:.0f}", f"{p['max_ms']:.0f}", f"{p['bytes'] / 1024:.0f}")
     out.print(table)
     _write(result, json_path)
+
+
+@bench_cli.command("graph")
+def graph(json_path: JsonOpt = None,
+          scales: Annotated[str, typer.Option(help="Comma-separated graph sizes, in multiples of the seed graph.")] = "1,25",
+          runs: Annotated[int, typer.Option(min=1, help="Requests of each kind per scale; the median is reported.")] = 20) -> None:
+    """The graph reads behind a job on a known task, an upload check and an entity's page, on the seed graph
+    grown to each of SCALES times its size (renamed copies of its objects and tasks, a fresh SQLite database in
+    a temporary directory): each request through the real app in-process RUNS times, median and slowest (ms)."""
+    from app.bench.graph import run_graph
+
+    try:
+        sizes = [int(s) for s in scales.split(",")]
+        if not sizes or min(sizes) < 1:
+            raise ValueError
+    except ValueError:
+        raise typer.BadParameter(f"{scales!r}: give whole numbers of at least 1, separated by commas",
+                                 param_hint="--scales") from None
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), console=err) as bar:
+        task = bar.add_task("growing the graph (copies)", total=sum(s - 1 for s in sizes) or 1)
+        result = run_graph(scales=sizes, runs=runs, growing=lambda scale, n: bar.advance(task, n),
+                           timing=lambda scale, name: bar.update(task, description=f"×{scale}: timing {name}"))
+    table = Table(title=f"Graph reads by the graph's size (median of {runs})")
+    for column in ("scale", "triples", *result["scales"][0]["requests"]):
+        table.add_column(column, justify="right")
+    for row in result["scales"]:
+        table.add_row(f"×{row['scale']}", f"{row['triples']:,}",
+                      *(f"{r['median_ms']:.1f} ms" for r in row["requests"].values()))
+    out.print(table)
+    _write(result, json_path)

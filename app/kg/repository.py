@@ -85,10 +85,11 @@ def existing_triples(session: Session, keys: Iterable[tuple[int, str, int]]) -> 
     wanted = set(keys)
     if not wanted:
         return set()
-    relations = {r for _, r, _ in wanted}
     found: set[tuple[int, str, int]] = set()
-    for rel in relations:
-        rows = session.execute(select(Triple.head_id, Triple.relation_name, Triple.tail_id).where(Triple.relation_name == rel))
+    heads = sorted({h for h, _, _ in wanted})
+    for i in range(0, len(heads), 500):  # through the unique (head, relation, tail) index, under SQLite's parameter limit
+        rows = session.execute(select(Triple.head_id, Triple.relation_name, Triple.tail_id)
+                               .where(Triple.head_id.in_(heads[i : i + 500])))
         found.update(key for key in map(tuple, rows.all()) if key in wanted)
     return found
 
@@ -97,11 +98,15 @@ def neighbours(session: Session, relation: str, names: Iterable[str], *, inverse
     """name → the tails of its `relation` triples (with `inverse`: the heads of the triples it is the tail of)."""
     h, t = aliased(Entity), aliased(Entity)
     near, far = (t, h) if inverse else (h, t)
+    near_id = Triple.tail_id if inverse else Triple.head_id
     names = sorted(set(names))
     out: dict[str, set[str]] = {}
     for i in range(0, len(names), 500):  # stay under SQLite's bound-parameter limit
+        # By the named entities' ids, so the (head, relation) or (tail, relation) index finds the triples (a
+        # condition on the joined names reads every triple of the relation).
+        ids = select(Entity.id).where(Entity.name.in_(names[i : i + 500]))
         stmt = (select(near.name, far.name).select_from(Triple).join(h, Triple.head_id == h.id)
-                .join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation, near.name.in_(names[i : i + 500])))
+                .join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation, near_id.in_(ids)))
         for a, b in session.execute(stmt).all():
             out.setdefault(a, set()).add(b)
     return out

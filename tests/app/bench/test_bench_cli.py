@@ -104,3 +104,19 @@ def test_dashboard_times_every_page_over_the_synthetic_history_it_seeds(tmp_path
     for page in result["pages"].values():
         assert page["median_ms"] > 0 and page["bytes"] > 1000
     assert "outcomes" in table and "300 jobs" in table
+
+
+def test_graph_times_the_everyday_reads_on_the_seed_graph_grown_to_each_scale(tmp_path):
+    result, table = bench(tmp_path, "graph", "--scales", "1,3", "--runs", "2")
+    assert [(row["scale"], row["triples"]) for row in result["scales"]] == [(1, 4229), (3, 3 * 4229)]
+    for row in result["scales"]:
+        assert set(row["requests"]) == {"job on a known task", "upload check", "entity page"}
+        assert all(0 < r["median_ms"] <= r["max_ms"] for r in row["requests"].values())
+    assert "×3" in table and "12,687" in table
+
+
+def test_graph_refuses_a_scale_that_is_not_a_whole_number_of_at_least_one(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "app.cli", "bench", "graph", "--scales", "1,0"],
+                          env={**os.environ, "IRMKG_DATA_DIR": str(tmp_path / "data")}, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "'1,0': give whole numbers of at least 1" in proc.stderr
