@@ -11,11 +11,12 @@ import math
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 
 
 class RateLimiter:
-    def __init__(self, rate_per_s: float, burst: float) -> None:
-        self.rate, self.burst = rate_per_s, max(burst, 1.0)
+    def __init__(self, rate_per_s: float, burst: float, clock: Callable[[], float] = time.monotonic) -> None:
+        self.rate, self.burst, self.clock = rate_per_s, max(burst, 1.0), clock
         self._buckets: dict[int, tuple[float, float]] = {}  # key id → (tokens, last refill, monotonic s)
         self._lock = threading.Lock()
 
@@ -23,7 +24,7 @@ class RateLimiter:
         """0 if the request may go ahead, else the seconds until a token is available."""
         if self.rate <= 0:
             return 0.0
-        now = time.monotonic() if now is None else now
+        now = self.clock() if now is None else now
         with self._lock:
             tokens, last = self._buckets.get(key_id, (self.burst, now))
             tokens = min(self.burst, tokens + (now - last) * self.rate)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import threading
-import time
 
 import pytest
 from sqlalchemy import select, update
 
 from app.auth import keys
+from app.auth.ratelimit import RateLimiter
 from app.db.models import IdempotencyKey
 from app.idempotency import service
 
@@ -128,21 +128,24 @@ def test_a_key_stored_before_bodies_were_compared_canonically_still_replays(api)
 
 
 @pytest.fixture
-def rate_limited(monkeypatch):
-    monkeypatch.setenv("IRMKG_RATE_LIMIT_PER_S", "1")
-    monkeypatch.setenv("IRMKG_RATE_LIMIT_BURST", "1")
+def rate_limited(api):
+    """One request a second with a burst of one, on a clock the test moves: a slow machine's pause between two
+    requests must not refill the bucket (it did once, on real time)."""
+    clock = [1000.0]
+    api.app.state.rate_limiter = RateLimiter(1.0, 1, clock=lambda: clock[0])
+    return clock
 
 
-def test_a_rate_limited_answer_is_not_kept_so_the_retry_runs(rate_limited, api):
+def test_a_rate_limited_answer_is_not_kept_so_the_retry_runs(api, rate_limited):
     assert api.post("/v1/jobs", json=JOB, headers=api.key("client")).status_code == 201  # the burst is spent
     limited = post_job(api, "order-9")
     assert limited.status_code == 429 and limited.json()["code"] == "rate_limited"
     assert "idempotent-replayed" not in limited.headers
-    time.sleep(float(limited.headers["retry-after"]) + 0.1)
+    rate_limited[0] += float(limited.headers["retry-after"]) + 0.1
     retried = post_job(api, "order-9")
     assert retried.status_code == 201, retried.text
     assert "idempotent-replayed" not in retried.headers  # it ran
-    time.sleep(1.1)
+    rate_limited[0] += 1.1
     replayed = post_job(api, "order-9")
     assert replayed.status_code == 201 and replayed.headers["idempotent-replayed"] == "true"
     assert replayed.content == retried.content
