@@ -13,6 +13,7 @@ from app.auth.ratelimit import RateLimiter
 @pytest.fixture
 def limited(service_with):
     [client] = service_with({"IRMKG_RATE_LIMIT_PER_S": "0.5", "IRMKG_RATE_LIMIT_BURST": "3"})
+    client.app.state.rate_limiter.clock = lambda: 1000.0  # stopped: a slow machine's pauses refill nothing
     return client
 
 
