@@ -36,6 +36,7 @@ class CandidateIndex:
         self.inc: dict[tuple[int, int], list[int]] = defaultdict(list)
         self.add(triples.tolist() if isinstance(triples, Tensor) else triples)
         self.range_pool = range_pool if range_pool is not None else [p.tolist() for p in graph.type_pools()[1]]
+        self._pool_sets: dict[int, frozenset[int]] = {}  # relation id → its range pool as a set, built once
 
     def add(self, rows: Iterable[tuple[int, int, int]]) -> None:
         for h, r, t in rows:
@@ -60,8 +61,16 @@ class CandidateIndex:
         pool = self.range_pool[rid]
         if not rel.candidates_via:
             return pool
-        allowed = set(pool) if extra is None else set(pool) | set(extra.range_pool[rid])
-        return sorted(self.walk(head, rel.candidates_via, extra=extra) & allowed)
+        allowed = [self.pool_set(rid)] + ([extra.pool_set(rid)] if extra is not None else [])
+        return sorted(n for n in self.walk(head, rel.candidates_via, extra=extra) if any(n in a for a in allowed))
+
+    def pool_set(self, rid: int) -> frozenset[int]:
+        """The range pool of relation `rid` as a set: a walk's end is checked against it (building it per call
+        cost ~60 µs on a graph of 3,600 components, for each of the graph's task instances once per version)."""
+        found = self._pool_sets.get(rid)
+        if found is None:
+            found = self._pool_sets[rid] = frozenset(self.range_pool[rid])
+        return found
 
     def categories(self, candidate: int, relation: str, *, extra: CandidateIndex | None = None) -> tuple[int, ...]:
         """The categories of `candidate` under the relation's `category_via` (none without one); a fold-in's
@@ -156,6 +165,13 @@ class Predictor:
     def category_prior(self) -> CategoryPrior:
         """Which gripper and force the graph's labelled tasks of each task category took (`app.kge.categories`)."""
         return CategoryPrior(self.graph, self.index, self.sibling_odds.category)
+
+    def warm(self) -> None:
+        """Build the per-version counts now, before the first request needs them: on a graph 25 times the seed's
+        they take ~2 s, which the first prediction after an activation paid (and every request arriving
+        meanwhile computed again)."""
+        for name in ("sibling_odds", "category_odds", "category_exceptions", "part_peers", "category_prior"):
+            getattr(self, name)
 
     def labelled(self, entity: int) -> bool:
         """Whether the graph holds any parameter triple of `entity` (a task instance's gripper, force, ...)."""

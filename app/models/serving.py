@@ -113,6 +113,7 @@ class ActiveModel:
                 return self._loaded
             state = registry.load(self.db, version, self.schema)
             facts = Facts.of(state.triples)
-            self._loaded = Loaded(version, state, Predictor(state.graph, state.model, state.triples), facts,
-                                  SimilarTasks(state, facts))
+            predictor = Predictor(state.graph, state.model, state.triples)
+            predictor.warm()  # here, before the version serves, not in its first request
+            self._loaded = Loaded(version, state, predictor, facts, SimilarTasks(state, facts))
             return self._loaded

@@ -37,6 +37,16 @@ def test_a_known_task_answer_is_memoised_per_version_and_equals_the_computed_one
     assert first.json()["model_version"] == loaded.version
 
 
+def test_a_loaded_version_has_its_per_version_counts_before_its_first_request(api):
+    # Built when the version is loaded, so no request pays for them (about 2 s on a graph 25 times the seed's).
+    loaded = api.app.state.models.current()
+    built = {"sibling_odds", "category_odds", "category_exceptions", "part_peers", "category_prior"}
+    assert built <= set(vars(loaded.predictor))
+    odds = loaded.predictor.category_odds
+    r = api.post("/v1/predictions", json=LIFT_MOTOR, headers=api.key("client"))
+    assert r.status_code == 200 and loaded.predictor.category_odds is odds  # the same counts, not built again
+
+
 def test_an_object_the_graph_never_saw_is_folded_in(api):
     r = api.post("/v1/predictions", json=LIFT_MOTOR, headers=api.key("client"))
     assert r.status_code == 200, r.text
