@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, or_, select
+from sqlalchemy import bindparam, func, or_, select
 from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
@@ -37,16 +37,26 @@ def _triples_stmt():
     return stmt, h, t
 
 
-# Triples as names, built once (an aliased select costs more to build than the lookups below take to run).
+# Triples as names, built once with their parameters bound per call (building an aliased select took longer
+# than running it). Entities are turned into ids first, so the triples are found through their (head, relation)
+# and (tail, relation) indexes: a condition on the joined names, `h.name = x OR t.name = x`, reads every triple.
 _HEAD, _TAIL = aliased(Entity), aliased(Entity)
 _NAMED = (select(_HEAD.name, Triple.relation_name, _TAIL.name).select_from(Triple)
           .join(_HEAD, Triple.head_id == _HEAD.id).join(_TAIL, Triple.tail_id == _TAIL.id))
 
 
-def _ids(names):
-    """The ids of the entities named, as a subquery: triples are then found through their head and tail indexes
-    (a condition on the joined names, `h.name = x OR t.name = x`, scans every triple)."""
-    return select(Entity.id).where(Entity.name.in_(list(names)))
+def _ids(param: str):
+    """The ids of the entities named by the expanding parameter `param`, as a subquery."""
+    return select(Entity.id).where(Entity.name.in_(bindparam(param, expanding=True)))
+
+
+_TOUCHING = _NAMED.where(or_(Triple.head_id.in_(_ids("names")), Triple.tail_id.in_(_ids("names"))))
+_INTO = _NAMED.where(Triple.tail_id.in_(_ids("names")))
+_PARTS = _INTO.where(Triple.relation_name.in_(("Specify_Component", "Make")))
+_DETAIL = (select(_HEAD.name, Triple.relation_name, _TAIL.name, Triple.session_id).select_from(Triple)
+           .join(_HEAD, Triple.head_id == _HEAD.id).join(_TAIL, Triple.tail_id == _TAIL.id)
+           .where(or_(Triple.head_id.in_(_ids("names")), Triple.tail_id.in_(_ids("names"))))
+           .order_by(Triple.id).limit(5000))
 
 
 def list_triples(db: Database, *, head=None, relation=None, tail=None, session_id=None, offset=0, limit=100):
@@ -71,9 +81,7 @@ def entity_detail(db: Database, name: str) -> dict | None:
         row = session.execute(select(Entity.name, Entity.type_name, Entity.session_id).where(Entity.name == name)).first()
         if row is None:
             return None
-        stmt, _, _ = _triples_stmt()
-        rows = session.execute(stmt.where(or_(Triple.head_id.in_(_ids([name])), Triple.tail_id.in_(_ids([name]))))
-                               .order_by(Triple.id).limit(5000)).all()
+        rows = session.execute(_DETAIL, {"names": [name]}).all()
     as_dict = lambda x: {"head": x[0], "relation": x[1], "tail": x[2], "session_id": x[3]}  # noqa: E731
     return {"name": row[0], "type": row[1], "session_id": row[2],
             "outgoing": [as_dict(x) for x in rows if x[0] == name], "incoming": [as_dict(x) for x in rows if x[2] == name]}
@@ -82,13 +90,12 @@ def entity_detail(db: Database, name: str) -> dict | None:
 def description_from_db(db: Database, task: str) -> list[tuple[str, str, str]]:
     """`views.description_triples` of a task instance, read from the graph (not from a model)."""
     with db.read() as session:
-        first = session.execute(_NAMED.where(or_(Triple.head_id.in_(_ids([task])), Triple.tail_id.in_(_ids([task]))))).all()
+        first = session.execute(_TOUCHING, {"names": [task]}).all()
         obj = next((tl for hd, r, tl in first if r == "Include"), None)
         if obj is None:
             return []
         task_class = next((hd for hd, r, tl in first if r == "Instantiate_Task"), None)
-        about = session.execute(_NAMED.where(Triple.tail_id.in_(_ids(n for n in (obj, task_class) if n)))).all()
+        about = session.execute(_INTO, {"names": [n for n in (obj, task_class) if n]}).all()
         comps = [hd for hd, r, tl in about if r == "Is_Component_Of"]
-        parts = session.execute(_NAMED.where(Triple.tail_id.in_(_ids(comps)),
-                                             Triple.relation_name.in_(("Specify_Component", "Make")))).all() if comps else []
+        parts = session.execute(_PARTS, {"names": comps}).all() if comps else []
         return description_triples(task, [tuple(x) for x in first + about + parts])

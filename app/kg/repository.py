@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, select
 from sqlalchemy.orm import Session, aliased
 
 from app.db.models import Entity, EntityTypeRow, LearningSession, RelationRow, Triple
@@ -94,20 +94,28 @@ def existing_triples(session: Session, keys: Iterable[tuple[int, str, int]]) -> 
     return found
 
 
-def neighbours(session: Session, relation: str, names: Iterable[str], *, inverse: bool = False) -> dict[str, set[str]]:
-    """name → the tails of its `relation` triples (with `inverse`: the heads of the triples it is the tail of)."""
+def _neighbours_stmt(inverse: bool):
+    """(near name, far name) of the triples of relation :relation whose near end is one of :names — near is the
+    tail with `inverse`, else the head. Through the named entities' ids, so the (head, relation) or (tail,
+    relation) index finds the triples (a condition on the joined names reads every triple of the relation)."""
     h, t = aliased(Entity), aliased(Entity)
     near, far = (t, h) if inverse else (h, t)
     near_id = Triple.tail_id if inverse else Triple.head_id
+    ids = select(Entity.id).where(Entity.name.in_(bindparam("names", expanding=True)))
+    return (select(near.name, far.name).select_from(Triple).join(h, Triple.head_id == h.id)
+            .join(t, Triple.tail_id == t.id).where(Triple.relation_name == bindparam("relation"), near_id.in_(ids)))
+
+
+# Built once: an upload's checks ask ~20 of these, and building an aliased select took longer than running it.
+_NEIGHBOURS = {inverse: _neighbours_stmt(inverse) for inverse in (False, True)}
+
+
+def neighbours(session: Session, relation: str, names: Iterable[str], *, inverse: bool = False) -> dict[str, set[str]]:
+    """name → the tails of its `relation` triples (with `inverse`: the heads of the triples it is the tail of)."""
     names = sorted(set(names))
     out: dict[str, set[str]] = {}
     for i in range(0, len(names), 500):  # stay under SQLite's bound-parameter limit
-        # By the named entities' ids, so the (head, relation) or (tail, relation) index finds the triples (a
-        # condition on the joined names reads every triple of the relation).
-        ids = select(Entity.id).where(Entity.name.in_(names[i : i + 500]))
-        stmt = (select(near.name, far.name).select_from(Triple).join(h, Triple.head_id == h.id)
-                .join(t, Triple.tail_id == t.id).where(Triple.relation_name == relation, near_id.in_(ids)))
-        for a, b in session.execute(stmt).all():
+        for a, b in session.execute(_NEIGHBOURS[inverse], {"relation": relation, "names": names[i : i + 500]}).all():
             out.setdefault(a, set()).add(b)
     return out
 
