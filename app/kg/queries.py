@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from sqlalchemy import bindparam, func, or_, select
+from sqlalchemy import func, or_, select
 from sqlalchemy.orm import aliased
 
 from app.db.engine import Database
 from app.db.models import Entity, Triple
+from app.kg.repository import ids_named
 from app.kg.views import description_triples
 
 
@@ -38,24 +39,14 @@ def _triples_stmt():
 
 
 # Triples as names, built once with their parameters bound per call (building an aliased select took longer
-# than running it). Entities are turned into ids first, so the triples are found through their (head, relation)
-# and (tail, relation) indexes: a condition on the joined names, `h.name = x OR t.name = x`, reads every triple.
+# than running it), found through the named entities' ids (`repository.ids_named`).
 _HEAD, _TAIL = aliased(Entity), aliased(Entity)
 _NAMED = (select(_HEAD.name, Triple.relation_name, _TAIL.name).select_from(Triple)
           .join(_HEAD, Triple.head_id == _HEAD.id).join(_TAIL, Triple.tail_id == _TAIL.id))
-
-
-def _ids(param: str):
-    """The ids of the entities named by the expanding parameter `param`, as a subquery."""
-    return select(Entity.id).where(Entity.name.in_(bindparam(param, expanding=True)))
-
-
-_TOUCHING = _NAMED.where(or_(Triple.head_id.in_(_ids("names")), Triple.tail_id.in_(_ids("names"))))
-_INTO = _NAMED.where(Triple.tail_id.in_(_ids("names")))
+_TOUCHING = _NAMED.where(or_(Triple.head_id.in_(ids_named("names")), Triple.tail_id.in_(ids_named("names"))))
+_INTO = _NAMED.where(Triple.tail_id.in_(ids_named("names")))
 _PARTS = _INTO.where(Triple.relation_name.in_(("Specify_Component", "Make")))
-_DETAIL = (select(_HEAD.name, Triple.relation_name, _TAIL.name, Triple.session_id).select_from(Triple)
-           .join(_HEAD, Triple.head_id == _HEAD.id).join(_TAIL, Triple.tail_id == _TAIL.id)
-           .where(or_(Triple.head_id.in_(_ids("names")), Triple.tail_id.in_(_ids("names"))))
+_DETAIL = (_triples_stmt()[0].where(or_(Triple.head_id.in_(ids_named("names")), Triple.tail_id.in_(ids_named("names"))))
            .order_by(Triple.id).limit(5000))
 
 

@@ -94,16 +94,22 @@ def existing_triples(session: Session, keys: Iterable[tuple[int, str, int]]) -> 
     return found
 
 
+def ids_named(param: str):
+    """The ids of the entities named by the expanding bound parameter `param`, as a subquery: a statement that
+    selects triples by them reaches the (head, relation) or (tail, relation) index (a condition on the joined
+    entity names reads every triple, or every triple of the relation)."""
+    return select(Entity.id).where(Entity.name.in_(bindparam(param, expanding=True)))
+
+
 def _neighbours_stmt(inverse: bool):
     """(near name, far name) of the triples of relation :relation whose near end is one of :names — near is the
-    tail with `inverse`, else the head. Through the named entities' ids, so the (head, relation) or (tail,
-    relation) index finds the triples (a condition on the joined names reads every triple of the relation)."""
+    tail with `inverse`, else the head."""
     h, t = aliased(Entity), aliased(Entity)
     near, far = (t, h) if inverse else (h, t)
     near_id = Triple.tail_id if inverse else Triple.head_id
-    ids = select(Entity.id).where(Entity.name.in_(bindparam("names", expanding=True)))
     return (select(near.name, far.name).select_from(Triple).join(h, Triple.head_id == h.id)
-            .join(t, Triple.tail_id == t.id).where(Triple.relation_name == bindparam("relation"), near_id.in_(ids)))
+            .join(t, Triple.tail_id == t.id).where(Triple.relation_name == bindparam("relation"),
+                                                   near_id.in_(ids_named("names"))))
 
 
 # Built once: an upload's checks ask ~20 of these, and building an aliased select took longer than running it.
