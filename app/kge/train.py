@@ -68,6 +68,14 @@ class NegativeSampler:
     def _key(self, h: Tensor, r: Tensor, t: Tensor) -> Tensor:
         return (h * self.n_r + r) * self.n_e + t
 
+    def _known_key(self, keys: Tensor) -> Tensor:
+        """Whether each key is a known true triple's: a binary search in the sorted keys (`torch.isin` sorts
+        the known keys again on every call, which grows with the graph)."""
+        if len(self.known) == 0:
+            return torch.zeros_like(keys, dtype=torch.bool)
+        at = torch.searchsorted(self.known, keys).clamp_(max=len(self.known) - 1)
+        return self.known[at] == keys
+
     def set_candidates(self, table: Tensor, sizes: Tensor) -> None:
         """Per training triple, the tails a prediction ranks (e.g. the components of the task's object).
 
@@ -94,7 +102,7 @@ class NegativeSampler:
             keys = self._key(batch[:, 0:1], rel[:, None], neg)
         else:
             keys = self._key(neg, rel[:, None], batch[:, 2:3])
-        valid = ~torch.isin(keys, self.known) & (sizes[rel] > 1)[:, None]
+        valid = ~self._known_key(keys) & (sizes[rel] > 1)[:, None]
         return neg, valid
 
 
@@ -176,14 +184,18 @@ def train(
             raise DivergedError(f"training diverged at step {step}: loss {loss.item()}")
         opt.zero_grad(set_to_none=False)
         loss.backward()
-        penalty = si.add_penalty_gradient() if si is not None else torch.zeros(())
+        report = step % report_every == 0 or step == config.steps
+        penalty = torch.zeros(())
+        if si is not None:
+            touched = torch.unique(torch.cat([h.flatten(), t.flatten(), neg.flatten()]))
+            penalty = si.add_penalty_gradient({"entity": touched}, value=report)
         if row_mask is not None:
             model.entity.grad.mul_(row_mask)
         opt.step()
         sched.step()
         if si is not None:
             si.after_step()
-        if step % report_every == 0 or step == config.steps:
+        if report:
             value = loss.item() + float(penalty)
             if not math.isfinite(value):
                 raise DivergedError(f"training diverged at step {step}: loss {value}")

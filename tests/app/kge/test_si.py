@@ -71,3 +71,29 @@ def test_growth_adds_fresh_rows_with_zero_importance_and_keeps_the_old_ones():
     assert grown.omega["entity"][:3].eq(1).all() and grown.omega["entity"][3:].eq(0).all()
     assert grown.omega["relation"][2:].eq(0).all()
     torch.testing.assert_close(grown.anchor["entity"][3:], model.entity[3:].detach())
+
+
+def test_naming_the_rows_with_a_gradient_gives_the_same_path_integral_as_the_whole_table():
+    # Embedding-style gradients reach a few rows per step; SI told those rows must end exactly where it ends
+    # copying every row, with the prior's penalty pulling on all of them.
+    def run(named: bool) -> tuple[SIState, SIState]:
+        gen = torch.Generator().manual_seed(0)
+        model = HakeModel(HakeConfig(dim=4), 20, 2, generator=gen)
+        prior = SIState({n: torch.rand(p.shape, generator=gen) for n, p in model.named_parameters()},
+                        {n: p.detach().clone() + 0.01 for n, p in model.named_parameters()})
+        si = SynapticIntelligence(model, prior, strength=0.9, xi=1e-3)
+        opt = torch.optim.Adam(model.parameters(), lr=0.01)
+        for step in range(6):
+            rows = torch.tensor([step, step + 1, 7])
+            opt.zero_grad(set_to_none=False)
+            model.score(rows[:2, None], torch.tensor([[1]]), rows[2:, None]).sum().backward()
+            si.add_penalty_gradient({"entity": rows.unique()} if named else None)
+            opt.step()
+            si.after_step()
+        return si.finish(), prior
+
+    (named, _), (whole, prior) = run(True), run(False)
+    for name in whole.omega:
+        assert torch.equal(named.omega[name], whole.omega[name]) and torch.equal(named.anchor[name], whole.anchor[name])
+    gained = whole.omega["entity"] - prior.omega["entity"]
+    assert gained[:8].count_nonzero() > 0 and gained[8:].count_nonzero() == 0  # rows 0–7 scored, the rest not

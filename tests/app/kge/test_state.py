@@ -10,6 +10,7 @@ from app.kge.functional import hake_distance_parts
 from app.kge.hyper import TrainConfig
 from app.kge.predict import Predictor, Query
 from app.kge.state import ModelState, continue_session, train_initial
+from app.kge.si import SynapticIntelligence
 from app.kge.train import DivergedError
 
 PARAMS = ("Which_Gripper", "Which_Force", "Which_Component")
@@ -55,6 +56,25 @@ def test_a_continual_session_grows_the_model_and_leaves_the_previous_version_alo
     assert second.sessions == 2 and set(second.triples) == set(toy)
     new_rows = second.si.omega["entity"].shape[0]
     assert new_rows == second.graph.num_entities
+
+
+def test_a_session_ends_the_same_whether_si_copies_the_batchs_rows_or_the_whole_table(schema, toy, tiny_config, monkeypatch):
+    # The trainer names the entity rows a batch scores, so SI copies and updates only those; a row outside
+    # them has a loss gradient of exactly 0. Told nothing, SI works on every row: the result must be identical.
+    first_part = [t for t in toy if "Box" not in t[0] + t[2]]
+    first = train_initial(schema, first_part, *tiny_config)
+    second_part = [t for t in toy if t not in first_part]
+    by_rows = continue_session(first, second_part)
+    dense = SynapticIntelligence.add_penalty_gradient
+    monkeypatch.setattr(SynapticIntelligence, "add_penalty_gradient", lambda self, rows=None, **kw: dense(self, None, **kw))
+    whole = continue_session(first, second_part)
+    for (name, p), q in zip(by_rows.model.named_parameters(), whole.model.parameters()):
+        assert torch.equal(p, q), name
+    for name in whole.si.omega:
+        assert torch.equal(by_rows.si.omega[name], whole.si.omega[name]), name
+        assert torch.equal(by_rows.si.anchor[name], whole.si.anchor[name]), name
+    assert by_rows.si.omega["entity"].count_nonzero() > 0
+    assert by_rows.loss_curve == whole.loss_curve
 
 
 def test_a_diverging_run_fails_cleanly(schema, toy, tiny_config):
