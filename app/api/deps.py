@@ -2,13 +2,14 @@
 
 They are `async` on purpose: each is a dictionary lookup almost always (the database is asked at most once
 per key per IRMKG_KEY_CACHE_S and once per IRMKG_MODEL_POLL_S), and a sync dependency would cost a
-thread-pool hop per request."""
+thread-pool hop per request. The model's poll, which may load a new version, takes that hop when it is due."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
 from fastapi import Depends, Request
+from fastapi.concurrency import run_in_threadpool
 
 from app.api.problems import ApiError
 from app.auth import keys
@@ -28,11 +29,14 @@ async def get_schema(request: Request) -> GraphSchema:
 
 
 async def get_loaded_or_none(request: Request) -> Loaded | None:
-    return request.app.state.models.current()
+    models = request.app.state.models
+    if models.due():  # the database is asked, and a new version perhaps loaded: in a worker thread, not here
+        return await run_in_threadpool(models.current)
+    return models.loaded
 
 
 async def get_loaded(request: Request) -> Loaded:
-    loaded = request.app.state.models.current()
+    loaded = await get_loaded_or_none(request)
     if loaded is None:
         raise NoActiveModel()
     return loaded

@@ -2,7 +2,7 @@
 
 Requests read `current()`; it checks the database's active version at most every `poll_s` seconds and,
 when it changed, loads the new artifact and swaps the reference. Requests in flight keep the model they
-started with."""
+started with, and requests that arrive while another loads go on with the version in hand."""
 
 from __future__ import annotations
 
@@ -99,14 +99,29 @@ class ActiveModel:
         self._checked = 0.0
         self._lock = threading.Lock()
 
-    def current(self) -> Loaded | None:
-        now = time.monotonic()
-        if now - self._checked >= self.poll_s:
-            self.refresh()
+    @property
+    def loaded(self) -> Loaded | None:
+        """The version in hand, without asking the database."""
         return self._loaded
 
-    def refresh(self) -> Loaded | None:
-        with self._lock:  # one loader at a time; readers never wait on it
+    def due(self) -> bool:
+        """Whether `current()` would ask the database for the active version."""
+        return time.monotonic() - self._checked >= self.poll_s
+
+    def current(self) -> Loaded | None:
+        """The active version: asks the database when due, and loads a new version then (blocking I/O and
+        seconds of work on a large graph, so not to be called on the event loop while due)."""
+        if self.due():
+            self.refresh(wait=self._loaded is None)
+        return self._loaded
+
+    def refresh(self, *, wait: bool = True) -> Loaded | None:
+        """Load the active version if it is not the one in hand. One loader at a time: with `wait=False` a
+        request that finds another one loading goes on with the version in hand rather than waiting for it
+        (loading takes seconds on a large graph)."""
+        if not self._lock.acquire(blocking=wait):
+            return self._loaded
+        try:
             self._checked = time.monotonic()
             version = registry.active_version(self.db)
             if version is None or (self._loaded is not None and self._loaded.version == version):
@@ -117,3 +132,5 @@ class ActiveModel:
             predictor.warm()  # here, before the version serves, not in its first request
             self._loaded = Loaded(version, state, predictor, facts, SimilarTasks(state, facts))
             return self._loaded
+        finally:
+            self._lock.release()
