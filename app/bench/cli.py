@@ -307,10 +307,14 @@ def dashboard(json_path: JsonOpt = None,
 @bench_cli.command("graph")
 def graph(json_path: JsonOpt = None,
           scales: Annotated[str, typer.Option(help="Comma-separated graph sizes, in multiples of the seed graph.")] = "1,25",
-          runs: Annotated[int, typer.Option(min=1, help="Requests of each kind per scale; the median is reported.")] = 20) -> None:
+          runs: Annotated[int, typer.Option(min=1, help="Requests of each kind per scale; the median is reported.")] = 20,
+          train_steps: Annotated[int, typer.Option(min=0, help="Steps of the first model and of the session timed at "
+                                                   "each scale (0: no training).")] = 200) -> None:
     """The graph reads behind a job on a known task, an upload check and an entity's page, on the seed graph
     grown to each of SCALES times its size (renamed copies of its objects and tasks, a fresh SQLite database in
-    a temporary directory): each request through the real app in-process RUNS times, median and slowest (ms)."""
+    a temporary directory): each request through the real app in-process RUNS times, median and slowest (ms).
+    Then what learning costs at that size: ms a step of a first model and of a continual session (TRAIN_STEPS
+    each), and the seconds a new version takes to load in an API process."""
     from app.bench.graph import run_graph
 
     try:
@@ -323,13 +327,21 @@ def graph(json_path: JsonOpt = None,
     with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                   TimeElapsedColumn(), console=err) as bar:
         task = bar.add_task("growing the graph (copies)", total=sum(s - 1 for s in sizes) or 1)
-        result = run_graph(scales=sizes, runs=runs, growing=lambda scale, n: bar.advance(task, n),
-                           timing=lambda scale, name: bar.update(task, description=f"×{scale}: timing {name}"))
-    table = Table(title=f"Graph reads by the graph's size (median of {runs})")
-    for column in ("scale", "triples", *result["scales"][0]["requests"]):
+        result = run_graph(scales=sizes, runs=runs, train_steps=train_steps, growing=lambda scale, n: bar.advance(task, n),
+                           timing=lambda scale, name: bar.update(task, description=f"×{scale}: timing {name}"),
+                           training=lambda scale, p: bar.update(
+                               task, description=f"×{scale}: training step {p.step}/{p.steps}, loss {p.loss:.3f}"))
+    title = f"Graph reads by the graph's size (median of {runs})"
+    learned = ("first model ms/step", "session ms/step", "version load s")
+    table = Table(title=title + (f"; learning, {train_steps} steps each" if train_steps else ""))
+    for column in ("scale", "triples", *result["scales"][0]["requests"], *(learned if train_steps else ())):
         table.add_column(column, justify="right")
     for row in result["scales"]:
-        table.add_row(f"×{row['scale']}", f"{row['triples']:,}",
-                      *(f"{r['median_ms']:.1f} ms" for r in row["requests"].values()))
+        cells = [f"{r['median_ms']:.1f} ms" for r in row["requests"].values()]
+        if train_steps:
+            learning = row["learning"]
+            cells += [f"{learning['first_model_ms_per_step']:.0f}", f"{learning['session_ms_per_step']:.0f}",
+                      f"{learning['version_load_seconds']:.2f}"]
+        table.add_row(f"×{row['scale']}", f"{row['triples']:,}", *cells)
     out.print(table)
     _write(result, json_path)

@@ -8,7 +8,8 @@ uploads at K = 25. Then, through the real app in-process (routing, keys, queries
 - a job on a known task instance, method rule (its description read from the graph; no model needed);
 - an upload check (`/v1/sessions:check`) of a new motor with a Lift and one known task's force;
 - a known object instance's page (`/v1/entities/{name}`).
-Each answer must be the one expected (201, 200 with 9 new triples, 200)."""
+Each answer must be the one expected (201, 200 with 9 new triples, 200). With `train_steps`, also what
+learning costs at that size (`learning`)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,9 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from dataclasses import replace
+
+import torch
 from fastapi.testclient import TestClient
 from sqlalchemy import func, insert, select
 
@@ -25,14 +29,21 @@ from app.api.app import create_app, prepare
 from app.auth import keys
 from app.config import Settings
 from app.db.models import Entity, Triple
+from app.kg import repository as repo
+from app.kge.hyper import HakeConfig, TrainConfig
+from app.kge.state import continue_session, train_initial
+from app.kge.train import Progress
+from app.models import registry
+from app.models.serving import ActiveModel
 
 GROWN = ("Object_Class", "Object_Instance", "Component_Class", "Task_Class", "Task_Instance")
-UPLOAD = "\n".join("\t".join(t) for t in (
+NEW_MOTOR = (
     ("Stepper_Motor", "Instantiate_Object", "NEMA_34_Motor"), ("NEMA_34_Body", "Is_Component_Of", "NEMA_34_Motor"),
     ("Body", "Specify_Component", "NEMA_34_Body"), ("Metal", "Make", "NEMA_34_Body"),
     ("Lift_Stepper_Motor", "Instantiate_Task", "Lift_NEMA_34_Motor"), ("Lift_NEMA_34_Motor", "Include", "NEMA_34_Motor"),
     ("Lift_NEMA_34_Motor", "Which_Gripper", "Hard_Suction_Cup"), ("Lift_NEMA_34_Motor", "Which_Force", "Medium"),
-    ("Lift_NEMA_34_Motor", "Which_Component", "NEMA_34_Body"), ("Lift_M4_Screw", "Which_Force", "Medium"))) + "\n"
+    ("Lift_NEMA_34_Motor", "Which_Component", "NEMA_34_Body"))
+UPLOAD = "\n".join("\t".join(t) for t in (*NEW_MOTOR, ("Lift_M4_Screw", "Which_Force", "Medium"))) + "\n"
 
 
 def grow(db, scale: int, progress: Callable[[int], None] = lambda n: None) -> None:
@@ -66,13 +77,16 @@ def requests(tokens: dict[str, str]) -> dict[str, tuple[str, str, dict, int]]:
     }
 
 
-def run_graph(*, scales: list[int], runs: int, growing: Callable[[int, int], None] = lambda scale, n: None,
-              timing: Callable[[int, str], None] = lambda scale, name: None) -> dict:
-    result: dict = {"runs": runs, "scales": []}
+def run_graph(*, scales: list[int], runs: int, train_steps: int = 0,
+              growing: Callable[[int, int], None] = lambda scale, n: None,
+              timing: Callable[[int, str], None] = lambda scale, name: None,
+              training: Callable[[int, Progress], None] = lambda scale, p: None) -> dict:
+    threads = torch.get_num_threads()  # the app's start sets 1 for requests; a trainer process runs with these
+    result: dict = {"runs": runs, "train_steps": train_steps, "torch_threads": threads, "scales": []}
     for scale in scales:
         with tempfile.TemporaryDirectory(prefix="irmkg-bench-graph-") as tmp:
             settings = Settings(data_dir=Path(tmp), database_url=None, webhook_dispatcher=False)
-            db, _ = prepare(settings)  # migrated and seeded
+            db, schema = prepare(settings)  # migrated and seeded
             secret = keys.load_secret(None, settings.data_dir)
             tokens = {role: keys.create_key(db, secret, role, f"bench {role}")[1] for role in ("client", "admin")}
             started = time.perf_counter()
@@ -95,5 +109,31 @@ def run_graph(*, scales: list[int], runs: int, growing: Callable[[int, int], Non
                             raise RuntimeError(f"{method} {path}: {r.status_code} {r.text[:300]}")
                     row["requests"][name] = {"method": method, "path": path, "median_ms": round(1000 * statistics.median(times), 2),
                                              "max_ms": round(1000 * max(times), 2)}
+            if train_steps:
+                torch.set_num_threads(threads)
+                row["learning"] = learning(db, schema, train_steps, lambda p: training(scale, p))
+                db.dispose()
             result["scales"].append(row)
     return result
+
+
+def learning(db, schema, steps: int, progress: Callable[[Progress], None] = lambda p: None) -> dict:
+    """The model's side at this size: the milliseconds a training step takes in a first model on the whole graph
+    and in a continual session on the new motor of UPLOAD (under SI, over every row of the grown tables), and the
+    seconds an API process takes to load the session's version before it serves (`ActiveModel.refresh`)."""
+    with db.read() as session:
+        triples = [tuple(t) for t in repo.all_triples(session)]
+    config = TrainConfig(steps=steps)
+    started = time.perf_counter()
+    first = train_initial(schema, triples, HakeConfig(), config, progress=progress)
+    first_s = time.perf_counter() - started
+    started = time.perf_counter()
+    child = continue_session(first, list(NEW_MOTOR), replace(config, seed=config.seed + 1), progress=progress)
+    session_s = time.perf_counter() - started
+    registry.save_version(db, child, parent=None, session_id=None, activate=True)
+    started = time.perf_counter()
+    if ActiveModel(db, schema).refresh() is None:
+        raise RuntimeError("the stored version did not load")
+    load_s = time.perf_counter() - started
+    return {"steps": steps, "first_model_ms_per_step": round(1000 * first_s / steps, 1),
+            "session_ms_per_step": round(1000 * session_s / steps, 1), "version_load_seconds": round(load_s, 2)}

@@ -182,7 +182,7 @@ def train(
         loss = adversarial_loss(pos, negs, valid, w, config.adversarial_temperature)
         if not torch.isfinite(loss):
             raise DivergedError(f"training diverged at step {step}: loss {loss.item()}")
-        opt.zero_grad(set_to_none=False)
+        opt.zero_grad(set_to_none=True)
         loss.backward()
         report = step % report_every == 0 or step == config.steps
         penalty = torch.zeros(())

@@ -107,12 +107,15 @@ def test_dashboard_times_every_page_over_the_synthetic_history_it_seeds(tmp_path
 
 
 def test_graph_times_the_everyday_reads_on_the_seed_graph_grown_to_each_scale(tmp_path):
-    result, table = bench(tmp_path, "graph", "--scales", "1,3", "--runs", "2")
+    result, table = bench(tmp_path, "graph", "--scales", "1,3", "--runs", "2", "--train-steps", "4")
     assert [(row["scale"], row["triples"]) for row in result["scales"]] == [(1, 4229), (3, 3 * 4229)]
     for row in result["scales"]:
         assert set(row["requests"]) == {"job on a known task", "upload check", "entity page"}
         assert all(0 < r["median_ms"] <= r["max_ms"] for r in row["requests"].values())
-    assert "×3" in table and "12,687" in table
+        learning = row["learning"]
+        assert learning["steps"] == 4 and learning["first_model_ms_per_step"] > 0 and learning["session_ms_per_step"] > 0
+        assert learning["version_load_seconds"] > 0
+    assert "×3" in table and "12,687" in table and "ms/step" in table
 
 
 def test_graph_refuses_a_scale_that_is_not_a_whole_number_of_at_least_one(tmp_path):
