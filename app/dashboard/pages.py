@@ -19,6 +19,7 @@ from app.kg import service as kg
 from app.kg.schema import GraphSchema
 from app.models.serving import Loaded
 from app.sessions import demonstrations as demos
+from app.sessions import service as sessions_service
 
 NO_VERSION = "no model"  # the x label of outcomes without a model version (methods rule and explicit)
 
@@ -218,6 +219,7 @@ def learning(db: Database, loaded: Loaded | None, f: DashboardFilter) -> dict:
     """Learning sessions in the time range with their loss curves and continual metrics; model versions."""
     sessions = queries.learning_sessions(db, f)
     versions = queries.model_versions(db)
+    now = utcnow()
     curves = [(f"session {s.id} ({s.kind})", s.loss_curve) for s in reversed(sessions) if s.loss_curve]
     first = next((v for v in versions if v["session_id"] is None), None)
     if loaded is not None and first is not None and loaded.version == first["version"] and loaded.state.loss_curve \
@@ -226,6 +228,7 @@ def learning(db: Database, loaded: Loaded | None, f: DashboardFilter) -> dict:
     return {
         "sessions": [{"id": s.id, "kind": s.kind, "status": s.status, "note": s.note, "triples": s.triple_count,
                       "progress": s.progress, "model_version": s.model_version, "error": s.error,
+                      "left": _left(timedelta(seconds=left)) if (left := sessions_service.seconds_left(s, now)) is not None else None,
                       "created_at": as_utc(s.created_at), "finished_at": as_utc(s.finished_at) if s.finished_at else None,
                       "metrics": [(label, (s.metrics or {}).get(key)) for key, label in CONTINUAL],
                       "activated": (s.metrics or {}).get("activated"),

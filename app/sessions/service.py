@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
-from datetime import timedelta
+from datetime import datetime, timedelta
 
 from sqlalchemy import and_, delete, exists, func, select, update
 from sqlalchemy.orm import aliased
@@ -148,6 +148,19 @@ def heartbeat(db: Database, session_id: int, *, progress: float, loss_curve: lis
     with db.write() as session:
         session.execute(update(LearningSession).where(LearningSession.id == session_id)
                         .values(progress=progress, loss_curve=loss_curve, heartbeat_at=utcnow()))
+
+
+def seconds_left(row: LearningSession, now: datetime) -> float | None:
+    """A running session's estimated seconds to go, at the pace it kept from its start to its last heartbeat:
+    that time × (1 − progress) / progress, less the time since that heartbeat (never below 0). None unless it
+    runs and has reported progress."""
+    if row.status != "running" or not row.progress or row.progress >= 1 or row.started_at is None or row.heartbeat_at is None:
+        return None
+    spent = (row.heartbeat_at - row.started_at).total_seconds()
+    if spent <= 0:
+        return None
+    left = spent * (1 - row.progress) / row.progress - (now - row.heartbeat_at).total_seconds()
+    return round(max(left, 0.0), 1)
 
 
 def finish(db: Database, session_id: int, *, status: str, metrics: dict | None = None, error: str | None = None,

@@ -14,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from app.api.deps import AdminKey, DbDep, SchemaDep
 from app.api.idempotency import RESPONSES as IDEMPOTENT, idempotency_key
 from app.api.problems import ApiError
-from app.db.models import LearningSession
+from app.db.models import LearningSession, utcnow
 from app.kg.triples_io import SourcedTriple, parse_triples, utf8_text
 from app.sessions import service
 
@@ -46,7 +46,7 @@ class UploadJson(BaseModel):
 class SessionOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{
         "id": 2, "kind": "upload", "status": "succeeded", "note": "new pliers", "triple_count": 28, "uploaded": 28,
-        "replaced": [], "progress": 1.0, "loss_curve": [[15, 0.61], [1500, 0.05]],
+        "replaced": [], "progress": 1.0, "eta_s": None, "loss_curve": [[15, 0.61], [1500, 0.05]],
         "metrics": {"heldout_accuracy": 1.0, "heldout_accuracy_parent": 0.67, "rem": 0.99, "activated": True},
         "model_version": 2, "error": None, "attempts": 1, "created_at": "2026-12-13T07:00:00Z",
         "started_at": "2026-12-13T07:00:01Z", "finished_at": "2026-12-13T07:00:19Z"}]})
@@ -57,7 +57,9 @@ class SessionOut(BaseModel):
     triple_count: int = Field(description="Triples this session added to the graph.")
     uploaded: int = Field(description="Triples in the upload.")
     replaced: list[list[str]] = Field(description="Parameter triples the upload replaced.")
-    progress: float
+    progress: float = Field(description="Share of the session done, 0–1 (training is the first 0.95).")
+    eta_s: float | None = Field(description=(
+        "While it runs: the seconds it is estimated to need still (s), at the pace it kept so far; null otherwise."))
     loss_curve: list[list[float]]
     metrics: dict | None
     model_version: int | None = Field(description="The model version the session produced.")
@@ -76,6 +78,7 @@ class SessionPage(BaseModel):
 def out(row: LearningSession) -> SessionOut:
     return SessionOut(id=row.id, kind=row.kind, status=row.status, note=row.note, triple_count=row.triple_count,
                       uploaded=len(row.triples_json or []), replaced=row.replaced_json or [], progress=row.progress or 0.0,
+                      eta_s=service.seconds_left(row, utcnow()),
                       loss_curve=row.loss_curve or [], metrics=row.metrics, model_version=row.model_version, error=row.error,
                       attempts=row.attempts or 0, created_at=row.created_at, started_at=row.started_at, finished_at=row.finished_at)
 

@@ -365,6 +365,15 @@ def test_the_learning_page_shows_loss_curves_and_continual_metrics(api):
     assert "No learning sessions in the time range." in earlier and "loss" not in figures(earlier)
 
 
+def test_a_running_session_shows_how_long_it_has_left_at_its_pace(api):
+    now = datetime.now(UTC)  # a quarter done after 100 s: 300 s to go
+    with api.app.state.db.write() as s:
+        s.add(LearningSession(kind="upload", status="running", note="", triple_count=9, progress=0.25,
+                              started_at=now - timedelta(seconds=100), heartbeat_at=now))
+    row = unescape(re.search(r'<tr data-session="2">.*?</tr>', page(api, "/dashboard/learning"), re.DOTALL).group(0))
+    assert "running 25%" in row and "4 min left" in row  # 299.x s by the time the page is drawn
+
+
 def test_the_graph_page_shows_tables_1_and_2_and_the_embeddings_of_the_chosen_entities(api):
     figs = figures(page(api, "/dashboard/graph"))
     counts = graph_stats(api.app.state.db)

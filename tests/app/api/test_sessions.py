@@ -270,3 +270,26 @@ def test_an_upload_can_be_checked_first_with_the_same_answers_and_nothing_stored
     assert (counts(api), api.get("/v1/sessions", headers=admin).json()["total"]) == before
     assert api.get("/v1/entities/Plier_77", headers=api.key("client")).status_code == 404
     assert api.post("/v1/sessions:check", json=as_json(rows), headers=api.key("client")).status_code == 403
+
+
+def test_a_running_session_says_how_long_it_is_estimated_to_need_still(api):
+    from datetime import UTC, datetime, timedelta
+
+    from sqlalchemy import update
+
+    from app.db.models import LearningSession
+
+    r = api.post("/v1/sessions", json=as_json(pliers_tasks(2)), headers=api.key("admin"))
+    sid = r.json()["id"]
+    assert r.json()["eta_s"] is None  # queued
+    assert service.claim_next(api.app.state.db) == sid
+    assert api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()["eta_s"] is None  # no progress yet
+    now = datetime.now(UTC)  # 40% done 60 s after it started, its last heartbeat 10 s ago: 90 − 10 = 80 s to go
+    with api.app.state.db.write() as s:
+        s.execute(update(LearningSession).where(LearningSession.id == sid).values(
+            progress=0.4, started_at=now - timedelta(seconds=70), heartbeat_at=now - timedelta(seconds=10)))
+    body = api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()
+    assert body["status"] == "running" and 50 < body["eta_s"] <= 80
+    with api.app.state.db.write() as s:  # a heartbeat long overdue: never a negative estimate
+        s.execute(update(LearningSession).where(LearningSession.id == sid).values(heartbeat_at=now - timedelta(seconds=65)))
+    assert api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()["eta_s"] == 0.0
