@@ -150,11 +150,16 @@ def heartbeat(db: Database, session_id: int, *, progress: float, loss_curve: lis
                         .values(progress=progress, loss_curve=loss_curve, heartbeat_at=utcnow()))
 
 
+# Below this share done the pace is mostly the session's start (loading the parent model and the graph).
+ETA_FROM_PROGRESS = 0.05
+
+
 def seconds_left(row: LearningSession, now: datetime) -> float | None:
     """A running session's estimated seconds to go, at the pace it kept from its start to its last heartbeat:
     that time × (1 − progress) / progress, less the time since that heartbeat (never below 0). None unless it
-    runs and has reported progress."""
-    if row.status != "running" or not row.progress or row.progress >= 1 or row.started_at is None or row.heartbeat_at is None:
+    runs and has done ETA_FROM_PROGRESS of its work."""
+    if row.status != "running" or row.started_at is None or row.heartbeat_at is None \
+            or not ETA_FROM_PROGRESS <= (row.progress or 0) < 1:
         return None
     spent = (row.heartbeat_at - row.started_at).total_seconds()
     if spent <= 0:

@@ -59,7 +59,8 @@ class SessionOut(BaseModel):
     replaced: list[list[str]] = Field(description="Parameter triples the upload replaced.")
     progress: float = Field(description="Share of the session done, 0–1 (training is the first 0.95).")
     eta_s: float | None = Field(description=(
-        "While it runs: the seconds it is estimated to need still (s), at the pace it kept so far; null otherwise."))
+        "While it runs, from 5% done: the seconds it is estimated to need still (s), at the pace it kept so far; "
+        "null otherwise."))
     loss_curve: list[list[float]]
     metrics: dict | None
     model_version: int | None = Field(description="The model version the session produced.")

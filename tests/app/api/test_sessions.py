@@ -284,7 +284,10 @@ def test_a_running_session_says_how_long_it_is_estimated_to_need_still(api):
     assert r.json()["eta_s"] is None  # queued
     assert service.claim_next(api.app.state.db) == sid
     assert api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()["eta_s"] is None  # no progress yet
-    now = datetime.now(UTC)  # 40% done 60 s after it started, its last heartbeat 10 s ago: 90 − 10 = 80 s to go
+    now = datetime.now(UTC)
+    with api.app.state.db.write() as s:  # 1% done: the pace would be mostly the session's start
+        s.execute(update(LearningSession).where(LearningSession.id == sid).values(progress=0.01, heartbeat_at=now))
+    assert api.get(f"/v1/sessions/{sid}", headers=api.key("admin")).json()["eta_s"] is None  # 40% done 60 s after it started, its last heartbeat 10 s ago: 90 − 10 = 80 s to go
     with api.app.state.db.write() as s:
         s.execute(update(LearningSession).where(LearningSession.id == sid).values(
             progress=0.4, started_at=now - timedelta(seconds=70), heartbeat_at=now - timedelta(seconds=10)))
