@@ -17,9 +17,8 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable
-from pathlib import Path
-
 from dataclasses import replace
+from pathlib import Path
 
 import torch
 from fastapi.testclient import TestClient
@@ -119,8 +118,9 @@ def run_graph(*, scales: list[int], runs: int, train_steps: int = 0,
 
 def learning(db, schema, steps: int, progress: Callable[[Progress], None] = lambda p: None) -> dict:
     """The model's side at this size: the milliseconds a training step takes in a first model on the whole graph
-    and in a continual session on the new motor of UPLOAD (under SI, over every row of the grown tables), and the
-    seconds an API process takes to load the session's version before it serves (`ActiveModel.refresh`)."""
+    and in a continual session on the new motor of UPLOAD (under SI, over every row of the grown tables; each
+    run's set-up, such as indexing the graph and the negatives' candidates, is shared out over its steps), and
+    the seconds an API process takes to load the session's version before it serves (`ActiveModel.refresh`)."""
     with db.read() as session:
         triples = [tuple(t) for t in repo.all_triples(session)]
     config = TrainConfig(steps=steps)
