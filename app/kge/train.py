@@ -147,12 +147,10 @@ def train(
     known: Tensor | None = None,
     si_prior: SIState | None = None,
     progress: Callable[[Progress], None] | None = None,
-    trainable_rows: Tensor | None = None,
 ) -> TrainResult:
     """Train `model` on `triples` ((n, 3) ids). `known` (default: the triples) filters false negatives.
 
-    With `si_prior` the SI penalty of earlier sessions applies (λ = config.si_strength). With
-    `trainable_rows` only those entity rows change (fold-in); the rest of the model stays frozen.
+    With `si_prior` the SI penalty of earlier sessions applies (λ = config.si_strength).
     Raises `DivergedError` on a NaN/Inf loss; the caller's model state is then not to be used."""
     if len(triples) == 0:
         raise IrmkgError("no triples to train on")
@@ -160,14 +158,9 @@ def train(
     sampler = NegativeSampler(graph, triples if known is None else known)
     sampler.set_candidates(*candidate_table(graph, triples, triples if known is None else known))
     weights = subsampling_weights(triples, config.subsampling_start)
-    params = [model.entity] if trainable_rows is not None else list(model.parameters())
-    opt = torch.optim.Adam(params, lr=config.lr)
+    opt = torch.optim.Adam(model.parameters(), lr=config.lr)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(config.steps // 2, 1), gamma=0.1)
-    si = SynapticIntelligence(model, si_prior, strength=config.si_strength, xi=config.si_xi) if trainable_rows is None else None
-    row_mask = None
-    if trainable_rows is not None:
-        row_mask = torch.zeros(model.entity.shape[0], 1)
-        row_mask[trainable_rows] = 1.0
+    si = SynapticIntelligence(model, si_prior, strength=config.si_strength, xi=config.si_xi)
     result = TrainResult(si_state=SIState())
     t0 = time.perf_counter()
     report_every = max(config.steps // 100, 1)
@@ -185,16 +178,11 @@ def train(
         opt.zero_grad(set_to_none=True)
         loss.backward()
         report = step % report_every == 0 or step == config.steps
-        penalty = torch.zeros(())
-        if si is not None:
-            touched = torch.unique(torch.cat([h.flatten(), t.flatten(), neg.flatten()]))
-            penalty = si.add_penalty_gradient({"entity": touched}, value=report)
-        if row_mask is not None:
-            model.entity.grad.mul_(row_mask)
+        touched = torch.unique(torch.cat([h.flatten(), t.flatten(), neg.flatten()]))
+        penalty = si.add_penalty_gradient({"entity": touched}, value=report)
         opt.step()
         sched.step()
-        if si is not None:
-            si.after_step()
+        si.after_step()
         if report:
             value = loss.item() + float(penalty)
             if not math.isfinite(value):
@@ -202,6 +190,6 @@ def train(
             result.loss_curve.append((step, value))
             if progress:
                 progress(Progress(step, config.steps, value, time.perf_counter() - t0))
-    result.si_state = si.finish() if si is not None else SIState()
+    result.si_state = si.finish()
     result.seconds = time.perf_counter() - t0
     return result
