@@ -44,14 +44,6 @@ class Component:
         return self.size[0]
 
     @property
-    def height_m(self) -> float:
-        if self.shape == "box":
-            return self.size[2]
-        if self.shape == "cylinder":
-            return self.size[1] if self.axis == "z" else self.size[0]
-        return self.size[0]
-
-    @property
     def top_face(self) -> tuple[float, float]:
         """(smallest width of the face seen from above, curvature radius of that face; inf when flat)."""
         if self.shape == "box":
